@@ -1,0 +1,1 @@
+"""Pure science of asv_sampling: no ROS, no MAVLink imports here."""

@@ -1,0 +1,1 @@
+"""asv_sampling.mavlink."""

@@ -1,0 +1,75 @@
+"""Child processes for nodes: the environment they need and clean start/stop.
+
+The PyPI ROS wheels re-exec Python to set LD_LIBRARY_PATH, so a child must inherit it; rclpy hangs
+if a process forks after ``rclpy.init``, so children are always fresh interpreters (Popen / spawn).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+
+def ros_env(
+    domain_id: int | None = None,
+    log_dir: str | Path | None = None,
+    localhost_only: bool = True,
+    extra: Mapping[str, str] | None = None,
+) -> dict[str, str]:
+    """A copy of this process's environment fit for a ROS child (LD_LIBRARY_PATH kept)."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    if localhost_only:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("HOME", tempfile.gettempdir())
+    if log_dir is not None:
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        env["ROS_LOG_DIR"] = str(log_dir)
+    else:
+        env.setdefault("ROS_LOG_DIR", str(Path(tempfile.gettempdir()) / "asv_sampling_ros_logs"))
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    if extra:
+        env.update(extra)
+    return env
+
+
+def spawn_module(
+    module: str,
+    args: Sequence[str] = (),
+    env: Mapping[str, str] | None = None,
+    stdout=None,
+    stderr=None,
+    cwd: str | Path | None = None,
+) -> subprocess.Popen:
+    """Start ``python -m module args...`` as its own process group (so Ctrl-C handling is ours)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        env=dict(env) if env is not None else ros_env(),
+        stdout=stdout,
+        stderr=stderr,
+        cwd=cwd,
+        start_new_session=True,
+    )
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
+    """SIGINT (clean rclpy shutdown), then SIGTERM, then SIGKILL; returns the exit code."""
+    if proc.poll() is not None:
+        return proc.returncode
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        try:
+            proc.send_signal(sig)
+        except ProcessLookupError:
+            break
+        try:
+            return proc.wait(wait)
+        except subprocess.TimeoutExpired:
+            continue
+    return proc.poll()

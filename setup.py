@@ -1,0 +1,40 @@
+"""ament_python package setup: `colcon build` installs executables under lib/asv_sampling."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "asv_sampling"
+
+EXECUTABLES = {
+    "train_policy": "asv_sampling.cli.train_policy:main",
+    "run_experiments": "asv_sampling.cli.run_experiments:main",
+    "fleet_mission": "asv_sampling.cli.fleet_mission:main",
+    "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
+    "scoremap_publisher": "asv_sampling.nodes.scoremap_publisher:main",
+    "planner": "asv_sampling.nodes.planner:main",
+    "comms_emulator": "asv_sampling.nodes.comms_emulator:main",
+    "kinematic_sim": "asv_sampling.nodes.kinematic_sim:main",
+    "sim_clock": "asv_sampling.nodes.sim_clock:main",
+    "mavlink_bridge": "asv_sampling.nodes.mavlink_bridge:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/*") if not f.endswith("/"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="asv_sampling maintainers",
+    maintainer_email="maintainers@asv-sampling.org",
+    description="Informed multi-robot sampling surveys for robotic boats (ROS 2 Jazzy, ArduPilot Rover).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)

@@ -1,5 +1,6 @@
 """ament_python package setup: `colcon build` installs executables under lib/asv_sampling."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -26,7 +27,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/*") if not f.endswith("/"))),
+        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/*") if os.path.isfile(f))),
+        (f"share/{PACKAGE}/config/fields", sorted(f for f in glob("config/fields/*") if os.path.isfile(f))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     install_requires=["setuptools"],

@@ -1,0 +1,127 @@
+"""fleet_mission: run a whole multi-boat survey over ROS 2 and write its report.
+
+Each node is its own process (``python -m asv_sampling.nodes.<name>``) in namespace ``/boatN``, exactly as the
+launch file would start them; simulated time comes from ``sim_clock`` (/clock, every node ``use_sim_time:=true``),
+so the built-in default (3 boats, config/fields/demo_bay.npz: 40x40 cells of 5 m, 20 % range, 80 samples,
+2 m/s boats, x10 time) finishes in about a minute of wall time. Outputs in --out: report.json, paths.png,
+rewards.png, bag/ (rosbag2), fleet.json (the resolved description), params/, logs/, journal/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ..fleet.description import AUTOPILOTS, FleetConfigError, load_field, load_fleet
+
+PROG = "fleet_mission"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Run a multi-boat informed-sampling mission over ROS 2 (one process per node) and report.",
+        epilog="Defaults: config/fleet_default.yaml. Ctrl-C stops the mission and still writes a partial report.",
+    )
+    p.add_argument("--config", metavar="FLEET.yaml", help="fleet description (default: config/fleet_default.yaml)")
+    p.add_argument("--scoremap", metavar="FILE", help="scoremap file overriding the fleet's field")
+    p.add_argument("--boats", type=int, metavar="K", help="number of boats")
+    p.add_argument("--comm-range", type=float, metavar="R", help="communication range, fraction of D_max (0..1)")
+    p.add_argument("--comm-range-m", type=float, metavar="M", help="communication range in metres")
+    p.add_argument("--comm-period", type=int, metavar="P", help="broadcast every P samples")
+    p.add_argument("--horizon", type=int, metavar="H", help="samples after the start cell")
+    p.add_argument("--seed", type=int, metavar="S", help="mission seed (per-boat RNG default_rng([S, i]))")
+    p.add_argument("--start", metavar="SPEC", help="same | random | corners | R,C[;R,C...]")
+    p.add_argument("--autopilot", choices=AUTOPILOTS, help="sim (kinematic_sim), mavlink-sim, mavlink")
+    p.add_argument("--connections", metavar="C0;C1;...", help="per-boat MAVLink connection strings (boat order)")
+    p.add_argument("--loss", type=float, metavar="P", help="comms message loss probability (0..1)")
+    p.add_argument("--fail-at", action="append", default=[], metavar="BOAT=SECONDS",
+                   help="inject a failure: the boat stops and goes silent at that mission time (repeatable)")
+    p.add_argument("--time-scale", type=float, metavar="X", help="simulated seconds per wall second")
+    p.add_argument("--time-limit", type=float, metavar="S", help="wall seconds before the mission is stopped")
+    p.add_argument("--storage", choices=("sqlite3", "mcap"), default="sqlite3", help="rosbag2 storage")
+    p.add_argument("--no-bag", action="store_true", help="do not record a bag")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: fleet_mission_out/<date-time>)")
+    return p
+
+
+def _fail_at(items: list[str]) -> dict[str, float] | None:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise FleetConfigError(f"command line: field '--fail-at': expected BOAT=SECONDS, got {item!r}")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise FleetConfigError(f"command line: field '--fail-at': {value!r} is not a number of seconds") from None
+    return out or None
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        overrides = {
+            "scoremap": args.scoremap,
+            "boats": args.boats,
+            "comm_range": args.comm_range,
+            "comm_range_m": args.comm_range_m,
+            "comm_period": args.comm_period,
+            "horizon": args.horizon,
+            "seed": args.seed,
+            "start": args.start,
+            "autopilot": args.autopilot,
+            "connections": args.connections,
+            "loss": args.loss,
+            "fail_at": _fail_at(args.fail_at),
+            "time_scale": args.time_scale,
+            "time_limit": args.time_limit,
+        }
+        if args.comm_range is not None and args.comm_range_m is not None:
+            raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")
+        fleet = load_fleet(args.config, overrides)
+        grid = load_field(fleet)
+        from ..fleet.description import build_processes, with_starts
+
+        fleet = with_starts(fleet, grid)
+        build_processes(fleet, grid)  # validates the MAVLink wiring (geodetic origin, ports) before anything runs
+        out = Path(args.out) if args.out else Path("fleet_mission_out") / time.strftime("%Y%m%d-%H%M%S")
+        if (out / "bag").exists() or (out / "report.json").exists():
+            raise FleetConfigError(f"--out {out}: already holds a mission (report.json or bag/); choose a new folder")
+    except FleetConfigError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+
+    from ..fleet.runner import MissionError, MissionRunner
+
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        print(f"{PROG}: {signal.Signals(signum).name}: stopping the mission, writing a partial report",
+              file=sys.stderr, flush=True)
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    runner = MissionRunner(fleet, grid, out, storage=args.storage, record=not args.no_bag,
+                           log=lambda s: print(s, flush=True), stop_event=stop)
+    try:
+        report = runner.run()
+    except MissionError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return exc.code
+    from ..fleet.report import summary_line
+
+    print(summary_line(report))
+    print(f"{PROG}: report {out / 'report.json'}")
+    return 0 if report["complete"] else (130 if report["interrupted"] else 1)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,226 @@
+"""Crash-safe on-disk journal of one planner's mission: what it sampled and what it heard.
+
+Why: a planner process can be killed (power, SIGKILL, OOM) mid-survey. Restarted with the same journal it must
+resume the *same* mission: the same visited list, the same heard cells zeroed, the same decision count and RNG
+state, never sampling a cell twice. So every record is one JSON line, flushed and fsync'ed before the planner
+acts on it; a torn last line (killed mid-write) is dropped on reopen; a journal of another mission is refused.
+
+Format (JSON lines, append-only):
+- line 1, header: ``{"kind": "header", "format": 1, "boat": 0, "seed": 7, "grid_shape": [H, W],
+  "theta_hash": "...", ...extra}``
+- sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
+  "heading": h, "rng": <bit_generator.state after the draws so far>}``
+- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from asv_sampling.core.grid import Cell
+
+FORMAT = 1
+_MATCH_KEYS = ("boat", "seed", "grid_shape", "theta_hash")
+
+
+class JournalError(ValueError):
+    """The journal file is unreadable, corrupt or belongs to another mission; the message names file and field."""
+
+
+@dataclass(frozen=True)
+class SampleRecord:
+    cell: Cell
+    t: float  # absolute time stamp (ROS time, seconds) of the pose that completed the sample
+    mission_time: float  # seconds since the start-cell sample
+    decisions: int  # policy decisions (act() calls) made before this record
+    heading: int
+    rng: dict[str, Any] | None  # numpy bit_generator.state at this point (None: not recorded)
+
+
+@dataclass
+class JournalState:
+    """Everything a restarted planner needs, as replayed from disk."""
+
+    header: dict[str, Any]
+    samples: list[SampleRecord] = field(default_factory=list)
+    heard: list[Cell] = field(default_factory=list)  # in the order first heard
+    heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
+
+    @property
+    def visited(self) -> list[Cell]:
+        return [s.cell for s in self.samples]
+
+
+class Journal:
+    """Append-only writer; open with :meth:`open` (creates, or resumes and validates)."""
+
+    def __init__(self, path: Path, fh: Any) -> None:
+        self.path = path
+        self._fh = fh
+
+    @classmethod
+    def open(cls, path: str | os.PathLike, header: dict[str, Any]) -> tuple[Journal, JournalState]:
+        """Create ``path`` with ``header`` or resume it; raises JournalError if it is another mission's.
+
+        ``header`` must hold ``boat``, ``seed``, ``grid_shape``, ``theta_hash`` (those must match on resume);
+        other keys are stored but not compared.
+        """
+        p = Path(path)
+        missing = [k for k in _MATCH_KEYS if k not in header]
+        if missing:
+            raise JournalError(f"{p}: journal header lacks {missing}")
+        head = {"kind": "header", "format": FORMAT, **_jsonable(header)}
+        state, good_len = read_journal(p) if p.exists() else (None, 0)
+        if state is not None:
+            for k in _MATCH_KEYS:
+                if state.header.get(k) != head[k]:
+                    raise JournalError(
+                        f"{p}: journal belongs to a different mission: {k} is {state.header.get(k)!r} in the "
+                        f"journal but {head[k]!r} now (delete the file or choose another journal_path)"
+                    )
+            fh = open(p, "r+b")  # kept open for the mission
+            fh.truncate(good_len)  # drop a torn last line so the next record starts on a fresh line
+            fh.seek(good_len)
+            j = cls(p, fh)
+            j._sync_dir()
+            return j, state
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(p, "wb")
+        j = cls(p, fh)
+        j._write(head)
+        j._sync_dir()
+        return j, JournalState(header=head)
+
+    def record_sample(
+        self,
+        cell: Cell,
+        t: float,
+        mission_time: float,
+        decisions: int,
+        heading: int = 0,
+        rng: dict[str, Any] | None = None,
+    ) -> None:
+        self._write(
+            {
+                "kind": "sample",
+                "cell": [int(cell[0]), int(cell[1])],
+                "t": float(t),
+                "mission_time": float(mission_time),
+                "decisions": int(decisions),
+                "heading": int(heading),
+                "rng": _jsonable(rng),
+            }
+        )
+
+    def record_heard(self, sender: int, seq: int, cells: list[Cell]) -> None:
+        self._write(
+            {"kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
+        )
+
+    def close(self) -> None:
+        if self._fh is not None and not self._fh.closed:
+            self._fh.close()
+
+    def _write(self, record: dict[str, Any]) -> None:
+        line = json.dumps(record, separators=(",", ":")) + "\n"
+        self._fh.write(line.encode())
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def _sync_dir(self) -> None:
+        """fsync the directory so a just-created journal survives a crash too."""
+        try:
+            fd = os.open(self.path.parent, os.O_RDONLY)
+        except OSError:
+            return
+        try:
+            os.fsync(fd)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+
+
+def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
+    """Replay a journal: (state, byte length of its complete records). A torn last line is ignored.
+
+    State is None when not even the header was committed (a crash while creating it): start afresh.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise JournalError(f"{p}: cannot read journal: {exc.strerror}") from None
+    lines = raw.split(b"\n")
+    # A record is committed only with its newline (written and fsync'ed in one piece before the planner acts),
+    # so whatever follows the last newline is a torn write and is dropped.
+    complete, good_len = lines[:-1], len(raw) - len(lines[-1])
+    state: JournalState | None = None
+    heard_set: set[Cell] = set()
+    for n, line in enumerate(complete, start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            raise JournalError(f"{p}: line {n} is not valid JSON (journal corrupt)") from None
+        if not isinstance(rec, dict) or "kind" not in rec:
+            raise JournalError(f"{p}: line {n} is not a journal record: {line[:80]!r}")
+        kind = rec["kind"]
+        if state is None:
+            if kind != "header":
+                raise JournalError(f"{p}: line 1 must be the header, got kind {kind!r}")
+            if rec.get("format") != FORMAT:
+                raise JournalError(f"{p}: header format is {rec.get('format')!r}, this code reads {FORMAT}")
+            state = JournalState(header=rec)
+            continue
+        try:
+            if kind == "sample":
+                r, c = rec["cell"]
+                state.samples.append(
+                    SampleRecord(
+                        cell=(int(r), int(c)),
+                        t=float(rec["t"]),
+                        mission_time=float(rec["mission_time"]),
+                        decisions=int(rec["decisions"]),
+                        heading=int(rec.get("heading", 0)),
+                        rng=rec.get("rng"),
+                    )
+                )
+            elif kind == "heard":
+                state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
+                for r, c in rec["cells"]:
+                    cell = (int(r), int(c))
+                    if cell not in heard_set:
+                        heard_set.add(cell)
+                        state.heard.append(cell)
+            else:
+                raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
+        except JournalError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise JournalError(f"{p}: line {n} ({kind}) is malformed: {exc!r}") from None
+    if state is None and good_len > 0:
+        raise JournalError(f"{p}: journal has no header line")
+    return state, good_len
+
+
+def _jsonable(obj: Any) -> Any:
+    """Plain JSON types (numpy ints/arrays and tuples converted) so records round-trip exactly."""
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, int):
+        return int(obj)
+    if isinstance(obj, float):
+        return float(obj)
+    return obj

@@ -1,0 +1,242 @@
+"""Online "boat brains" for the team simulator: each decides from its own belief only.
+
+A brain owns one boat's belief and position. The simulator drives it with a tiny interface:
+
+- ``begin()`` — sample the start cell (t = 0);
+- ``decide() -> bool`` — choose and make one move, sample the new cell; False when the boat stayed (no valid
+  move or nothing to do), in which case it sampled nothing new;
+- ``hear(msg)`` — a teammate's broadcast arrived: zero its cells (and note its position/claim);
+- ``extras() -> dict`` — optional fields of this boat's next broadcast (``position`` / ``target``);
+- ``at_broadcast_instant()`` — hook called at every broadcast instant after messages are delivered.
+
+Methods: ``policy`` (the paper's learnt policy), ``random`` (uniform random walk over the valid 4-connected
+moves), ``maxima`` (multi-robot maxima search with A*), ``shaping`` (the policy on an Eq.-6 reweighted belief).
+Offline planners are not brains: they produce whole paths, and both end up in ``metrics.evaluate_paths``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .astar import astar
+from .comms import VisitMessage
+from .features import Belief
+from .grid import Cell, Grid
+from .policy import Policy, RandomWalkPolicy
+
+
+class PolicyBrain:
+    """The paper's boat: ``Policy.act`` on its own belief; heard visits are zeroed in that belief.
+
+    Exactly one draw from the boat's own ``rng`` per decision (``Policy.act``), so the ROS planner, which
+    makes the same calls with ``default_rng([seed, boat_index])``, replays the simulation.
+    """
+
+    def __init__(
+        self,
+        grid: Grid,
+        index: int,
+        start: Cell,
+        rng: np.random.Generator,
+        policy: Policy | RandomWalkPolicy,
+        belief: Belief,
+        heading: int = 0,
+        greedy: bool = False,
+    ) -> None:
+        self.grid = grid
+        self.index = index
+        self.cell: Cell = (int(start[0]), int(start[1]))
+        self.heading = int(heading)
+        self.rng = rng
+        self.policy = policy
+        self.belief = belief
+        self.greedy = greedy
+
+    def begin(self) -> None:
+        self.belief.zero(self.cell)
+
+    def decide(self) -> bool:
+        a = self.policy.act(self.belief, self.cell, self.heading, self.rng, self.greedy)
+        if a is None:
+            return False
+        self.cell, self.heading = self.policy.step(self.cell, self.heading, a)
+        self.belief.zero(self.cell)
+        return True
+
+    def hear(self, msg: VisitMessage) -> None:
+        if msg.cells:
+            self.belief.zero_many(msg.cells)
+
+    def extras(self) -> dict:
+        return {}
+
+    def at_broadcast_instant(self) -> None:
+        return None
+
+
+class ShapingBrain(PolicyBrain):
+    """The reward-shaping alternative of the paper's Eq. 6, which the paper argues against.
+
+    The boat keeps its ordinary belief ``b`` (prior minus own and heard visits) and acts with the same policy
+    on a *shaped* belief ``b * w``, where for boat k and cell i::
+
+        w_i = sum_{j != k} d(p_j, i) / max(d(p_k, i), 1)
+
+    with d the Euclidean distance in cells, ``p_k`` the boat's own position and ``p_j`` the last position it
+    heard from teammate j (their start cells until then: the start configuration is known to all). The ``max(.,
+    1)`` keeps the boat's own cell finite. ``w`` is rescaled so that ``sum(b * w) == sum(b)`` (feature means are
+    normalised per belief anyway). The weight map is recomputed at every broadcast instant (own position
+    then, positions just heard) — or every ``refresh`` steps when there is no communication — and the shaped
+    belief rebuilt from the current ``b``; between refreshes own samples and heard visits zero both.
+    Broadcasts carry the boat's position beside its visits. With one boat ``w = 1``.
+    """
+
+    def __init__(
+        self,
+        grid: Grid,
+        index: int,
+        start: Cell,
+        rng: np.random.Generator,
+        policy: Policy,
+        belief: Belief,
+        others: dict[int, Cell],
+        heading: int = 0,
+        greedy: bool = False,
+        refresh: int = 0,
+    ) -> None:
+        self.base = belief
+        super().__init__(grid, index, start, rng, policy, belief, heading, greedy)
+        self.others = dict(others)
+        self.refresh = int(refresh)
+        self._steps = 0
+        h, w = grid.shape
+        self._rows = np.arange(h, dtype=np.float64)[:, None]
+        self._cols = np.arange(w, dtype=np.float64)[None, :]
+        self.belief = self._shaped()
+
+    def weights(self) -> np.ndarray:
+        """The Eq. 6 weight map for the current own position and the known teammate positions."""
+        r, c = self.cell
+        if not self.others:
+            return np.ones(self.grid.shape)
+        num = np.zeros(self.grid.shape)
+        for rj, cj in self.others.values():
+            num += np.hypot(self._rows - rj, self._cols - cj)
+        return num / np.maximum(np.hypot(self._rows - r, self._cols - c), 1.0)
+
+    def _shaped(self) -> Belief:
+        b = self.base.values
+        shaped = b * self.weights()
+        tot = shaped.sum()
+        if tot > 0:
+            shaped *= b.sum() / tot
+        return Belief(self.grid, self.base.layout, values=shaped)
+
+    def begin(self) -> None:
+        self.base.zero(self.cell)
+        self.belief.zero(self.cell)
+
+    def decide(self) -> bool:
+        moved = super().decide()  # zeroes the shaped belief
+        if moved:
+            self.base.zero(self.cell)
+        self._steps += 1
+        if self.refresh > 0 and self._steps % self.refresh == 0:
+            self.belief = self._shaped()
+        return moved
+
+    def hear(self, msg: VisitMessage) -> None:
+        if msg.cells:
+            self.base.zero_many(msg.cells)
+            self.belief.zero_many(msg.cells)
+        if msg.position is not None and msg.sender != self.index:
+            self.others[msg.sender] = msg.position
+
+    def extras(self) -> dict:
+        return {"position": self.cell}
+
+    def at_broadcast_instant(self) -> None:
+        self.belief = self._shaped()
+
+
+class MaximaBrain:
+    """Multi-robot maxima search (Meghjani et al. 2016), the paper's baseline.
+
+    The boat heads for the highest-value cell of its own belief that no teammate has claimed, along an A*
+    path on the navigable 4-connected grid, sampling (zeroing) every cell on the way. It re-targets when it
+    reaches the target, when the target is zeroed (a heard visit), or when it hears that a lower-index
+    teammate claims the same cell (the deterministic tie rule). Claims travel only in broadcasts (the
+    ``target`` field), so at limited range boats may chase the same maximum. The claims a boat respects are
+    those heard at the latest broadcast instant: a teammate gone silent (out of range, failed) no longer
+    blocks its target, so survivors take over a failed boat's maximum. Candidates are restricted to the
+    boat's connected water body; value ties go to the lowest row-major cell. When every positive cell left
+    is claimed by others, or nothing positive is left, the boat waits where it is.
+    """
+
+    def __init__(self, grid: Grid, index: int, start: Cell, component: np.ndarray) -> None:
+        self.grid = grid
+        self.index = index
+        self.cell: Cell = (int(start[0]), int(start[1]))
+        self.heading = 0
+        self.values = np.array(grid.scores, dtype=np.float64, copy=True)
+        self.reachable = component
+        self.claims: dict[int, Cell] = {}
+        self._incoming: dict[int, Cell] = {}
+        self.target: Cell | None = None
+        self.plan: list[Cell] = []
+
+    def begin(self) -> None:
+        self.values[self.cell] = 0.0
+
+    def _choose(self) -> None:
+        cand = np.where(self.reachable, self.values, -1.0)
+        for j, c in self.claims.items():
+            if j != self.index:
+                cand[c] = -1.0
+        flat = int(np.argmax(cand))
+        if cand.flat[flat] <= 0.0:
+            self.target, self.plan = None, []
+            return
+        target = divmod(flat, self.grid.shape[1])
+        path = astar(self.grid, self.cell, target)
+        if path is None:  # cannot happen within one component; guard against a bad component map
+            self.reachable = self.reachable.copy()
+            self.reachable[target] = False
+            self.target, self.plan = None, []
+            return
+        self.target, self.plan = (int(target[0]), int(target[1])), path[1:]
+
+    def _needs_target(self) -> bool:
+        t = self.target
+        if t is None or not self.plan or self.cell == t or self.values[t] <= 0.0:
+            return True
+        return any(j < self.index and c == t for j, c in self.claims.items())
+
+    def decide(self) -> bool:
+        if self._needs_target():
+            self._choose()
+        if not self.plan:
+            return False
+        self.cell = self.plan.pop(0)
+        self.values[self.cell] = 0.0
+        return True
+
+    def hear(self, msg: VisitMessage) -> None:
+        if msg.cells:
+            idx = np.asarray(msg.cells, dtype=np.int64)
+            self.values[idx[:, 0], idx[:, 1]] = 0.0
+        if msg.sender != self.index and msg.target is not None:
+            self._incoming[msg.sender] = msg.target
+
+    def extras(self) -> dict:
+        return {"target": self.target} if self.target is not None else {}
+
+    def at_broadcast_instant(self) -> None:
+        self.claims, self._incoming = self._incoming, {}
+
+
+def components(grid: Grid) -> np.ndarray:
+    """4-connected labels of the navigable cells (0 = land): maxima targets stay in the boat's water body."""
+    labels, _ = ndimage.label(grid.navigable, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+    return labels

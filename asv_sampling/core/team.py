@@ -1,0 +1,332 @@
+"""Synchronous team simulator: K boats, each deciding from its own belief, talking over a range-limited channel.
+
+One run (``simulate_team``)::
+
+    t = 0      every boat samples its start cell (zeroes it in its own belief; the cell enters its outbox)
+    t = 1..H   every live boat, in index order, decides from its own belief and moves (samples the new cell);
+               boats whose failure step is t fail now, *before* broadcasting: their unsent visits are lost;
+               if t % comm_period == 0 every live boat broadcasts (comms.Channel); receivers zero the cells
+               before anybody's next decision.
+
+Boats never see each other's decisions within a step (synchronous). Randomness: boat i's decisions use only
+``np.random.default_rng([seed, i])`` (the ROS planner reproduces this); message loss uses
+``default_rng([seed, COMM_STREAM, 0])`` and random start cells ``default_rng([seed, STARTS_STREAM, 0])`` —
+separate streams, so switching loss on does not change any boat's decisions. Rewards come from
+``metrics.evaluate_paths`` on the TRUE field, exactly like the offline planners' paths.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .comms import Channel, CommsError, comm_range_cells
+from .features import Belief
+from .grid import Cell, Grid
+from .metrics import evaluate_paths
+from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
+from .policy import Policy, RandomWalkPolicy, load_theta
+
+METHODS = ("policy", "maxima", "random", "shaping")
+COMM_STREAM = 0xC0C0
+STARTS_STREAM = 0x5A5A
+START_KINDS = ("same", "random", "corners")
+
+
+class TeamError(ValueError):
+    """Invalid team-simulation input; the message names the field and value."""
+
+
+@dataclass
+class TeamResult:
+    """Everything one team run produced; ``metrics`` is ``evaluate_paths`` of ``paths`` on the true field."""
+
+    method: str
+    paths: list[np.ndarray]  # per boat, (H+1, 2) int64 cells at t = 0..H
+    starts: list[Cell]
+    messages: np.ndarray  # messages sent per boat
+    bytes: np.ndarray  # bytes sent per boat (len of each encoded message)
+    messages_received: np.ndarray
+    messages_lost: np.ndarray
+    metrics: dict
+    range_cells: float
+    failures: dict[int, int] = field(default_factory=dict)
+    lost_cells: dict[int, int] = field(default_factory=dict)  # per failed boat: distinct cells never sent
+    brains: list | None = None  # the boats' final state (beliefs, claims), only with keep_brains=True
+
+    @property
+    def total_messages(self) -> int:
+        return int(self.messages.sum())
+
+    @property
+    def total_bytes(self) -> int:
+        return int(self.bytes.sum())
+
+
+# --- start configurations -----------------------------------------------------------------------------------
+
+
+def nearest_navigable(grid: Grid, point: tuple[float, float]) -> Cell:
+    """Navigable cell whose centre is closest to ``point`` (row, col in cell units); ties: lowest row-major."""
+    nav = grid.navigable_cells()
+    d = (nav[:, 0] - point[0]) ** 2 + (nav[:, 1] - point[1]) ** 2
+    r, c = nav[int(np.argmin(d))]
+    return (int(r), int(c))
+
+
+def _parse_cells(spec: str) -> list[Cell]:
+    cells = []
+    for part in spec.split(";"):
+        part = part.strip()
+        if not part:
+            continue
+        bits = part.split(",")
+        if len(bits) != 2:
+            raise TeamError(f"starts: {part!r} in {spec!r} is not 'ROW,COL'")
+        try:
+            cells.append((int(bits[0]), int(bits[1])))
+        except ValueError:
+            raise TeamError(f"starts: {part!r} in {spec!r} is not 'ROW,COL' with integers") from None
+    if not cells:
+        raise TeamError(f"starts: {spec!r} holds no cell")
+    return cells
+
+
+def resolve_starts(
+    grid: Grid,
+    spec: str | Sequence[Cell] | np.ndarray,
+    n_boats: int,
+    rng: np.random.Generator | None = None,
+) -> list[Cell]:
+    """Start cells for ``n_boats`` from ``"same" | "random" | "corners" | "R,C;R,C..."`` or a list of cells.
+
+    - ``same``: every boat on the navigable cell nearest the map centre (deterministic).
+    - ``random``: distinct navigable cells drawn uniformly with ``rng`` (repeats only if there are fewer cells
+      than boats).
+    - ``corners``: boats go round the corners SW (0,0), NE, SE, NW (opposite corners first), each snapped to
+      the nearest navigable cell; boat 4 is back at SW, and so on.
+    - explicit cells: one per boat, or a single cell shared by all. Each must be navigable.
+    """
+    n = int(n_boats)
+    if n < 1:
+        raise TeamError(f"n_boats must be >= 1, got {n_boats!r}")
+    h, w = grid.shape
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key == "same":
+            return [nearest_navigable(grid, ((h - 1) / 2, (w - 1) / 2))] * n
+        if key == "random":
+            if rng is None:
+                raise TeamError("starts: 'random' needs a seeded rng")
+            nav = grid.navigable_cells()
+            pick = rng.choice(len(nav), size=n, replace=n > len(nav))
+            return [(int(nav[i, 0]), int(nav[i, 1])) for i in pick]
+        if key == "corners":
+            corners = [(0, 0), (h - 1, w - 1), (0, w - 1), (h - 1, 0)]
+            return [nearest_navigable(grid, corners[i % 4]) for i in range(n)]
+        if "," not in key and ";" not in key:
+            raise TeamError(f"starts: {spec!r} is not one of {START_KINDS} or 'ROW,COL[;ROW,COL...]'")
+        cells = _parse_cells(spec)
+    else:
+        arr = np.asarray(spec)
+        if arr.ndim == 1 and arr.size == 2:
+            arr = arr.reshape(1, 2)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise TeamError(f"starts: expected (row, col) cells, got {spec!r}")
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise TeamError(f"starts: cells must be integers, got {spec!r}")
+        cells = [(int(r), int(c)) for r, c in arr]
+    if len(cells) == 1:
+        cells = cells * n
+    if len(cells) != n:
+        raise TeamError(f"starts: {len(cells)} cells given for {n} boats ({spec!r})")
+    for i, cell in enumerate(cells):
+        if not grid.in_bounds(cell):
+            raise TeamError(f"starts: boat {i} start {cell} is outside the {h}x{w} grid")
+        if not grid.is_navigable(cell):
+            raise TeamError(f"starts: boat {i} start {cell} is not navigable")
+    return cells
+
+
+def _failures(failures: Mapping[int, int] | Sequence[tuple[int, int]] | None, n: int) -> dict[int, int]:
+    if failures is None:
+        return {}
+    items = failures.items() if isinstance(failures, Mapping) else failures
+    out: dict[int, int] = {}
+    for item in items:
+        try:
+            b, t = item
+            bi, ti = int(b), int(t)
+        except (TypeError, ValueError):
+            raise TeamError(f"failures: expected (boat, step) pairs, got {item!r}") from None
+        if not 0 <= bi < n:
+            raise TeamError(f"failures: boat {b!r} is not in 0..{n - 1}")
+        if ti < 0:
+            raise TeamError(f"failures: step {t!r} of boat {bi} must be >= 0")
+        out[bi] = ti
+    return out
+
+
+def _policies(policy: Policy | Sequence[Policy] | None, n: int) -> list[Policy]:
+    if policy is None:
+        p = load_theta(None)
+        return [p] * n
+    if isinstance(policy, Sequence) and not isinstance(policy, str):
+        if len(policy) != n:
+            raise TeamError(f"policy: {len(policy)} policies given for {n} boats")
+        return list(policy)
+    return [policy] * n  # type: ignore[list-item]
+
+
+# --- the simulator ------------------------------------------------------------------------------------------
+
+
+def simulate_team(
+    grid: Grid,
+    method: str,
+    n_boats: int,
+    horizon: int,
+    starts: str | Sequence[Cell] | np.ndarray = "same",
+    *,
+    seed: int,
+    comm_range: float | None = None,
+    comm_range_m: float | None = None,
+    comm_period: int = 10,
+    loss: float = 0.0,
+    gossip: bool = False,
+    failures: Mapping[int, int] | Sequence[tuple[int, int]] | None = None,
+    policy: Policy | Sequence[Policy] | None = None,
+    greedy: bool = False,
+    headings: int | Sequence[int] = 0,
+    gamma: float = 0.99,
+    shaping_refresh: int = 10,
+    keep_brains: bool = False,
+) -> TeamResult:
+    """Run K online boats for ``horizon`` steps (module docstring); returns paths, traffic and metrics.
+
+    ``comm_range`` is a fraction of D_max, ``comm_range_m`` metres; neither means unlimited range, 0 means
+    none. ``failures`` maps boat -> step t_f: the boat samples its cell at t_f, then stops (stays, samples and
+    sends nothing). ``policy`` (one for all or one per boat; default: the shipped θ) is used by ``policy`` and
+    ``shaping``. ``headings``: initial heading(s) for heading-constrained policies. ``shaping_refresh``: weight
+    map period of ``shaping`` boats when there is no communication. ``keep_brains`` returns the boats'
+    final state (their beliefs) for inspection.
+    """
+    if method not in METHODS:
+        raise TeamError(f"method {method!r} is not one of {METHODS}")
+    try:
+        seed_i = int(seed)
+    except (TypeError, ValueError):
+        raise TeamError(f"seed must be a non-negative integer, got {seed!r}") from None
+    if seed_i != seed or seed_i < 0:
+        raise TeamError(f"seed must be a non-negative integer, got {seed!r}")
+    n = int(n_boats)
+    if n < 1:
+        raise TeamError(f"n_boats must be >= 1, got {n_boats!r}")
+    h_steps = int(horizon)
+    if h_steps < 0:
+        raise TeamError(f"horizon must be >= 0, got {horizon!r}")
+    start_cells = resolve_starts(grid, starts, n, np.random.default_rng([seed_i, STARTS_STREAM, 0]))
+    fail = _failures(failures, n)
+    try:
+        rng_cells = comm_range_cells(grid, comm_range, comm_range_m)
+        channel = Channel(
+            n, rng_cells, comm_period, loss=loss, gossip=gossip,
+            rng=np.random.default_rng([seed_i, COMM_STREAM, 0]),
+        )
+    except CommsError as exc:
+        raise TeamError(str(exc)) from None
+    heads = [int(headings)] * n if np.isscalar(headings) else [int(x) for x in headings]  # type: ignore[union-attr]
+    if len(heads) != n:
+        raise TeamError(f"headings: {len(heads)} given for {n} boats")
+    brains = _make_brains(grid, method, start_cells, seed_i, policy, greedy, heads, channel.enabled, shaping_refresh)
+
+    paths = np.empty((n, h_steps + 1, 2), dtype=np.int64)
+    alive = np.ones(n, dtype=bool)
+    lost: dict[int, int] = {}
+    for i, b in enumerate(brains):
+        b.begin()
+        paths[i, 0] = b.cell
+        channel.record(i, b.cell)
+    for i, tf in fail.items():
+        if tf == 0:
+            alive[i] = False
+            lost[i] = channel.drop_outbox(i)
+    for t in range(1, h_steps + 1):
+        for i, b in enumerate(brains):
+            if alive[i] and b.decide():
+                channel.record(i, b.cell)
+            paths[i, t] = b.cell
+        for i, tf in fail.items():
+            if tf == t:
+                alive[i] = False
+                lost[i] = channel.drop_outbox(i)
+        if channel.enabled and channel.due(t):
+            inbox = channel.broadcast(paths[:, t], alive, [b.extras() for b in brains])
+            for j, msgs in enumerate(inbox):
+                for msg in msgs:
+                    brains[j].hear(msg)
+            for j, b in enumerate(brains):
+                if alive[j]:
+                    b.at_broadcast_instant()
+    path_list = [paths[i].copy() for i in range(n)]
+    st = channel.stats
+    return TeamResult(
+        method=method,
+        paths=path_list,
+        starts=start_cells,
+        messages=st.messages_sent.copy(),
+        bytes=st.bytes_sent.copy(),
+        messages_received=st.messages_received.copy(),
+        messages_lost=st.messages_lost.copy(),
+        metrics=evaluate_paths(grid, path_list, gamma),
+        range_cells=rng_cells,
+        failures=fail,
+        lost_cells=lost,
+        brains=brains if keep_brains else None,
+    )
+
+
+def _make_brains(
+    grid: Grid,
+    method: str,
+    starts: list[Cell],
+    seed: int,
+    policy: Policy | Sequence[Policy] | None,
+    greedy: bool,
+    headings: list[int],
+    comm_enabled: bool,
+    shaping_refresh: int,
+) -> list:
+    n = len(starts)
+    rngs = [np.random.default_rng([seed, i]) for i in range(n)]
+    if method == "maxima":
+        labels = components(grid)
+        return [MaximaBrain(grid, i, s, labels == labels[s]) for i, s in enumerate(starts)]
+    if method == "random":
+        walk = RandomWalkPolicy("four")
+        base = Belief(grid)
+        return [PolicyBrain(grid, i, s, rngs[i], walk, base.copy()) for i, s in enumerate(starts)]
+    pols = _policies(policy, n)
+    bases: dict[object, Belief] = {}  # one set of static tables per layout; boats get cheap copies
+
+    def belief_for(p: Policy) -> Belief:
+        key = p.layout
+        if key not in bases:
+            bases[key] = Belief(grid, p.layout)
+        return bases[key].copy()
+
+    if method == "policy":
+        return [
+            PolicyBrain(grid, i, s, rngs[i], pols[i], belief_for(pols[i]), headings[i], greedy)
+            for i, s in enumerate(starts)
+        ]
+    refresh = 0 if comm_enabled else int(shaping_refresh)
+    return [
+        ShapingBrain(
+            grid, i, s, rngs[i], pols[i], belief_for(pols[i]),
+            {j: starts[j] for j in range(n) if j != i}, headings[i], greedy, refresh,
+        )
+        for i, s in enumerate(starts)
+    ]

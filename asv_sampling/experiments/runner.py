@@ -1,0 +1,241 @@
+"""Trial runner: seeded trial specs, one worker function, and a spawn process pool.
+
+Why this shape: every trial is a small picklable :class:`Trial` whose random streams are derived from the
+run's ``--seed`` and the trial's own configuration (never from worker identity or completion order), so a run
+gives identical numbers on 1 or 16 workers. Grids are shipped to each worker once (pool initializer), not per
+trial; each worker caches loaded θ files and bounds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import zlib
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.grid import Grid
+from . import methods as _methods
+
+
+class ExperimentError(ValueError):
+    """Bad experiment arguments or an unavailable method; the CLI prints it as one line and exits 2."""
+
+
+def derive_seed(base_seed: int, *config: Any) -> int:
+    """A 32-bit seed from ``base_seed`` and a configuration (order-sensitive, process-independent).
+
+    ``hash()`` is salted per process, so the configuration is folded in with CRC32 of its canonical JSON
+    and mixed by ``np.random.SeedSequence``.
+    """
+    canon = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
+    key = zlib.crc32(canon.encode("utf-8"))
+    ss = np.random.SeedSequence(entropy=int(base_seed) & 0xFFFFFFFFFFFFFFFF, spawn_key=(key,))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One simulated survey. ``group`` labels the aggregate it belongs to (method, range, distribution...)."""
+
+    group: tuple[tuple[str, Any], ...]
+    grid_key: str
+    method: str
+    n_boats: int
+    horizon: int
+    start: str
+    trial: int
+    seed: int  # method randomness (per-boat RNGs are derived from it by the simulator)
+    start_seed: int  # random start cells; shared by all methods/ranges of one scenario trial
+    comm_range: float = 1.0
+    comm_period: int = 10
+    gamma: float = 0.99
+    theta: str | None = None
+    fail_boat: int | None = None
+    fail_step: int | None = None
+    inject_failure: bool = True  # False: measure a no-failure control run with the same survivor metrics
+    keep_paths: bool = False
+    keep_curve: bool = False
+    with_bound: bool = True
+    options: tuple[tuple[str, Any], ...] = field(default=())
+
+    def group_dict(self) -> dict[str, Any]:
+        return dict(self.group)
+
+
+# ---- worker side ------------------------------------------------------------------------------------------
+_GRIDS: dict[str, Grid] = {}
+
+
+def _init_worker(grids: dict[str, Grid]) -> None:
+    """Pool initializer: receive every grid once per worker process."""
+    _GRIDS.clear()
+    _GRIDS.update(grids)
+    _methods.clear_caches()
+
+
+def run_trial(trial: Trial) -> dict[str, Any]:
+    """Run one trial on the worker's grid and return its metrics (plus paths/curve when asked)."""
+    grid = _GRIDS[trial.grid_key]
+    start_rng = np.random.default_rng(trial.start_seed)
+    starts = _methods.resolve(grid, trial.start, trial.n_boats, start_rng)
+    out = _methods.run_method(grid, trial, starts)
+    paths = out["paths"]
+    metrics = _methods.evaluate(grid, paths, trial.gamma)
+    row: dict[str, Any] = {
+        **trial.group_dict(),
+        "method": trial.method,
+        "n_boats": trial.n_boats,
+        "horizon": trial.horizon,
+        "start": trial.start,
+        "comm_range": trial.comm_range,
+        "comm_period": trial.comm_period,
+        "trial": trial.trial,
+        "seed": trial.seed,
+        "start_seed": trial.start_seed,
+        "discounted_reward": float(metrics["discounted_reward"]),
+        "total_reward": float(metrics["total_reward"]),
+        "overlap": float(metrics["overlap"]),
+        "repeat_visits": int(metrics["repeat_visits"]),
+        "messages": int(out.get("messages", 0)),
+        "bytes": int(out.get("bytes", 0)),
+        "starts": ";".join(f"{int(r)},{int(c)}" for r, c in starts),
+    }
+    if trial.fail_boat is not None:
+        row["fail_boat"] = trial.fail_boat
+        row["fail_step"] = trial.fail_step
+        row.update(_methods.failure_metrics(grid, paths, trial, metrics))
+    if trial.with_bound:
+        bound = _methods.bound(grid, starts, trial.horizon, trial.gamma)
+        row["bound"] = float(bound)
+        row["fraction_of_bound"] = float(metrics["discounted_reward"] / bound) if bound > 0 else 0.0
+    if trial.keep_paths:
+        row["_paths"] = [np.asarray(p, dtype=int).tolist() for p in paths]
+    if trial.keep_curve:
+        row["_curve"] = np.asarray(metrics["reward_curve"], dtype=float).tolist()
+    return row
+
+
+# ---- driver side ------------------------------------------------------------------------------------------
+def run_trials(
+    trials: Sequence[Trial],
+    grids: dict[str, Grid],
+    workers: int | None = None,
+    progress: bool = True,
+    desc: str = "trials",
+) -> list[dict[str, Any]]:
+    """Run ``trials`` (in order of the returned list) on ``workers`` processes (spawn), with a progress bar.
+
+    ``workers == 1`` runs in this process: same code path per trial, no pool start-up cost.
+    """
+    from tqdm import tqdm
+
+    n = len(trials)
+    workers = max(1, int(workers or os.cpu_count() or 1))
+    results: list[dict[str, Any] | None] = [None] * n
+    bar = tqdm(total=n, desc=desc, disable=not progress, unit="trial", dynamic_ncols=True)
+    try:
+        if workers == 1 or n <= 1:
+            _init_worker(grids)
+            for i, t in enumerate(trials):
+                results[i] = run_trial(t)
+                bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(
+                max_workers=min(workers, n), mp_context=ctx, initializer=_init_worker, initargs=(grids,)
+            ) as pool:
+                futures = {pool.submit(run_trial, t): i for i, t in enumerate(trials)}
+                from concurrent.futures import as_completed
+
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update(1)
+    finally:
+        bar.close()
+    return [r for r in results if r is not None]
+
+
+# ---- aggregation ------------------------------------------------------------------------------------------
+def mean_sem(values: Iterable[float]) -> tuple[float, float]:
+    """Mean and standard error of the mean (0 for a single value)."""
+    arr = np.asarray(list(values), dtype=float)
+    if arr.size == 0:
+        return (math.nan, math.nan)
+    if arr.size == 1:
+        return (float(arr[0]), 0.0)
+    return (float(arr.mean()), float(arr.std(ddof=1) / math.sqrt(arr.size)))
+
+
+METRICS = ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "bytes", "fraction_of_bound")
+
+
+def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str], metrics: Sequence[str] = METRICS) -> list[dict]:
+    """Group rows by ``keys`` (first-seen order) and give ``<metric>_mean`` / ``<metric>_sem`` and ``n``."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r.get(k) for k in keys), []).append(r)
+    out = []
+    for gk, members in groups.items():
+        agg: dict[str, Any] = dict(zip(keys, gk, strict=True))
+        agg["n"] = len(members)
+        for m in metrics:
+            vals = [r[m] for r in members if m in r]
+            if vals:
+                agg[f"{m}_mean"], agg[f"{m}_sem"] = mean_sem(vals)
+        out.append(agg)
+    return out
+
+
+def curve_stats(rows: Sequence[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step mean and SEM of the trials' cumulative discounted reward curves."""
+    curves = np.asarray([r["_curve"] for r in rows], dtype=float)
+    mean = curves.mean(axis=0)
+    sem = curves.std(axis=0, ddof=1) / math.sqrt(len(curves)) if len(curves) > 1 else np.zeros_like(mean)
+    return mean, sem
+
+
+def write_csv(path: os.PathLike | str, rows: Sequence[dict[str, Any]]) -> None:
+    """Rows to CSV; columns are the union of keys in first-seen order; private ``_`` keys are dropped."""
+    import csv
+
+    cols: list[str] = []
+    for r in rows:
+        for k in r:
+            if not k.startswith("_") and k not in cols:
+                cols.append(k)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in cols})
+
+
+def write_json(path: os.PathLike | str, obj: Any) -> None:
+    """JSON with numpy scalars converted; NaN written as null so any JSON reader accepts the file."""
+
+    def clean(o: Any) -> Any:
+        if isinstance(o, dict):
+            return {str(k): clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, np.ndarray):
+            return clean(o.tolist())
+        if isinstance(o, np.integer):
+            return int(o)
+        if isinstance(o, (float, np.floating)):
+            f = float(o)
+            return None if not math.isfinite(f) else f
+        return o
+
+    with open(path, "w") as fh:
+        json.dump(clean(obj), fh, indent=2)
+        fh.write("\n")
+

@@ -1,0 +1,210 @@
+"""Mission report: rewards with the core's conventions, plus the two figures.
+
+Why through ``core.metrics.evaluate_paths``: a ROS mission must be scored exactly like ``run_experiments compare``
+and ``simulate_team`` (sample index t pays gamma**t x TRUE score; the first boat to sample a cell takes it, lower
+boat index first on a tie), so the visited lists are passed as paths, whatever the wall-clock order was.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.grid import Grid
+from ..core.metrics import evaluate_paths
+
+
+def _paths(visited: Sequence[Sequence[Sequence[int]]]) -> list[np.ndarray]:
+    return [np.asarray(v, dtype=np.int64).reshape(-1, 2) for v in visited]
+
+
+def sample_credits(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> list[np.ndarray]:
+    """Discounted score each sample earned (first-visit rule of core.metrics), per boat, per sample index.
+
+    Used only to draw reward against mission time; totals equal ``evaluate_paths``' (checked by the tests).
+    """
+    paths = _paths(visited)
+    entries = sorted((t, b) for b, p in enumerate(paths) for t in range(len(p)))
+    taken: set[tuple[int, int]] = set()
+    credits = [np.zeros(len(p)) for p in paths]
+    for t, b in entries:
+        cell = (int(paths[b][t, 0]), int(paths[b][t, 1]))
+        if cell in taken:
+            continue
+        taken.add(cell)
+        credits[b][t] = gamma**t * float(grid.scores[cell])
+    return credits
+
+
+def build_report(
+    grid: Grid,
+    gamma: float,
+    boats: Sequence[Mapping[str, Any]],
+    comms: Mapping[str, Any] | None,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """report.json content. ``boats``: per boat (index order) name, visited, sampled_at and any status fields."""
+    visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
+    nonempty = [i for i, v in enumerate(visited) if v]
+    per_disc = [0.0] * len(boats)
+    per_total = [0.0] * len(boats)
+    team = {"discounted_reward": 0.0, "total_reward": 0.0, "overlap": 0.0, "repeat_visits": 0, "reward_curve": []}
+    if nonempty:
+        m = evaluate_paths(grid, [np.asarray(visited[i]) for i in nonempty], gamma)
+        for k, i in enumerate(nonempty):
+            per_disc[i] = m["per_boat_discounted"][k]
+            per_total[i] = m["per_boat_total"][k]
+        team = {
+            "discounted_reward": m["discounted_reward"],
+            "total_reward": m["total_reward"],
+            "overlap": m["overlap"],
+            "repeat_visits": m["repeat_visits"],
+            "reward_curve": [float(v) for v in m["reward_curve"]],
+        }
+    comms = comms or {}
+    totals = comms.get("totals", {})
+    per_comms = comms.get("boats", {})
+    out_boats = []
+    for i, b in enumerate(boats):
+        name = str(b.get("name", f"boat{i}"))
+        c = per_comms.get(name, {})
+        out_boats.append(
+            {
+                "name": name,
+                "index": i,
+                "state": b.get("state"),
+                "reason": b.get("reason"),
+                "failed": bool(b.get("failed", False)),
+                "visited": visited[i],
+                "sampled_at": [float(t) for t in b.get("sampled_at", [])],
+                "discounted_reward": per_disc[i],
+                "total_reward": per_total[i],
+                "messages": int(c.get("sent_messages", 0)),
+                "bytes": int(c.get("sent_bytes", 0)),
+                "received_messages": int(c.get("received_messages", 0)),
+            }
+        )
+    report: dict[str, Any] = {
+        "gamma": float(gamma),
+        "grid_shape": [int(grid.shape[0]), int(grid.shape[1])],
+        "boats": out_boats,
+        "team": {
+            **team,
+            "messages": int(totals.get("sent_messages", 0)),
+            "bytes": int(totals.get("sent_bytes", 0)),
+            "deliveries": int(totals.get("received_messages", 0)),
+            "lost": int(totals.get("lost", 0)),
+            "out_of_range": int(totals.get("out_of_range", 0)),
+        },
+    }
+    if extra:
+        report.update(extra)
+    return report
+
+
+def write_report(report: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """report.json, written to a temporary file then renamed (never half-written)."""
+    out = Path(out_dir) / "report.json"
+    tmp = out.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(report, indent=1, sort_keys=False, default=_json_default))
+    tmp.replace(out)
+    return out
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
+    """paths.png (field + each boat's path) and rewards.png (cumulative discounted reward vs index and time)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    boats = report["boats"]
+    gamma = float(report["gamma"])
+    colours = plt.get_cmap("tab10")
+    # --- paths
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    field = np.ma.masked_where(~grid.navigable, grid.scores)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.6")
+    h, w = grid.shape
+    im = ax.imshow(field, origin="lower", cmap=cmap, extent=(-0.5, w - 0.5, -0.5, h - 0.5))
+    fig.colorbar(im, ax=ax, shrink=0.8, label="prior score")
+    for i, b in enumerate(boats):
+        v = np.asarray(b["visited"]).reshape(-1, 2)
+        if not len(v):
+            continue
+        col = colours(i % 10)
+        ax.plot(v[:, 1], v[:, 0], "-", color=col, lw=1.6, label=f"{b['name']} ({len(v) - 1} steps)")
+        ax.plot(v[0, 1], v[0, 0], "o", color=col, ms=8, mec="k")
+        ax.plot(v[-1, 1], v[-1, 0], "s", color=col, ms=6, mec="k")
+    ax.set_xlabel("column (east)")
+    ax.set_ylabel("row (north)")
+    ax.set_title(f"fleet paths: team discounted reward {report['team']['discounted_reward']:.2f}")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    p1 = out_dir / "paths.png"
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+    # --- rewards
+    visited = [b["visited"] for b in boats]
+    credits = sample_credits(grid, visited, gamma)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    curve = report["team"].get("reward_curve") or []
+    if curve:
+        a1.plot(np.arange(len(curve)), curve, "k-", lw=2, label="team")
+    for i, (b, cr) in enumerate(zip(boats, credits, strict=True)):
+        if len(cr):
+            a1.plot(np.arange(len(cr)), np.cumsum(cr), "-", color=colours(i % 10), lw=1, label=b["name"])
+    a1.set_xlabel("sample index t")
+    a1.set_ylabel("cumulative discounted reward")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    times = [(float(t), float(c)) for b, cr in zip(boats, credits, strict=True)
+             for t, c in zip(b["sampled_at"], cr, strict=False)]
+    if times:
+        times.sort()
+        tt = np.array([t for t, _ in times])
+        a2.step(tt, np.cumsum([c for _, c in times]), "k-", where="post", lw=2, label="team")
+    for i, (b, cr) in enumerate(zip(boats, credits, strict=True)):
+        ts = np.asarray(b["sampled_at"][: len(cr)], dtype=float)
+        if len(ts):
+            a2.step(ts, np.cumsum(cr[: len(ts)]), "-", where="post", color=colours(i % 10), lw=1, label=b["name"])
+    a2.set_xlabel("mission time (s)")
+    a2.set_ylabel("cumulative discounted reward")
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    p2 = out_dir / "rewards.png"
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    return [p1, p2]
+
+
+def summary_line(report: Mapping[str, Any]) -> str:
+    """One human line for the terminal."""
+    team = report["team"]
+    steps = [max(0, len(b["visited"]) - 1) for b in report["boats"]]
+    state = "complete" if report.get("complete") else "PARTIAL"
+    wall = report.get("wall_time_s")
+    wall_s = f", wall {wall:.1f} s" if isinstance(wall, int | float) and math.isfinite(wall) else ""
+    return (
+        f"fleet_mission {state}: {len(steps)} boats, steps {steps}, team discounted reward "
+        f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}), overlap {team['overlap']:.3f}, "
+        f"{team['messages']} messages / {team['bytes']} bytes{wall_s}"
+    )

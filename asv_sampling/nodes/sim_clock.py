@@ -1,0 +1,90 @@
+"""sim_clock: publishes /clock running ``time_scale`` times faster than the wall clock.
+
+Why: every mission node runs with ``use_sim_time:=true``, so one clock source makes a whole fleet (kinematics,
+planner timers, comms latency, timeouts) run faster than real time consistently, and stamps in the bag stay
+coherent. Simulated time starts at ``start_time`` (0 by default), so simulated time *is* mission time.
+
+The clock runs on the steady wall clock (this node never uses sim time itself); changing ``time_scale`` or
+``paused`` at run time rebases so simulated time never jumps or goes backwards.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from .params import ParamSpec, declare_specs, node_main, non_negative, positive
+
+NAME = "sim_clock"
+SUMMARY = "Publish /clock (rosgraph_msgs/Clock) at time_scale x wall speed for nodes running with use_sim_time."
+
+SPECS = (
+    ParamSpec("time_scale", 10.0, "simulated seconds per wall second (> 0)", positive),
+    ParamSpec("rate", 50.0, "/clock messages per wall second (> 0); sim-time resolution is time_scale/rate", positive),
+    ParamSpec("start_time", 0.0, "simulated time of the first message, seconds (>= 0)", non_negative, read_only=True),
+    ParamSpec("paused", False, "hold simulated time still (messages keep being published)"),
+)
+
+
+def _node_class() -> type:
+    from rclpy.clock import Clock, ClockType
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    class SimClock(Node):
+        """Wall-clock driven publisher of accelerated simulated time."""
+
+        def __init__(self) -> None:
+            super().__init__(NAME)
+            values = declare_specs(self, SPECS, on_change=self._on_param)
+            self._scale = float(values["time_scale"])
+            self._paused = bool(values["paused"])
+            self._base_sim = float(values["start_time"])
+            self._base_wall = time.monotonic()
+            self._msg_type = ClockMsg
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            self._pub = self.create_publisher(ClockMsg, "/clock", qos)
+            self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._timer = self.create_timer(1.0 / float(values["rate"]), self._tick, clock=self._steady)
+            self._tick()
+
+        def sim_now(self) -> float:
+            """Current simulated time in seconds."""
+            if self._paused:
+                return self._base_sim
+            return self._base_sim + self._scale * (time.monotonic() - self._base_wall)
+
+        def _rebase(self) -> None:
+            self._base_sim = self.sim_now()
+            self._base_wall = time.monotonic()
+
+        def _on_param(self, name: str, value: Any) -> None:
+            if name == "time_scale":
+                self._rebase()
+                self._scale = float(value)
+            elif name == "paused":
+                self._rebase()
+                self._paused = bool(value)
+            elif name == "rate":
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(1.0 / float(value), self._tick, clock=self._steady)
+
+        def _tick(self) -> None:
+            t = self.sim_now()
+            msg = self._msg_type()
+            sec = int(t)
+            msg.clock.sec = sec
+            msg.clock.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+            self._pub.publish(msg)
+
+    return SimClock
+
+
+def main(argv: list[str] | None = None) -> int:
+    return node_main(argv, NAME, SUMMARY, SPECS, lambda: _node_class()())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,79 @@
+"""Quality of a θ: the policy vs a random walk and a one-step greedy policy on 20 held-out fields.
+
+Held-out fields: ``mixture_of_gaussians`` with its default hotspot distribution, square maps of random side in
+[48, 128], drawn from a seed the trainer never uses (training seeds the generator with ``--seed``, validation
+with training.VALIDATION_SEED). One boat, horizon 400, γ = 0.99, random navigable start per field (the same
+for every policy), ``--episodes`` seeded episodes per field averaged into one figure per field; the table gives
+mean ± standard error over the 20 fields. Episodes run through Policy.act / step / Belief.zero, the deployed
+code path.
+
+    .venv/bin/python benchmarks/eval_theta.py [--theta FILE] [--fields 20] [--episodes 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from asv_sampling.core.features import Belief
+from asv_sampling.core.fields import mixture_of_gaussians
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.policy import GreedyPolicy, RandomWalkPolicy, load_theta
+from asv_sampling.core.training import episode_return
+
+HELD_OUT_SEED = 777_000_2
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--theta", default=None, help="θ file (default: the shipped config/theta_default.yaml)")
+    ap.add_argument("--fields", type=int, default=20)
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--horizon", type=int, default=400)
+    ap.add_argument("--gamma", type=float, default=0.99)
+    args = ap.parse_args()
+    theta = load_theta(args.theta)
+    rng = np.random.default_rng(HELD_OUT_SEED)
+    problems = []
+    for _ in range(args.fields):
+        n = int(rng.integers(48, 129))
+        grid = Grid(mixture_of_gaussians((n, n), rng))
+        start = (int(rng.integers(n)), int(rng.integers(n)))
+        problems.append((grid, start, int(rng.integers(8))))
+    policies = {
+        "theta (stochastic)": (theta, False),
+        "theta (greedy argmax)": (theta, True),
+        "random walk": (RandomWalkPolicy(theta.action_set), False),
+        "one-step greedy": (GreedyPolicy(theta.action_set), False),
+    }
+    table = {}
+    for name, (pol, greedy) in policies.items():
+        per_field = []
+        for f, (grid, start, heading) in enumerate(problems):
+            rets = [
+                episode_return(pol, lambda g=grid: Belief(g, theta.layout), start, heading, args.horizon,
+                               args.gamma, np.random.default_rng([HELD_OUT_SEED, f, e]), greedy)
+                for e in range(args.episodes)
+            ]
+            per_field.append(np.mean(rets))
+        per_field = np.array(per_field)
+        table[name] = per_field
+    print(f"theta: {getattr(theta, 'source', args.theta)}  layout={theta.layout.to_dict()} "
+          f"action_set={theta.action_set} parametrization={theta.parametrization}")
+    print(f"{args.fields} held-out mixture-of-Gaussians fields (48..128 cells square), one boat, horizon "
+          f"{args.horizon}, gamma {args.gamma}, {args.episodes} episodes/field")
+    print(f"{'policy':24s} {'discounted reward':>20s}")
+    for name, v in table.items():
+        print(f"{name:24s} {v.mean():10.3f} ± {v.std(ddof=1) / np.sqrt(v.size):6.3f}")
+    best = table["theta (stochastic)"]
+    ok = all(best.mean() > table[b].mean() for b in ("random walk", "one-step greedy"))
+    wins = int((best > table["one-step greedy"]).sum())
+    print(f"theta (stochastic) beats greedy on {wins}/{args.fields} fields; beats both baselines on the mean: "
+          f"{'PASS' if ok else 'FAIL'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,233 @@
+"""Visit-message codec (the ROS wire format) and the simulator's range-limited channel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from asv_sampling.core.comms import (
+    Channel,
+    CommsError,
+    VisitMessage,
+    comm_range_cells,
+    decode_visits,
+    encode_visits,
+    in_range,
+    in_range_matrix,
+)
+from asv_sampling.core.grid import Grid
+
+# --- codec ---------------------------------------------------------------------------------------------
+
+
+def test_golden_bytes_keep_the_wire_format_stable():
+    # version 1, flags 0, sender 2, seq 5, stride 1+5, count 3, zigzag deltas of 22, +1, +6
+    data = encode_visits(2, 5, [(3, 4), (3, 5), (4, 5)])
+    assert data == bytes([0x01, 0x00, 0x02, 0x05, 0x06, 0x03, 44, 2, 12])
+    assert decode_visits(data) == VisitMessage(2, 5, [(3, 4), (3, 5), (4, 5)])
+
+
+def test_golden_bytes_with_position_and_target():
+    data = encode_visits(0, 1, [(1, 1)], position=(1, 1), target=(0, 2))
+    # stride = 1 + 2 (target col); index(1,1) = 4 -> zigzag 8; position 4; target 2
+    assert data == bytes([0x01, 0x03, 0x00, 0x01, 0x03, 0x01, 8, 4, 2])
+    msg = decode_visits(data)
+    assert msg.position == (1, 1) and msg.target == (0, 2) and msg.cells == [(1, 1)]
+
+
+@pytest.mark.parametrize(
+    "sender,seq,cells",
+    [
+        (0, 0, []),
+        (7, 123456789, [(0, 0)]),
+        (99, 3, [(5, 9), (5, 8), (4, 8), (4, 7), (3, 7), (2, 7), (2, 8)]),
+        (1, 2, [(1023, 1023), (0, 0), (1023, 0), (0, 1023)]),
+        (2**40, 2**62, [(2**20, 2**20), (3, 3)]),
+    ],
+)
+def test_roundtrip(sender, seq, cells):
+    msg = decode_visits(encode_visits(sender, seq, cells))
+    assert (msg.sender, msg.seq, msg.cells) == (sender, seq, cells)
+    assert msg.position is None and msg.target is None
+
+
+def test_numpy_cells_and_compactness():
+    path = np.array([(10, c) for c in range(100, 140)], dtype=np.int64)  # a straight run east
+    data = encode_visits(1, 0, path)
+    assert decode_visits(data).cells == [tuple(p) for p in path.tolist()]
+    header = 6 + 2  # version, flags, sender, seq, stride (2 bytes: 140), count ; first index 2 bytes
+    assert len(data) <= header + 2 + (len(path) - 1)  # every later step of +1 costs one byte
+    north = [(r, 5) for r in range(40)]  # steps of +stride: one byte each while stride < 64
+    assert len(encode_visits(1, 0, north)) <= 6 + 1 + len(north)
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        (dict(sender=-1, seq=0, cells=[]), "sender"),
+        (dict(sender=0, seq=1.5, cells=[]), "seq"),
+        (dict(sender=0, seq=0, cells=[(-1, 2)]), "non-negative"),
+        (dict(sender=0, seq=0, cells=[(1, 2, 3)]), "cells[0]"),
+        (dict(sender=0, seq=0, cells=[(1, 2)], target=(0, -3)), "target"),
+    ],
+)
+def test_encode_rejects_bad_input(kwargs, field):
+    with pytest.raises(CommsError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        encode_visits(**kwargs)
+
+
+def test_every_truncation_is_refused():
+    data = encode_visits(300, 70000, [(3, 4), (300, 5), (4, 5)], position=(2, 2), target=(9, 9))
+    for n in range(len(data)):
+        with pytest.raises(CommsError):
+            decode_visits(data[:n])
+
+
+@pytest.mark.parametrize(
+    "data,what",
+    [
+        (bytes([2, 0, 0, 0, 1, 0]), "version"),
+        (bytes([1, 0x84, 0, 0, 1, 0]), "flags"),
+        (bytes([1, 0, 0, 0, 1, 0, 7]), "trailing"),
+        (bytes([1, 0, 0, 0, 0, 0]), "stride"),
+        (bytes([1, 0, 0, 0, 1, 50, 2]), "count"),
+        (bytes([1, 0] + [0xFF] * 11 + [0]), "over-long"),
+        (bytes([1, 0, 0, 0, 1, 1, 1]), "negative"),
+    ],
+)
+def test_decode_names_the_problem(data, what):
+    with pytest.raises(CommsError, match=what):
+        decode_visits(data)
+
+
+def test_garbage_only_ever_raises_comms_error():
+    rng = np.random.default_rng(5)
+    for _ in range(3000):
+        blob = rng.integers(0, 256, size=int(rng.integers(0, 24)), dtype=np.uint8).tobytes()
+        if rng.random() < 0.5 and blob:
+            blob = bytes([1, int(rng.integers(0, 4))]) + blob
+        try:
+            msg = decode_visits(blob)
+        except CommsError:
+            continue
+        assert all(r >= 0 and c >= 0 for r, c in msg.cells)
+
+
+# --- range ---------------------------------------------------------------------------------------------
+
+
+def test_comm_range_cells_conversions():
+    grid = Grid(np.ones((30, 40)), resolution=2.0)  # D_max = 50 cells = 100 m
+    assert comm_range_cells(grid) == float("inf")
+    assert comm_range_cells(grid, comm_range=0.1) == pytest.approx(5.0)
+    assert comm_range_cells(grid, comm_range=1.0) == pytest.approx(50.0)
+    assert comm_range_cells(grid, comm_range_m=10.0) == pytest.approx(5.0)
+    for bad in (-0.1, 1.5, float("nan"), "x"):
+        with pytest.raises(CommsError, match="comm_range"):
+            comm_range_cells(grid, comm_range=bad)
+    with pytest.raises(CommsError, match="comm_range_m"):
+        comm_range_cells(grid, comm_range_m=-1)
+    with pytest.raises(CommsError, match="not both"):
+        comm_range_cells(grid, comm_range=0.1, comm_range_m=3)
+
+
+def test_disk_boundary_is_inclusive():
+    grid = Grid(np.ones((30, 40)), resolution=2.0)
+    rc = comm_range_cells(grid, comm_range=0.1)  # 5 cells, from a fraction (rounding absorbed)
+    assert in_range((0, 0), (3, 4), rc)  # exactly 5 cells apart
+    assert not in_range((0, 0), (3, 4), np.nextafter(5.0, 0) - 1e-6)  # just short of it
+    assert not in_range((0, 0), (4, 4), rc)  # 5.66 cells
+    assert in_range((0, 0), (0, 0), 1.0) and not in_range((0, 0), (0, 0), 0.0)  # range 0: radios off
+    m = in_range_matrix(np.array([(0, 0), (3, 4), (0, 6)]), rc)
+    assert m.tolist() == [[False, True, False], [True, False, True], [False, True, False]]
+
+
+def _channel_with(positions, range_cells, **kw):
+    ch = Channel(len(positions), range_cells, 1, **kw)
+    for i, p in enumerate(positions):
+        ch.record(i, p)
+    return ch
+
+
+def test_channel_gating_exactly_at_range():
+    pos = [(0, 0), (3, 4)]
+    inbox = _channel_with(pos, 5.0).broadcast(pos, [True, True])
+    assert [m.cells for m in inbox[1]] == [[(0, 0)]] and [m.cells for m in inbox[0]] == [[(3, 4)]]
+    inbox = _channel_with(pos, 5.0 - 1e-6).broadcast(pos, [True, True])
+    assert inbox == [[], []]
+
+
+def test_channel_sends_what_was_visited_since_the_last_broadcast_every_k():
+    ch = Channel(2, 100.0, 3)
+    assert [t for t in range(1, 10) if ch.due(t)] == [3, 6, 9]
+    ch.record(0, (0, 0))
+    for t in range(1, 7):
+        ch.record(0, (0, t))
+        ch.record(1, (5, t))
+        if ch.due(t):
+            inbox = ch.broadcast([(0, t), (5, t)], [True, True])
+            got = inbox[1][0]
+            assert got.sender == 0 and got.seq == t // 3 - 1
+            assert got.cells == ([(0, 0), (0, 1), (0, 2), (0, 3)] if t == 3 else [(0, 4), (0, 5), (0, 6)])
+    assert ch.stats.messages_sent.tolist() == [2, 2]
+    assert ch.stats.messages_received.tolist() == [2, 2]
+    assert ch.stats.bytes_sent[0] == len(encode_visits(0, 0, [(0, 0), (0, 1), (0, 2), (0, 3)])) + len(
+        encode_visits(0, 1, [(0, 4), (0, 5), (0, 6)])
+    )
+    assert not Channel(2, 100.0, 0).due(10)
+
+
+def test_channel_disabled_sends_nothing():
+    pos = [(0, 0), (0, 0)]
+    ch = _channel_with(pos, 0.0)
+    assert not ch.enabled
+    assert ch.broadcast(pos, [True, True]) == [[], []]
+    assert ch.stats.messages_sent.sum() == 0
+
+
+def test_dead_boats_neither_send_nor_receive():
+    pos = [(0, 0), (0, 1), (0, 2)]
+    ch = _channel_with(pos, 10.0)
+    inbox = ch.broadcast(pos, [True, False, True])
+    assert [m.sender for m in inbox[0]] == [2] and inbox[1] == [] and [m.sender for m in inbox[2]] == [0]
+    assert ch.stats.messages_sent.tolist() == [1, 0, 1]
+
+
+def test_loss_is_seeded_and_per_delivery():
+    def run(seed, loss):
+        ch = Channel(4, 100.0, 1, loss=loss, rng=np.random.default_rng(seed))
+        for t in range(200):
+            for i in range(4):
+                ch.record(i, (i, t))
+            ch.broadcast([(i, 0) for i in range(4)], [True] * 4)
+        return ch.stats
+
+    a, b = run(1, 0.3), run(1, 0.3)
+    assert a.messages_received.tolist() == b.messages_received.tolist()
+    deliveries = 200 * 3  # per receiver
+    frac = a.messages_lost.sum() / (4 * deliveries)
+    assert 0.25 < frac < 0.35
+    assert (a.messages_lost + a.messages_received == deliveries).all()
+    assert run(2, 0.3).messages_lost.tolist() != a.messages_lost.tolist()
+    full = run(1, 1.0)
+    assert full.messages_received.sum() == 0 and full.messages_sent.sum() == 800
+    with pytest.raises(CommsError, match="loss"):
+        Channel(2, 1.0, 1, loss=1.5, rng=np.random.default_rng(0))
+    with pytest.raises(CommsError, match="seeded rng"):
+        Channel(2, 1.0, 1, loss=0.5)
+
+
+@pytest.mark.parametrize("gossip", [False, True])
+def test_gossip_relays_beyond_range_own_only_does_not(gossip):
+    pos = [(0, 0), (0, 5), (0, 10)]  # 0 <-> 1 <-> 2, but 0 and 2 are 10 apart
+    ch = Channel(3, 5.0, 1, gossip=gossip)
+    ch.record(0, (0, 0))
+    first = ch.broadcast(pos, [True] * 3)
+    assert [m.sender for m in first[1]] == [0] and first[2] == []  # out of 0's range
+    second = ch.broadcast(pos, [True] * 3)
+    relayed = [c for m in second[2] for c in m.cells]
+    assert relayed == ([(0, 0)] if gossip else [])
+    for _ in range(4):
+        ch.broadcast(pos, [True] * 3)
+    # each boat forwards a cell at most once: the relay dies out instead of echoing forever
+    assert ch.stats.messages_sent.tolist() == ([1, 1, 1] if gossip else [1, 0, 0])

@@ -1,0 +1,135 @@
+"""First-visit reward accounting, discounting, overlap and repeat visits on the true field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.metrics import (
+    MetricsError,
+    evaluate_paths,
+    exponential_discount,
+    hyperbolic_discount,
+)
+
+
+def _grid() -> Grid:
+    # scores[r, c] = 10 * r + c + 1 on a 4x4 map: every cell distinct and positive
+    return Grid(np.arange(16, dtype=float).reshape(4, 4) + 1 + 9 * np.arange(4)[:, None])
+
+
+def P(*cells) -> np.ndarray:
+    return np.array(cells, dtype=np.int64)
+
+
+def test_single_path_discounted_by_index_start_included():
+    g = _grid()
+    m = evaluate_paths(g, [P((0, 0), (0, 1), (1, 1))], gamma=0.5)
+    s = g.scores
+    assert m["total_reward"] == pytest.approx(s[0, 0] + s[0, 1] + s[1, 1])
+    assert m["discounted_reward"] == pytest.approx(s[0, 0] + 0.5 * s[0, 1] + 0.25 * s[1, 1])
+    assert m["reward_curve"].tolist() == pytest.approx(
+        [s[0, 0], s[0, 0] + 0.5 * s[0, 1], m["discounted_reward"]]
+    )
+    assert m["overlap"] == 0.0 and m["repeat_visits"] == 0
+
+
+def test_first_entry_pays_later_entries_pay_nothing():
+    g = _grid()
+    s = g.scores
+    # boat 1 enters (1,1) at t=1; boat 0 enters it at t=2 and gets nothing for it, although its index is lower
+    a = P((0, 0), (0, 1), (1, 1))
+    b = P((2, 1), (1, 1), (1, 2))
+    m = evaluate_paths(g, [a, b], gamma=0.9)
+    assert m["per_boat_total"] == pytest.approx([s[0, 0] + s[0, 1], s[2, 1] + s[1, 1] + s[1, 2]])
+    assert m["per_boat_discounted"][0] == pytest.approx(s[0, 0] + 0.9 * s[0, 1])
+    assert m["per_boat_discounted"][1] == pytest.approx(s[2, 1] + 0.9 * s[1, 1] + 0.81 * s[1, 2])
+    assert m["repeat_visits"] == 1
+    assert m["overlap"] == pytest.approx(1 / 5)  # (1,1) of 5 distinct cells
+    assert m["n_distinct_cells"] == 5
+
+
+def test_same_index_tie_goes_to_the_lower_boat_index():
+    g = _grid()
+    s = g.scores
+    a = P((0, 0), (0, 1))
+    b = P((1, 1), (0, 1))
+    m = evaluate_paths(g, [a, b], gamma=1.0)
+    assert m["per_boat_total"] == pytest.approx([s[0, 0] + s[0, 1], s[1, 1]])
+    m2 = evaluate_paths(g, [b, a], gamma=1.0)  # swap the boats: the other one is now first
+    assert m2["per_boat_total"] == pytest.approx([s[1, 1] + s[0, 1], s[0, 0]])
+    assert m["total_reward"] == pytest.approx(m2["total_reward"])
+
+
+def test_common_start_pays_once():
+    g = _grid()
+    m = evaluate_paths(g, [P((1, 1), (1, 2)), P((1, 1), (2, 1))], gamma=1.0)
+    assert m["per_boat_total"][1] == pytest.approx(g.scores[2, 1])
+    assert m["repeat_visits"] == 1  # boat 1's start: an entry into a cell boat 0 entered at the same index
+    assert m["overlap"] == pytest.approx(1 / 3)
+
+
+def test_staying_is_not_a_repeat_but_coming_back_is():
+    g = _grid()
+    stay = P((0, 0), (0, 1), (0, 1), (0, 1))  # a stuck or failed boat
+    back = P((0, 0), (0, 1), (0, 0), (0, 1))
+    ms, mb = evaluate_paths(g, [stay]), evaluate_paths(g, [back])
+    assert ms["repeat_visits"] == 0 and mb["repeat_visits"] == 2
+    assert ms["total_reward"] == mb["total_reward"] == pytest.approx(g.scores[0, 0] + g.scores[0, 1])
+    assert ms["overlap"] == 0.0  # self-overlap is not team overlap
+
+
+def test_gamma_one_makes_discounted_equal_total_and_curve_monotone():
+    rng = np.random.default_rng(3)
+    g = Grid(rng.random((12, 12)))
+    paths = []
+    for _ in range(3):
+        cell = rng.integers(0, 12, 2)
+        p = [cell.copy()]
+        for _ in range(30):
+            d = [(1, 0), (0, 1), (-1, 0), (0, -1)][rng.integers(4)]
+            cell = np.clip(cell + d, 0, 11)
+            p.append(cell.copy())
+        paths.append(np.array(p))
+    m1 = evaluate_paths(g, paths, gamma=1.0)
+    assert m1["discounted_reward"] == pytest.approx(m1["total_reward"])
+    visited = {tuple(c) for p in paths for c in p}
+    assert m1["total_reward"] == pytest.approx(sum(g.scores[c] for c in visited))
+    m = evaluate_paths(g, paths)
+    assert np.all(np.diff(m["reward_curve"]) >= 0)
+    assert m["reward_curve"][-1] == pytest.approx(m["discounted_reward"])
+    assert sum(m["per_boat_discounted"]) == pytest.approx(m["discounted_reward"])
+    assert len(m["reward_curve"]) == 31
+
+
+def test_paths_of_different_lengths_and_custom_discount():
+    g = _grid()
+    s = g.scores
+    w = hyperbolic_discount(3, 0.5)
+    assert w.tolist() == pytest.approx([1.0, 1 / 1.5, 1 / 2.0])
+    m = evaluate_paths(g, [P((0, 0), (0, 1), (0, 2)), P((3, 3))], discount=w)
+    assert m["discounted_reward"] == pytest.approx(s[0, 0] + s[3, 3] + s[0, 1] / 1.5 + s[0, 2] / 2)
+    assert exponential_discount(4, 0.5).tolist() == [1, 0.5, 0.25, 0.125]
+    with pytest.raises(MetricsError, match="at least 3 weights"):
+        evaluate_paths(g, [P((0, 0), (0, 1), (0, 2))], discount=[1.0])
+    with pytest.raises(MetricsError, match="gamma"):
+        exponential_discount(3, 1.5)
+
+
+def test_bad_paths_are_refused_with_boat_and_index():
+    nav = np.ones((4, 4), dtype=bool)
+    nav[2, 2] = False
+    g = Grid(np.ones((4, 4)), nav)
+    with pytest.raises(MetricsError, match=r"boat 1 index 2 cell \(2, 2\) is not navigable"):
+        evaluate_paths(g, [P((0, 0)), P((2, 0), (2, 1), (2, 2))])
+    with pytest.raises(MetricsError, match="outside"):
+        evaluate_paths(g, [P((0, 0), (-1, 0))])
+    with pytest.raises(MetricsError, match="jumps"):
+        evaluate_paths(g, [P((0, 0), (0, 2))])
+    assert evaluate_paths(g, [P((0, 0), (0, 2))], check_moves=False)["total_reward"] == 2.0
+    with pytest.raises(MetricsError, match="shape"):
+        evaluate_paths(g, [np.zeros((3, 3), dtype=int)])
+    with pytest.raises(MetricsError, match="no paths"):
+        evaluate_paths(g, [])
+    assert evaluate_paths(g, [P((0, 0), (1, 1))])["total_reward"] == 2.0  # diagonal (heading3) is a move

@@ -1,0 +1,485 @@
+"""The planner node over real DDS: a planner process, a test-side boat and scoremap in this process.
+
+Each test starts ``python -m asv_sampling.nodes.planner`` as its own process on an isolated domain, drives it
+with a boat that jumps to every waypoint it is given, and checks the visited path against the core's own
+simulation of the same seed (``simulate_team``, method ``policy``, 1 boat), i.e. the ROS planner makes exactly
+the decisions the core makes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String, UInt8MultiArray  # noqa: E402
+
+from asv_sampling.core.comms import decode_visits, encode_visits  # noqa: E402
+from asv_sampling.core.features import Belief, FeatureLayout  # noqa: E402
+from asv_sampling.core.fields import mixture_of_gaussians  # noqa: E402
+from asv_sampling.core.grid import Grid  # noqa: E402
+from asv_sampling.core.journal import read_journal  # noqa: E402
+from asv_sampling.core.policy import Policy, save_theta  # noqa: E402
+from asv_sampling.nodes.conversions import bytes_msg, grid_to_msg, pose_stamped, sec_to_stamp  # noqa: E402
+from asv_sampling.procs import spawn_module, stop_process  # noqa: E402
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+NS = "/boat0"
+SEED = 5
+
+
+# --- fixtures -----------------------------------------------------------------------------------------------
+def make_grid(shape=(12, 12), seed=3) -> Grid:
+    scores = mixture_of_gaussians(shape, np.random.default_rng(seed)) + 0.01
+    nav = np.ones(shape, dtype=bool)
+    nav[4:6, 7:9] = False  # an island the boat must plan around
+    return Grid(scores, nav, resolution=2.0, origin=(-5.0, 3.0), geo_origin=(43.0, 5.0))
+
+
+def make_theta(path: Path) -> Policy:
+    """A hand-made rotation-shared θ: prefer moves towards nearby remaining mass (deterministic, seedless)."""
+    layout = FeatureLayout()
+    names = layout.feature_names()
+    theta = np.zeros(layout.n_features())
+    for name, w in (("mean[0].E", 12.0), ("mean[1].E", 4.0), ("mean[2].E", 2.0), ("valid[0].E", 1.0)):
+        theta[names.index(name)] = w
+    policy = Policy(layout, "four", "rotation_shared", theta)
+    save_theta(policy, path, {"note": "test theta"})
+    return policy
+
+
+def core_path(grid, policy, start, horizon, seed, events=None, boat=0) -> list[tuple[int, int]]:
+    """Replay of the boat's decisions; ``events[t]`` = callable(belief) -> belief applied before decision t."""
+    belief = Belief(grid, policy.layout)
+    rng = np.random.default_rng([seed, boat])
+    cell, heading = start, 0
+    events = events or {}
+    if 0 in events:
+        belief = events[0](belief)
+    belief.zero(cell)
+    path = [cell]
+    for t in range(1, horizon + 1):
+        if t in events:
+            belief = events[t](belief)
+        a = policy.act(belief, cell, heading, rng)
+        assert a is not None
+        cell, heading = policy.step(cell, heading, a)
+        belief.zero(cell)
+        path.append(cell)
+    return path
+
+
+def core_team_path(grid, policy, start, horizon, seed) -> list[tuple[int, int]]:
+    from asv_sampling.core.team import simulate_team
+
+    res = simulate_team(grid, "policy", 1, horizon, [start], seed=seed, comm_range=0.0, policy=policy)
+    return [tuple(int(v) for v in c) for c in res.paths[0]]
+
+
+class Harness:
+    """This process's side of the graph: scoremap publisher, a boat, listeners; spun on its own thread."""
+
+    def __init__(self, domain_id: int, grid: Grid, start: tuple[int, int]) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node("test_harness", context=self.ctx)
+        self.grid = grid
+        self.lock = threading.Lock()
+        self.map_pub = self.node.create_publisher(Float64MultiArray, "/scoremap", LATCHED)
+        self.pose_pub = self.node.create_publisher(PoseStamped, f"{NS}/pose", 10)
+        self.visits_pub = self.node.create_publisher(UInt8MultiArray, f"{NS}/visits_in", RELIABLE)
+        self.status: dict | None = None
+        self.statuses = 0
+        self.waypoints: list[tuple[float, float]] = []
+        self.visits_out: list[bytes] = []
+        self.path_msg: PathMsg | None = None
+        self.node.create_subscription(String, f"{NS}/planner/status", self._on_status, LATCHED)
+        self.node.create_subscription(PoseStamped, f"{NS}/waypoint", self._on_waypoint, LATCHED)
+        self.visits_sub = self.node.create_subscription(UInt8MultiArray, f"{NS}/visits_out", self._on_visits, RELIABLE)
+        self.node.create_subscription(PathMsg, f"{NS}/path", self._on_path, LATCHED)
+        # the boat: silent until go(); then reports its position and jumps to each new waypoint, but never
+        # past `limit` cells (start included), so a test can freeze the mission at an exact sample count
+        self.pos = grid.cell_center(start)
+        self.t = 1000.0
+        self.started = False
+        self.reached = 1
+        self.limit: int | None = None
+        self.pending: tuple[float, float] | None = None
+        self.node.create_timer(0.02, self._tick)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    # callbacks (executor thread)
+    def _on_status(self, msg: String) -> None:
+        with self.lock:
+            self.status = json.loads(msg.data)
+            self.statuses += 1
+
+    def _on_waypoint(self, msg: PoseStamped) -> None:
+        with self.lock:
+            wp = (msg.pose.position.x, msg.pose.position.y)
+            self.waypoints.append(wp)
+            self.pending = wp
+        self._tick()
+
+    def _on_visits(self, msg: UInt8MultiArray) -> None:
+        with self.lock:
+            self.visits_out.append(bytes(msg.data))
+
+    def _on_path(self, msg: PathMsg) -> None:
+        with self.lock:
+            self.path_msg = msg
+
+    def _tick(self) -> None:
+        with self.lock:
+            if not self.started:
+                return
+            if self.pending is not None and (self.limit is None or self.reached < self.limit):
+                self.pos, self.pending = self.pending, None
+                self.reached += 1
+                self.t += 1.0
+            pos, t = self.pos, self.t
+        self.pose_pub.publish(pose_stamped(pos[0], pos[1], sec_to_stamp(t)))
+
+    # test-thread helpers
+    def wait(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self.lock:
+                if pred():
+                    return
+            time.sleep(0.01)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}; last status {self.status}")
+
+    def wait_matched(self, timeout: float = 20.0) -> None:
+        """The planner is up when it subscribes to our pose and scoremap and publishes status."""
+        self.wait(
+            lambda: self.pose_pub.get_subscription_count() > 0
+            and self.map_pub.get_subscription_count() > 0
+            and self.visits_pub.get_subscription_count() > 0
+            and self.visits_sub.get_publisher_count() > 0
+            and self.status is not None,
+            timeout,
+            "the planner to match",
+        )
+
+    def publish_map(self, grid: Grid, version: int) -> None:
+        self.map_pub.publish(grid_to_msg(grid, version))
+
+    def samples(self) -> int:
+        return 0 if self.status is None else int(self.status["samples"])
+
+    def go(self, until: int | None = None) -> None:
+        """Start / resume the boat; with ``until`` it stops once the planner can have that many samples."""
+        with self.lock:
+            self.started, self.limit = True, until
+
+    def run_until(self, n: int, timeout: float = 20.0) -> None:
+        """Run the boat until the planner has ``n`` samples and has made its next decision; the boat holds."""
+        self.go(until=n)
+        self.wait(lambda: self.samples() == n and self.status["decisions"] >= n, timeout, f"{n} samples")
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+        self.thread.join(timeout=2.0)
+
+
+@pytest.fixture
+def env_harness(ros_env, ros_domain_id, monkeypatch):
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "RMW_IMPLEMENTATION", "HOME"):
+        monkeypatch.setenv(key, ros_env[key])
+    made: list[Harness] = []
+    procs: list[subprocess.Popen] = []
+
+    def make(grid: Grid, start) -> Harness:
+        h = Harness(ros_domain_id, grid, start)
+        made.append(h)
+        return h
+
+    yield make, procs
+    for p in procs:
+        stop_process(p, timeout=5.0)
+    for h in made:
+        h.close()
+
+
+def start_planner(ros_env, procs, tmp_path: Path, theta: Path, name: str = "planner", **params) -> subprocess.Popen:
+    params.setdefault("seed", SEED)
+    args = ["--ros-args", "-r", f"__ns:={NS}", "-p", f"theta_file:={theta}"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={v}"]
+    out = open(tmp_path / f"{name}.log", "wb")  # noqa: SIM115 - closed with the process
+    p = spawn_module("asv_sampling.nodes.planner", args, env=ros_env, stdout=out, stderr=subprocess.STDOUT)
+    procs.append(p)
+    return p
+
+
+def planner_log(tmp_path: Path, name: str = "planner") -> str:
+    return (tmp_path / f"{name}.log").read_text(errors="replace")
+
+
+# --- tests -----------------------------------------------------------------------------------------------------
+@pytest.mark.timeout(60)
+def test_invalid_theta_exits_with_reason(tmp_path, ros_env):
+    bad = tmp_path / "bad_theta.yaml"
+    good = make_theta(tmp_path / "good.yaml")
+    text = (tmp_path / "good.yaml").read_text().replace(f"n_parameters: {good.n_parameters}", "n_parameters: 3")
+    bad.write_text(text)
+    for path, needle in ((bad, "n_parameters"), (tmp_path / "missing.yaml", "cannot read theta file")):
+        proc = subprocess.run(
+            [os.sys.executable, "-m", "asv_sampling.nodes.planner", "--ros-args", "-p", f"theta_file:={path}"],
+            env=ros_env, capture_output=True, text=True, timeout=50,
+        )
+        assert proc.returncode == 2, proc.stderr
+        assert str(path) in proc.stderr and needle in proc.stderr
+        assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.timeout(60)
+def test_bad_parameter_refused_at_start(tmp_path, ros_env):
+    theta = tmp_path / "theta.yaml"
+    make_theta(theta)
+    proc = subprocess.run(
+        [os.sys.executable, "-m", "asv_sampling.nodes.planner", "--ros-args", "-p", f"theta_file:={theta}",
+         "-p", "arrival_radius:=-2.0"],
+        env=ros_env, capture_output=True, text=True, timeout=50,
+    )
+    assert proc.returncode == 2
+    assert "arrival_radius" in proc.stderr and "-2.0" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.timeout(90)
+def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
+    make, procs = env_harness
+    grid, start, horizon, k = make_grid(), (2, 3), 20, 5
+    policy = make_theta(tmp_path / "theta.yaml")
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, comm_period=k,
+                  arrival_radius=0.5)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    assert h.status["state"] == "running" and h.status["samples"] == 0
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    st = h.status
+    visited = [tuple(c) for c in st["visited"]]
+    expected = core_path(grid, policy, start, horizon, SEED)
+    assert visited == expected
+    assert visited == core_team_path(grid, policy, start, horizon, SEED)
+    assert st["samples"] == horizon + 1 and st["decisions"] == horizon and st["reason"] == "horizon reached"
+    assert all(grid.is_navigable(c) for c in visited)
+    # sample times are the boat's pose stamps: one second per step
+    assert st["sampled_at"] == [float(i) for i in range(horizon + 1)]
+    # a broadcast every k samples carrying the visits since the last one (start cell in the first)
+    h.wait(lambda: len(h.visits_out) == horizon // k, 10, "visits_out messages")
+    msgs = [decode_visits(b) for b in h.visits_out]
+    assert [m.sender for m in msgs] == [0] * (horizon // k) and [m.seq for m in msgs] == list(range(horizon // k))
+    assert [c for m in msgs for c in m.cells] == visited
+    # waypoints are the cell centres of path[1:], the Path message the visited cells
+    assert h.waypoints == [grid.cell_center(c) for c in visited[1:]]
+    h.wait(lambda: h.path_msg is not None and len(h.path_msg.poses) == horizon + 1, 10, "the path")
+    assert [(p.pose.position.x, p.pose.position.y) for p in h.path_msg.poses] == [grid.cell_center(c) for c in visited]
+    assert h.path_msg.header.frame_id == "map"
+    assert st["decision_ms"]["max"] is not None and st["decision_ms"]["max"] < 1000.0
+    print(f"decision latency in node: mean {st['decision_ms']['mean']:.3f} ms, max {st['decision_ms']['max']:.3f} ms")
+
+
+def _bad_maps(grid: Grid) -> list[tuple[str, Float64MultiArray]]:
+    wrong_size = grid_to_msg(grid, 7)
+    wrong_size.data = wrong_size.data[:-3]
+    nan = grid_to_msg(grid, 8)
+    nan.data[8 + 5] = float("nan")
+    neg = grid_to_msg(grid, 9)
+    neg.data[8 + 7] = -1.0
+    bad_dims = grid_to_msg(grid, 10)
+    bad_dims.layout.dim = [MultiArrayDimension(label="rows", size=12, stride=12)]
+    other_shape = grid_to_msg(Grid(np.ones((6, 6))), 11)  # valid, but not this mission's geometry
+    return [("has 293 values", wrong_size), ("non-finite", nan), ("must be >= 0", neg),
+            ("layout.dim must have 3", bad_dims), ("differs from the mission", other_shape)]
+
+
+@pytest.mark.timeout(90)
+def test_bad_scoremaps_refused_new_map_keeps_visited_zeroed(tmp_path, ros_env, env_harness):
+    make, procs = env_harness
+    grid, start, horizon = make_grid(), (9, 2), 16
+    policy = make_theta(tmp_path / "theta.yaml")
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, arrival_radius=0.5)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.go()
+    n = 5
+    h.run_until(n)  # 5 samples taken, decision 5 made on map v1, the boat holds
+    bad = _bad_maps(grid)
+    for i, (_, msg) in enumerate(bad, start=1):
+        h.map_pub.publish(msg)
+        h.wait(lambda i=i: h.status["refused"]["scoremap"] == i, 10, f"refusal {i}")
+    assert h.status["map_version"] == 1 and h.status["state"] == "running"
+    # a valid same-geometry map mid-mission replaces the prior; visited cells stay zeroed
+    new_scores = np.flipud(grid.scores).copy()
+    grid2 = grid.with_scores(new_scores * grid.navigable)
+    h.publish_map(grid2, 2)
+    h.wait(lambda: h.status["map_version"] == 2, 10, "map v2")
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    visited = [tuple(c) for c in h.status["visited"]]
+
+    def switch(_belief):
+        b = Belief(grid2, policy.layout)
+        b.zero_many(visited[: n + 1])
+        return b
+
+    expected = core_path(grid, policy, start, horizon, SEED, events={n + 1: switch})
+    assert visited == expected
+    log = planner_log(tmp_path)
+    for needle, _ in bad:
+        assert needle in log, needle
+
+
+@pytest.mark.timeout(90)
+def test_relayed_visits_zeroed_duplicates_and_junk_ignored(tmp_path, ros_env, env_harness):
+    make, procs = env_harness
+    grid, start, horizon = make_grid(), (2, 3), 18
+    policy = make_theta(tmp_path / "theta.yaml")
+    free_run = core_path(grid, policy, start, horizon, SEED)
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, comm_period=0,
+                  n_boats=3, arrival_radius=0.5)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    # before the start: cells the boat would have gone to, heard from boat 1
+    early = [c for c in free_run[3:7] if c != start]
+    send = h.visits_pub.publish
+    send(bytes_msg(encode_visits(1, 1, early)))
+    send(bytes_msg(encode_visits(1, 1, early)))  # duplicate message
+    send(bytes_msg(b"\x01\x00\xff"))  # truncated junk
+    send(bytes_msg(b""))  # empty
+    send(bytes_msg(encode_visits(0, 0, [(0, 0)])))  # own sender: ignored
+    send(bytes_msg(encode_visits(7, 0, [(0, 1)])))  # boat 7 is not in a fleet of 3
+    send(bytes_msg(encode_visits(2, 0, [(50, 50), (4, 7), (1, 1)])))  # off-map, island, fine
+    h.wait(lambda: h.status["heard"] == len(set(early) | {(1, 1)}) and h.status["refused"]["cells"] == 2
+           and h.status["refused"]["visits"] == 3, 15, "the relayed visits")
+    h.go()
+    n = 6
+    h.run_until(n)
+    # mid-mission: two cells ahead, heard in reordered messages (seq 5 before seq 4)
+    path_now = [tuple(c) for c in h.status["visited"]]
+    ahead = [c for c in core_path(grid, policy, start, horizon, SEED,
+                                  events={0: lambda b: _zeroed(b, early + [(1, 1)])})[n + 2: n + 5]
+             if c not in path_now]
+    assert len(ahead) >= 2
+    send(bytes_msg(encode_visits(2, 5, ahead[:1])))
+    send(bytes_msg(encode_visits(2, 4, ahead[1:])))
+    heard_total = len(set(early) | {(1, 1)} | set(ahead))
+    h.wait(lambda: h.status["heard"] == heard_total, 10, "the mid-mission visits")
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    visited = [tuple(c) for c in h.status["visited"]]
+    expected = core_path(grid, policy, start, horizon, SEED, events={
+        0: lambda b: _zeroed(b, early + [(1, 1)]),
+        n + 1: lambda b: _zeroed(b, ahead),
+    })
+    assert visited == expected
+    assert visited != free_run
+    # nothing heard was collected: the boat's gain equals the replay's, which had those cells zeroed
+    assert all(c not in visited[: n + 1] for c in early)
+    log = planner_log(tmp_path)
+    assert "junk message" in log and "duplicate message" in log and "unknown boat 7" in log
+    assert "outside the map or not navigable" in log
+
+
+def _zeroed(belief, cells):
+    belief.zero_many(cells)
+    return belief
+
+
+@pytest.mark.timeout(120)
+def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_harness):
+    make, procs = env_harness
+    grid, start, horizon, k = make_grid(), (6, 1), 24, 4
+    policy = make_theta(tmp_path / "theta.yaml")
+    journal = tmp_path / "journal" / "boat0.jsonl"
+    params = dict(horizon=horizon, comm_period=k, arrival_radius=0.5, journal_path=str(journal))
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    p1 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner1", **params)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.go()
+    h.run_until(6)
+    heard = [(11, 11), (10, 11)]
+    h.visits_pub.publish(bytes_msg(encode_visits(1, 0, heard)))
+    h.wait(lambda: h.status["heard"] == 2, 10, "heard cells")
+    h.go()
+    h.run_until(11)  # decision 11 made, the boat in transit to its waypoint
+    before = [tuple(c) for c in h.status["visited"]]
+    os.kill(p1.pid, signal.SIGKILL)
+    p1.wait(10)
+    with open(journal, "ab") as fh:  # as if it had died half-way through writing a record
+        fh.write(b'{"kind":"sample","cell":[3,')
+    n_msgs = len(h.visits_out)
+    with h.lock:
+        h.status = None
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
+    h.wait(lambda: h.status is not None and h.status["samples"] == 11 and h.status["decisions"] == 11, 30,
+           "the restarted planner to resume")
+    assert [tuple(c) for c in h.status["visited"]] == before and h.status["heard"] == 2
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    visited = [tuple(c) for c in h.status["visited"]]
+    expected = core_path(grid, policy, start, horizon, SEED, events={7: lambda b: _zeroed(b, heard)})
+    assert visited == expected
+    assert h.status["decisions"] == horizon
+    state, _ = read_journal(journal)
+    assert state.visited == visited  # one record per sample: nothing sampled twice, nothing forgotten
+    assert state.heard == heard
+    # broadcasts continue with the next sequence number and carry every visit exactly once
+    h.wait(lambda: len(h.visits_out) == horizon // k, 10, "all broadcasts")
+    msgs = [decode_visits(b) for b in h.visits_out]
+    assert [m.seq for m in msgs] == list(range(horizon // k)) and n_msgs == 11 // k
+    assert [c for m in msgs for c in m.cells] == visited
+    # a journal from another mission is refused with the reason
+    p3 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner3",
+                       **{**params, "seed": SEED + 1})
+    assert p3.wait(30) == 2
+    assert "different mission: seed" in planner_log(tmp_path, "planner3")
+
+
+def test_shipped_params_file_matches_the_declared_defaults(tmp_path, monkeypatch):
+    """config/planner.yaml loads with --params-file for a namespaced planner and equals the code's defaults."""
+    from asv_sampling.nodes.params import declare_specs
+    from asv_sampling.nodes.planner import SPECS
+    from asv_sampling.paths import share_path
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(share_path("config", "planner.yaml"))])
+    try:
+        node = rclpy.create_node("planner", namespace="/boat3", context=ctx)
+        values = declare_specs(node, SPECS)
+        assert values == {s.name: s.default for s in SPECS}
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()

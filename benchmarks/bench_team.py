@@ -3,6 +3,7 @@
 One "step" = every boat decides (``Policy.act`` on its own belief), moves and samples; broadcasts every
 ``--period`` steps at unlimited range (each receiver zeroes the heard cells). Set-up (beliefs, θ) is timed
 separately and subtracted: steps/s = H / (t(H) - t(0)). Method ``policy``, mixture-of-Gaussians fields.
+Both wall-clock and process-CPU rates are printed: on a shared, loaded machine the CPU figure is the stable one.
 
     .venv/bin/python benchmarks/bench_team.py [--theta FILE] [--budget SECONDS] [--sizes 128,512] [--boats 2,10,100]
 """
@@ -32,10 +33,11 @@ def hand_policy() -> Policy:
     return Policy(layout, "four", "per_action", theta.ravel())
 
 
-def timed(grid: Grid, policy: Policy, boats: int, horizon: int, period: int) -> float:
-    t0 = time.perf_counter()
+def timed(grid: Grid, policy: Policy, boats: int, horizon: int, period: int) -> np.ndarray:
+    """(wall, cpu) seconds of one run."""
+    t0, c0 = time.perf_counter(), time.process_time()
     simulate_team(grid, "policy", boats, horizon, "random", seed=1, policy=policy, comm_period=period)
-    return time.perf_counter() - t0
+    return np.array([time.perf_counter() - t0, time.process_time() - c0])
 
 
 def main() -> None:
@@ -54,19 +56,19 @@ def main() -> None:
     print(f"theta: {which}; layout {policy.layout.to_dict()}; comm period {args.period}, unlimited range")
     warm = Grid(mixture_of_gaussians((32, 32), np.random.default_rng(0)))
     timed(warm, policy, 2, 20, args.period)  # numba caches / dispatchers
-    print(f"{'grid':>6} {'boats':>5} {'H':>6} {'setup s':>8} {'steps/s':>10} {'boat-steps/s':>13} {'us/boat-step':>12}")
+    print(f"{'grid':>6} {'boats':>5} {'H':>6} {'setup s':>8} {'steps/s wall':>12} {'steps/s cpu':>11} "
+          f"{'boat-steps/s cpu':>16} {'us/boat-step cpu':>16}")
     for size in (int(s) for s in args.sizes.split(",")):
         grid = Grid(mixture_of_gaussians((size, size), np.random.default_rng(size)))
         for boats in (int(b) for b in args.boats.split(",")):
             setup = timed(grid, policy, boats, 0, args.period)
             probe_h = 20
-            probe = max(timed(grid, policy, boats, probe_h, args.period) - setup, 1e-6)
+            probe = max(timed(grid, policy, boats, probe_h, args.period)[1] - setup[1], 1e-6)
             horizon = int(np.clip(args.budget / (probe / probe_h), 50, 20000))
-            run = max(timed(grid, policy, boats, horizon, args.period) - setup, 1e-9)
-            sps = horizon / run
-            print(f"{size:>4}^2 {boats:>5} {horizon:>6} {setup:>8.3f} {sps:>10.1f} {sps * boats:>13.0f} "
-                  f"{1e6 / (sps * boats):>12.1f}")
-
+            run = np.maximum(timed(grid, policy, boats, horizon, args.period) - setup, 1e-9)
+            wall, cpu = horizon / run
+            print(f"{size:>4}^2 {boats:>5} {horizon:>6} {setup[0]:>8.3f} {wall:>12.1f} {cpu:>11.1f} "
+                  f"{cpu * boats:>16.0f} {1e6 / (cpu * boats):>16.1f}")
 
 if __name__ == "__main__":
     main()

@@ -3,7 +3,8 @@
 scoremap_publisher:
   ros__parameters:
     scoremap_file: ""          # .npy/.npz/image/nav2 yaml/bathymetry; "" = config/fields/demo_bay.npz
-    loader_options: ""         # YAML mapping for load_scoremap, e.g. "{band_expression: 'g - r', normalize: true}"
+    expression: ""             # band expression for images, e.g. "g - r"; "" = the loader's default
+    loader_options: ""         # YAML mapping for load_scoremap, e.g. "{normalize: true, alpha_navigable: true}"
     resolution: 0.0            # metres per cell overriding the file's; 0 = keep the file's
     origin: ""                 # "x, y" of cell (0,0)'s outer corner in map (ENU m); "" = keep the file's
     geo_origin: ""             # "lat, lon" (degrees) of map x=y=0; "" = keep the file's

@@ -145,6 +145,33 @@ def test_bound_equals_brute_force_optimum_for_one_boat():
         assert bound <= best * 1.5  # a relaxation, yet not a vacuous one
 
 
+def all_paths(grid: Grid, start, horizon: int) -> list[np.ndarray]:
+    out = []
+    for moves in itertools.product(range(4), repeat=horizon):
+        cell = tuple(start)
+        path = [cell]
+        for m in moves:
+            cell = (cell[0] + MOVES[m][0], cell[1] + MOVES[m][1])
+            if not grid.is_navigable(cell):
+                break
+            path.append(cell)
+        if len(path) == horizon + 1:
+            out.append(np.array(path))
+    return out
+
+
+def test_bound_covers_brute_force_two_boat_optimum():
+    rng = np.random.default_rng(9)
+    nav = np.ones((3, 4), dtype=bool)
+    nav[1, 2] = False
+    for starts in ([(0, 0), (2, 3)], [(1, 1), (1, 1)], [(0, 1), (0, 3)]):
+        grid = Grid(rng.random((3, 4)) * rng.integers(0, 2, (3, 4)), nav)
+        horizon = 3
+        p0, p1 = all_paths(grid, starts[0], horizon), all_paths(grid, starts[1], horizon)
+        best = max(first_visit_curve(grid, [a, b], 0.9)[-1] for a in p0 for b in p1)
+        assert upper_bound(grid, starts, horizon, gamma=0.9) >= best - 1e-12
+
+
 @pytest.mark.parametrize("trial", range(4))
 def test_bound_never_exceeded_by_random_walks_lawnmower_darp(trial):
     rng = np.random.default_rng(100 + trial)

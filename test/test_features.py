@@ -18,7 +18,7 @@ def reference_features(values: np.ndarray, nav: np.ndarray, cell, layout: Featur
         side = 3**lvl
         hin, hout = (side - 1) // 2, (3 * side - 1) // 2
         last = lvl == layout.levels - 1
-        means, valid = [0.0] * 8, [0.0] * 8
+        means, valid, counts = [0.0] * 8, [0.0] * 8, [0] * 8
         dirs = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)]
         for d, (dr, dc) in enumerate(dirs):
             # unclipped block bounds, half-open
@@ -33,6 +33,7 @@ def reference_features(values: np.ndarray, nav: np.ndarray, cell, layout: Featur
                 for j in range(max(cols[0], 0), min(cols[1], w))
             ]
             ok = [(i, j) for i, j in cells if nav[i, j]]
+            counts[d] = len(ok)
             means[d] = float(np.mean([values[i, j] for i, j in ok])) * scale if ok else 0.0
             if last:
                 valid[d] = len(ok) / len(cells) if cells else 0.0
@@ -41,6 +42,11 @@ def reference_features(values: np.ndarray, nav: np.ndarray, cell, layout: Featur
         out += means
         if layout.validity:
             out += valid
+        if layout.contrast:
+            seen = [m for m, n in zip(means, counts, strict=True) if n > 0]
+            lo, hi = (min(seen), max(seen)) if seen else (0.0, 0.0)
+            out += [(m - lo) / (hi - lo) if n > 0 and hi - lo > 1e-12 * scale else 0.0
+                    for m, n in zip(means, counts, strict=True)]
     if layout.validity:
         out.append(1.0)
     return np.array(out)
@@ -53,7 +59,7 @@ def _random_grid(rng, h, w, land=0.2):
     return Grid(scores, nav)
 
 
-@pytest.mark.parametrize("layout", [FeatureLayout("multires", 3), FeatureLayout("multires", 4),
+@pytest.mark.parametrize("layout", [FeatureLayout("multires", 3), FeatureLayout("multires", 4, contrast=True),
                                     FeatureLayout.legacy24(), FeatureLayout("multires", 1)])
 def test_features_match_brute_force_with_edges_masks_and_zeroing(layout):
     rng = np.random.default_rng(7)
@@ -127,6 +133,12 @@ def test_layout_validation_and_dict_round_trip():
     assert FeatureLayout.from_dict(FeatureLayout("multires", 6).to_dict()) == FeatureLayout("multires", 6)
     assert FeatureLayout.legacy24().n_features() == 24
     assert FeatureLayout("multires", 5).n_features() == 81
+    assert FeatureLayout("multires", 5, True).n_features() == 121
+    assert FeatureLayout.from_dict({"kind": "multires", "levels": 2, "contrast": True}).contrast
+    with pytest.raises(ValueError, match="unknown field"):
+        FeatureLayout.from_dict({"kind": "multires", "levels": 2, "colour": 1})
+    with pytest.raises(ValueError, match="contrast"):
+        FeatureLayout("legacy24", 3, True)
     with pytest.raises(ValueError, match="unknown feature layout"):
         FeatureLayout("daisy", 3)
     with pytest.raises(ValueError, match="levels"):

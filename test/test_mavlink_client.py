@@ -174,7 +174,7 @@ def test_gcs_failsafe_only_without_heartbeat(server) -> None:
 def test_signing(server, tmp_path) -> None:
     key_file = tmp_path / "boat.key"
     key_file.write_text("correct horse battery staple\n")
-    srv = server(fast_cfg(signing_key=load_signing_key(key_file)))
+    srv = server(fast_cfg(signing_key=load_signing_key(key_file), fs_gcs_enable=0))
     good = MavlinkClient(srv.connection_string, signing_key_file=str(key_file))
     try:
         good.connect(5.0)
@@ -195,7 +195,7 @@ def test_signing(server, tmp_path) -> None:
     try:
         unsigned.connect(3.0)  # a keyless parser accepts signed traffic, but the vehicle ignores ours
         with pytest.raises(ModeChangeRefused, match="no reply|never showed"):
-            unsigned.set_mode("HOLD", timeout_s=0.5, retries=1)
+            unsigned.set_mode("MANUAL", timeout_s=0.5, retries=1)
         assert srv.sim.mode == MODE_GUIDED
     finally:
         unsigned.close(hold=False)

@@ -265,6 +265,11 @@ def test_bad_parameter_refused_at_start(tmp_path, ros_env):
     )
     assert proc.returncode == 2
     assert "arrival_radius" in proc.stderr and "-2.0" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run(
+        [os.sys.executable, "-m", "asv_sampling.nodes.planner", "--ros-args", "-p", "journal_path:="],
+        env=ros_env, capture_output=True, text=True, timeout=50,
+    )
+    assert proc.returncode == 2 and "invalid ROS arguments" in proc.stderr and "Traceback" not in proc.stderr
 
 
 @pytest.mark.timeout(90)
@@ -302,6 +307,26 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     assert h.path_msg.header.frame_id == "map"
     assert st["decision_ms"]["max"] is not None and st["decision_ms"]["max"] < 1000.0
     print(f"decision latency in node: mean {st['decision_ms']['mean']:.3f} ms, max {st['decision_ms']['max']:.3f} ms")
+    assert stop_process(procs[0]) == 0  # SIGINT: clean shutdown
+
+
+@pytest.mark.timeout(60)
+def test_time_budget_ends_the_mission(tmp_path, ros_env, env_harness):
+    make, procs = env_harness
+    grid, start = make_grid(), (2, 3)
+    policy = make_theta(tmp_path / "theta.yaml")
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=50, time_budget=5.5,
+                  arrival_radius=0.5)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 30, "the time budget")
+    st = h.status
+    # one second of pose time per step: the pose stamped 6 s after the start ends it before a 7th sample
+    assert "time budget" in st["reason"] and st["samples"] == 6 and st["mission_time"] == 6.0
+    assert [tuple(c) for c in st["visited"]] == core_path(grid, policy, start, 5, SEED)
 
 
 def _bad_maps(grid: Grid) -> list[tuple[str, Float64MultiArray]]:
@@ -468,18 +493,32 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
 
 
 def test_shipped_params_file_matches_the_declared_defaults(tmp_path, monkeypatch):
-    """config/planner.yaml loads with --params-file for a namespaced planner and equals the code's defaults."""
+    """config/planner.yaml equals the code's defaults, and its node key reaches a namespaced planner."""
+    import yaml
+
     from asv_sampling.nodes.params import declare_specs
     from asv_sampling.nodes.planner import SPECS
     from asv_sampling.paths import share_path
 
+    doc = yaml.safe_load(share_path("config", "planner.yaml").read_text())
+    assert doc["/**/planner"]["ros__parameters"] == {s.name: s.default for s in SPECS}
+    doc["/**/planner"]["ros__parameters"]["horizon"] = 7
+    changed = tmp_path / "planner.yaml"
+    changed.write_text(yaml.safe_dump(doc))
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(share_path("config", "planner.yaml"))])
+    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(changed)])
     try:
         node = rclpy.create_node("planner", namespace="/boat3", context=ctx)
-        values = declare_specs(node, SPECS)
-        assert values == {s.name: s.default for s in SPECS}
+        assert declare_specs(node, SPECS)["horizon"] == 7
         node.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_help_without_ros():
+    out = subprocess.run([os.sys.executable, "-m", "asv_sampling.nodes.planner", "--help"], capture_output=True,
+                         text=True, timeout=30)
+    assert out.returncode == 0
+    for name in ("boat_index", "theta_file", "horizon", "comm_period", "arrival_radius", "journal_path", "seed"):
+        assert name in out.stdout

@@ -22,6 +22,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from asv_sampling.core.grid import GridError  # noqa: E402
 from asv_sampling.core.loaders import load_scoremap  # noqa: E402
 from asv_sampling.nodes.conversions import msg_to_grid  # noqa: E402
 from asv_sampling.nodes.params import (  # noqa: E402
@@ -95,6 +96,22 @@ def test_validators_and_help():
     assert parse_options("{normalize: true}") == {"normalize": True}
     with pytest.raises(ValueError, match="mapping"):
         parse_options("[1, 2]")
+
+
+def test_load_grid_applies_expression_options_and_overrides():
+    from asv_sampling.nodes.scoremap_publisher import SPECS, load_grid
+    from asv_sampling.paths import share_path
+
+    path = str(share_path("config", "fields", "reef_rgb.png"))
+    values = {s.name: s.default for s in SPECS}
+    values.update(scoremap_file=path, expression="g - r", loader_options="{clip_negative: true}",
+                  resolution=2.0, origin="1, 2", geo_origin="10.5, -3")
+    grid = load_grid(values)
+    expected = load_scoremap(path, expression="g - r", clip_negative=True)
+    assert np.array_equal(grid.scores, expected.scores)
+    assert (grid.resolution, grid.origin, grid.geo_origin) == (2.0, (1.0, 2.0), (10.5, -3.0))
+    with pytest.raises(GridError, match="no_such"):
+        load_grid({**values, "loader_options": "{no_such: 1}"})
 
 
 def test_help_does_not_start_ros():
@@ -265,11 +282,17 @@ def test_default_field_and_bad_file_at_start(tmp_path, ros_env, listener):
         assert stop_process(proc) == 0, log.read_text()
 
 
-def test_shipped_params_file_matches_the_declared_defaults(ctx):
+def test_shipped_params_file_matches_the_declared_defaults(ctx, tmp_path):
+    import yaml
+
     from asv_sampling.nodes.scoremap_publisher import SPECS
     from asv_sampling.paths import share_path
 
-    c = ctx(["x", "--ros-args", "--params-file", str(share_path("config", "scoremap_publisher.yaml"))])
-    node = rclpy.create_node("scoremap_publisher", context=c)
-    assert declare_specs(node, SPECS) == {s.name: s.default for s in SPECS}
+    doc = yaml.safe_load(share_path("config", "scoremap_publisher.yaml").read_text())
+    assert doc["scoremap_publisher"]["ros__parameters"] == {s.name: s.default for s in SPECS}
+    doc["scoremap_publisher"]["ros__parameters"]["poll_period"] = 2.5
+    changed = tmp_path / "p.yaml"
+    changed.write_text(yaml.safe_dump(doc))
+    node = rclpy.create_node("scoremap_publisher", context=ctx(["x", "--ros-args", "--params-file", str(changed)]))
+    assert declare_specs(node, SPECS)["poll_period"] == 2.5
     node.destroy_node()

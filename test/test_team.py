@@ -148,8 +148,7 @@ def test_no_communication_means_no_zeroing(field):
 
 
 def test_range_gates_delivery_in_the_simulator():
-    g = Grid(np.ones((30, 40)))  # D_max = 50 cells
-    # boats stuck on one-cell islands 5 cells apart (3, 4): exactly at 10 % of D_max they hear each other
+    # D_max = 50 cells; boats stuck on one-cell islands 5 cells apart (3, 4): exactly at 10 % of D_max they hear each other
     nav = np.zeros((30, 40), dtype=bool)
     nav[10, 10] = nav[13, 14] = True
     g = Grid(np.ones((30, 40)), nav)

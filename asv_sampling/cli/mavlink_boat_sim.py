@@ -36,7 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cruise-speed", type=float, default=2.0, help="CRUISE_SPEED m/s (default 2)")
     p.add_argument("--turn-rate", type=float, default=90.0, help="max turn rate deg/s (default 90)")
     p.add_argument("--accel", type=float, default=1.0, help="max acceleration m/s^2 (default 1)")
-    p.add_argument("--wp-radius", type=float, default=2.0, help="WP_RADIUS m (default 2)")
+    p.add_argument("--wp-radius", type=float, default=0.5,
+                   help="WP_RADIUS m (default 0.5: below the planners' arrival radius, as required of real boats; "
+                        "Rover's own default is 2)")
     p.add_argument("--ready-time", type=float, default=10.0, help="autopilot s until EKF/home ready (SITL ~40)")
     p.add_argument("--gps-fix-time", type=float, default=None, help="autopilot s until 3D fix (default 0.6*ready)")
     p.add_argument("--mode-change-time", type=float, default=None, help="mode changes refused before (default 3)")
@@ -44,7 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-junk", action="store_true", help="no plain-text junk on the port while initialising")
     p.add_argument("--no-flicker", action="store_true", help="no spurious early heartbeat")
     p.add_argument("--fs-gcs-enable", type=int, default=1, choices=(0, 1, 2), help="FS_GCS_ENABLE (default 1)")
-    p.add_argument("--fs-gcs-timeout", type=float, default=5.0, help="FS_GCS_TIMEOUT s (default 5)")
+    p.add_argument("--fs-gcs-timeout", type=float, default=None,
+                   help="FS_GCS_TIMEOUT, autopilot s (default 5 x max(1, speedup): 5 s of wall-clock silence, so a "
+                        "briefly starved ground station on a loaded test machine does not trip it at high speedup)")
     p.add_argument("--fs-action", type=int, default=2, choices=(0, 1, 2), help="FS_ACTION 0 none, 1 RTL, 2 Hold")
     p.add_argument("--sysid-mygcs", type=int, default=255, help="SYSID_MYGCS (default 255)")
     p.add_argument("--stream-hz", type=float, default=0.0, help="telemetry rate before any request (default 0)")
@@ -78,7 +82,7 @@ def _configs(args):
             cruise_speed=args.cruise_speed, turn_rate_dps=args.turn_rate, accel_max=args.accel,
             wp_radius=args.wp_radius, init_s=init, mode_change_s=mode_change, gps_fix_s=gps, ready_s=ready,
             junk=not args.no_junk, flicker=not args.no_flicker, fs_gcs_enable=args.fs_gcs_enable,
-            fs_gcs_timeout=args.fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
+            fs_gcs_timeout=5.0 * max(1.0, args.speedup) if args.fs_gcs_timeout is None else args.fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
             default_stream_hz=args.stream_hz, tick_hz=args.tick_hz, signing_key=key,
         ).validate()
         out.append((cfg, port))

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -55,6 +56,11 @@ class VisitMessage:
     cells: list[Cell]
     position: Cell | None = None
     target: Cell | None = None
+
+    @cached_property
+    def cells_array(self) -> np.ndarray:
+        """``cells`` as an (N, 2) int64 array, built once per message however many boats receive it."""
+        return np.array(self.cells, dtype=np.int64).reshape(-1, 2)
 
 
 # --- codec ------------------------------------------------------------------------------------------------

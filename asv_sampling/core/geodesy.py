@@ -6,11 +6,12 @@ the tangent plane of a point on the WGS-84 ellipsoid (height 0). Both directions
 geometry (no series), so ``geodetic_to_enu(*enu_to_geodetic(x, y, ...), ...)`` returns (x, y) to floating-point
 rounding (~1e-9 m), and the only approximation is the flatness of the map itself:
 
-* a distance measured in the map differs from the true geodesic distance on the ellipsoid by less than
-  ~1 mm anywhere within 3.6 km of the origin (a 5 km x 5 km field centred on it; measured against
-  Vincenty's inverse formula in test/test_geodesy.py and benchmarks/bench_mavlink.py), growing as d^3/(6 R^2).
-* a flat-earth (equirectangular) conversion with a spherical radius, as often used, is off by metres at the
-  same range; that is why we don't use it.
+* a distance measured in the map differs from the true geodesic distance on the ellipsoid by at most
+  0.36 mm over a 5 km x 5 km field centred on the origin (pairs up to 7 km apart; measured against Vincenty's
+  inverse formula in test/test_geodesy.py, which asserts < 1 mm, and benchmarks/bench_mavlink.py); the error
+  grows as d^3/(6 R^2).
+* a flat-earth (equirectangular) conversion with a spherical radius, as often used, is off by ~15 m over the
+  same field; that is why we don't use it.
 
 Pure numpy: scalars or arrays (broadcast) in, floats or arrays out.
 """

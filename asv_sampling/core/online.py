@@ -5,7 +5,8 @@ A brain owns one boat's belief and position. The simulator drives it with a tiny
 - ``begin()`` — sample the start cell (t = 0);
 - ``decide() -> bool`` — choose and make one move, sample the new cell; False when the boat stayed (no valid
   move or nothing to do), in which case it sampled nothing new;
-- ``hear(msg)`` — a teammate's broadcast arrived: zero its cells (and note its position/claim);
+- ``hear_all(msgs)`` — teammates' broadcasts arrived (one broadcast instant, sender order): zero their
+  cells in one batch (and note positions/claims);
 - ``extras() -> dict`` — optional fields of this boat's next broadcast (``position`` / ``target``);
 - ``at_broadcast_instant()`` — hook called at every broadcast instant after messages are delivered.
 
@@ -64,9 +65,10 @@ class PolicyBrain:
         self.belief.zero(self.cell)
         return True
 
-    def hear(self, msg: VisitMessage) -> None:
-        if msg.cells:
-            self.belief.zero_many(msg.cells)
+    def hear_all(self, msgs: list[VisitMessage]) -> None:
+        cells = _cells_of(msgs)
+        if len(cells):
+            self.belief.zero_many(cells)
 
     def extras(self) -> dict:
         return {}
@@ -146,12 +148,14 @@ class ShapingBrain(PolicyBrain):
             self.belief = self._shaped()
         return moved
 
-    def hear(self, msg: VisitMessage) -> None:
-        if msg.cells:
-            self.base.zero_many(msg.cells)
-            self.belief.zero_many(msg.cells)
-        if msg.position is not None and msg.sender != self.index:
-            self.others[msg.sender] = msg.position
+    def hear_all(self, msgs: list[VisitMessage]) -> None:
+        cells = _cells_of(msgs)
+        if len(cells):
+            self.base.zero_many(cells)
+            self.belief.zero_many(cells)
+        for msg in msgs:
+            if msg.position is not None and msg.sender != self.index:
+                self.others[msg.sender] = msg.position
 
     def extras(self) -> dict:
         return {"position": self.cell}
@@ -222,18 +226,28 @@ class MaximaBrain:
         self.values[self.cell] = 0.0
         return True
 
-    def hear(self, msg: VisitMessage) -> None:
-        if msg.cells:
-            idx = np.asarray(msg.cells, dtype=np.int64)
-            self.values[idx[:, 0], idx[:, 1]] = 0.0
-        if msg.sender != self.index and msg.target is not None:
-            self._incoming[msg.sender] = msg.target
+    def hear_all(self, msgs: list[VisitMessage]) -> None:
+        cells = _cells_of(msgs)
+        if len(cells):
+            self.values[cells[:, 0], cells[:, 1]] = 0.0
+        for msg in msgs:
+            if msg.sender != self.index and msg.target is not None:
+                self._incoming[msg.sender] = msg.target
 
     def extras(self) -> dict:
         return {"target": self.target} if self.target is not None else {}
 
     def at_broadcast_instant(self) -> None:
         self.claims, self._incoming = self._incoming, {}
+
+
+def _cells_of(msgs: list[VisitMessage]) -> np.ndarray:
+    """All cells of one instant's messages as one (N, 2) array: one belief update per receiver, not per message."""
+    if not msgs:
+        return np.empty((0, 2), dtype=np.int64)
+    if len(msgs) == 1:
+        return msgs[0].cells_array
+    return np.concatenate([m.cells_array for m in msgs])
 
 
 def components(grid: Grid) -> np.ndarray:

@@ -265,8 +265,8 @@ def simulate_team(
         if channel.enabled and channel.due(t):
             inbox = channel.broadcast(paths[:, t], alive, [b.extras() for b in brains])
             for j, msgs in enumerate(inbox):
-                for msg in msgs:
-                    brains[j].hear(msg)
+                if msgs:
+                    brains[j].hear_all(msgs)
             for j, b in enumerate(brains):
                 if alive[j]:
                     b.at_broadcast_instant()

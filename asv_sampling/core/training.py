@@ -64,6 +64,7 @@ class TrainConfig:
     gamma: float = 0.99
     optimizer: str = "adam"
     lr: float = 0.03
+    lr_final: float = 1.0  # learning rate at the last iteration, as a fraction of lr (linear decay)
     min_size: int = 32
     max_size: int = 96
     min_components: int = 2
@@ -93,6 +94,7 @@ class TrainConfig:
         need(0 < self.gamma <= 1, "gamma", self.gamma, "must be in (0, 1]")
         need(self.optimizer in OPTIMIZERS, "optimizer", self.optimizer, f"expected one of {OPTIMIZERS}")
         need(self.lr > 0 and math.isfinite(self.lr), "lr", self.lr, "must be a positive number")
+        need(0 < self.lr_final <= 1, "lr_final", self.lr_final, "must be a fraction in (0, 1]")
         need(3 <= self.min_size <= self.max_size, "min_size/max_size", (self.min_size, self.max_size),
              "need 3 <= min_size <= max_size")
         need(1 <= self.min_components <= self.max_components, "min_components/max_components",
@@ -458,7 +460,7 @@ def _save_checkpoint(path: Path, cfg: TrainConfig, it: int, policy: Policy, opt:
 
 
 _RESUME_KEYS = ("seed", "layout_kind", "levels", "contrast", "action_set", "parametrization", "horizon", "fields_per_batch",
-                "rollouts_per_field", "discount", "kappa", "gamma", "optimizer", "lr", "min_size", "max_size",
+                "rollouts_per_field", "discount", "kappa", "gamma", "optimizer", "lr", "lr_final", "min_size", "max_size",
                 "min_components", "max_components", "island_prob")
 
 
@@ -532,6 +534,8 @@ def train(
             grad = batch_gradient(policy, batch)
             result.rollout_seconds += time.perf_counter() - t0
             result.env_steps += m * cfg.horizon
+            frac = it / max(cfg.iterations - 1, 1)
+            opt.lr = cfg.lr * (1.0 - (1.0 - cfg.lr_final) * frac)
             policy.theta = opt.step(policy.theta, grad)
             train_ret = float(batch.returns.mean())
             done = it + 1

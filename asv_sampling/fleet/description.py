@@ -592,7 +592,9 @@ def build_processes(fleet: FleetConfig, grid: Any = None, journal_dir: str | Pat
                     ProcessSpec(
                         "mavlink_boat_sim", "mavlink_boat_sim", f"{PKG}.cli.mavlink_boat_sim", ns,
                         args=("--port", str(port), "--speedup", repr(float(s.time_scale)),
-                              "--lat", repr(float(lat)), "--lon", repr(float(lon))),
+                              "--lat", repr(float(lat)), "--lon", repr(float(lon)),
+                              "--cruise-speed", repr(float(s.max_speed)),
+                              "--turn-rate", repr(math.degrees(float(s.max_turn_rate)))),
                         ros=False, boat=b.name,
                     )
                 )
@@ -618,14 +620,24 @@ def build_processes(fleet: FleetConfig, grid: Any = None, journal_dir: str | Pat
     return specs
 
 
+def radios_off(fleet: FleetConfig) -> bool:
+    """A range of 0 (fraction or metres) means no communication at all, as in the core simulator."""
+    c = fleet.comms
+    return (c.comm_range is not None and c.comm_range <= 0) or (c.comm_range_m is not None and c.comm_range_m <= 0)
+
+
 def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | Path | None) -> dict[str, Any]:
-    """The planner's parameters for one boat (names from nodes/planner.py), fleet 'planner' extras last."""
+    """The planner's parameters for one boat (names from nodes/planner.py), fleet 'planner' extras last.
+
+    With the radios off (range 0) planners do not broadcast (comm_period 0), so nothing is sent or counted,
+    exactly like ``simulate_team``'s disabled channel.
+    """
     theta = boat.theta or fleet.theta
     params: dict[str, Any] = {
         "boat_index": boat.index,
         "horizon": int(fleet.horizon),
         "seed": int(fleet.seed),
-        "comm_period": int(fleet.comms.comm_period),
+        "comm_period": 0 if radios_off(fleet) else int(fleet.comms.comm_period),
         "arrival_radius": float(fleet.sim.arrival_radius),
         "gamma": float(fleet.gamma),
         "n_boats": int(fleet.n_boats),
@@ -637,3 +649,29 @@ def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | 
         params["journal_path"] = str(Path(journal_dir) / f"{boat.name}.journal")
     params.update(_plain(dict(fleet.planner)))
     return params
+
+
+def launch_entries(specs: Sequence[ProcessSpec]) -> list[dict[str, Any]]:
+    """What launch/fleet.launch.py creates, as plain data (tested here; the launch file only maps it).
+
+    ROS nodes -> ``launch_ros.actions.Node(**entry['node'])``; plain executables (the MAVLink simulator) ->
+    ``launch.actions.ExecuteProcess(cmd=entry['cmd'])`` via ``ros2 run``.
+    """
+    out: list[dict[str, Any]] = []
+    for s in specs:
+        if s.ros:
+            out.append({
+                "kind": "node",
+                "node": {
+                    "package": PKG,
+                    "executable": s.executable,
+                    "name": s.name,
+                    "namespace": s.namespace or "/",
+                    "parameters": [_plain(dict(s.parameters))],
+                    "arguments": list(s.args),
+                    "output": "screen",
+                },
+            })
+        else:
+            out.append({"kind": "process", "cmd": ["ros2", "run", PKG, s.executable, *s.args], "name": s.key})
+    return out

@@ -400,6 +400,7 @@ class MavlinkClient:
         next_open = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
+            self._check_link(now)
             if self._conn is None:
                 if now < next_open:
                     self._stop.wait(min(0.05, next_open - now))
@@ -418,7 +419,6 @@ class MavlinkClient:
                 self._last_hb = now
                 self._send("heartbeat_send", mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                            mavlink.MAV_STATE_ACTIVE)
-            self._check_link(now)
             self._maintain(now)
             if not got:
                 self._wait_readable(0.01)

@@ -22,7 +22,8 @@ other directly, so a test or rehearsal exercises the same message path as a flee
 - Counters per boat, latched on ``/comms/stats`` (std_msgs/String JSON): ``sent_messages``/``sent_bytes`` (its
   broadcasts, as the core's ``CommStats``), ``received_messages``/``received_bytes`` (deliveries to it), ``lost``
   (deliveries to it dropped by the loss model), ``out_of_range``, ``dropped_queue``, ``rejected``; ``totals`` sums
-  them. Published at most every ``stats_period`` wall seconds when changed, and on shutdown.
+  them; also ``alive`` (boats heard within the timeout), ``positions`` (last pose, map metres), ``range_m``.
+  Published at most every ``stats_period`` wall seconds when changed.
 - ``/fleet/markers`` (MarkerArray) every 1/``marker_rate`` wall seconds: a sphere per boat (grey when forgotten),
   its pose trail (line strip) and its communication disk.
 """
@@ -139,6 +140,7 @@ def _node_class() -> type:
             self._deliveries: list = []  # heap of (due, seq, receiver, bytes)
             self._seq = 0
             self._stats_dirty = True
+            self._last_alive: list[str] = []
             self._steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._stats_pub = self.create_publisher(String, "/comms/stats", latched)
             self._marker_pub = self.create_publisher(MarkerArray, "/fleet/markers", 10)
@@ -197,6 +199,7 @@ def _node_class() -> type:
                 self.get_logger().error(f"refused /scoremap, keeping the last good one: {exc}")
                 return
             self._grid = grid
+            self._stats_dirty = True  # range_m may have changed
 
         def range_m(self) -> float | None:
             """Communication radius in metres, or None while it needs a scoremap not yet received."""
@@ -225,11 +228,15 @@ def _node_class() -> type:
             if not (math.isfinite(x) and math.isfinite(y)) or msg.header.frame_id not in ("map", ""):
                 self.get_logger().warning(f"{name}: ignored pose ({x}, {y}) in frame {msg.header.frame_id!r}")
                 return
+            t = self.now()
+            if not self._alive(link, t):
+                self._stats_dirty = True  # the 'alive' list changes: (re)heard boat
             link.position = (x, y)
-            link.last_heard = self.now()
+            link.last_heard = t
             trail = link.trail
             if not trail or math.hypot(trail[-1][0] - x, trail[-1][1] - y) > 0.25:
                 trail.append((x, y))
+                self._stats_dirty = True  # positions in the stats moved
                 if len(trail) > self.p["trail_length"]:
                     del trail[: len(trail) - self.p["trail_length"]]
 
@@ -323,13 +330,17 @@ def _node_class() -> type:
             totals = {k: int(sum(b[k] for b in boats.values())) for k in COUNTERS}
             t = self.now()
             alive = [n for n, b in self._boats.items() if self._alive(b, t)]
-            return {"boats": boats, "totals": totals, "alive": alive, "range_m": self.range_m(), "time": t}
+            positions = {n: list(b.position) for n, b in self._boats.items() if b.position is not None}
+            return {"boats": boats, "totals": totals, "alive": alive, "positions": positions,
+                    "range_m": self.range_m(), "time": t}
 
         def _publish_stats(self, force: bool = False) -> None:
-            if not (self._stats_dirty or force):
+            st = self.stats()
+            if not (self._stats_dirty or force or st["alive"] != self._last_alive):
                 return
             self._stats_dirty = False
-            self._stats_pub.publish(String(data=json.dumps(self.stats(), sort_keys=True)))
+            self._last_alive = st["alive"]
+            self._stats_pub.publish(String(data=json.dumps(st, sort_keys=True)))
 
         def _publish_markers(self) -> None:
             t = self.now()

@@ -252,7 +252,12 @@ def node_main(
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     errors = (ParamError, *domain_errors)
-    rclpy.init(args=argv)
+    try:
+        rclpy.init(args=argv)
+    except Exception as exc:  # noqa: BLE001 - rcl reports malformed --ros-args as a bare RCLError
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{prog}: error: invalid ROS arguments: {reason}", file=sys.stderr, flush=True)
+        return 2
     node = None
     code = 0
     try:

@@ -42,6 +42,7 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 POSE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 VISITS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
+PATH_PERIOD = 0.5  # s, wall time between Path messages (always sent at the end)
 WAITING, RUNNING, DONE, FAILED = "waiting_scoremap", "running", "done", "failed"
 
 SPECS = (
@@ -123,6 +124,8 @@ class Planner(Node):
         self.t_start: float | None = None
         self.last_stamp: float | None = None
         self.journal: Any = None
+        self._path: Any = None
+        self._path_dirty, self._path_sent = False, -1e9
         self.latency_ms: list[float] = []
         self.refused = {"scoremap": 0, "visits": 0, "cells": 0}
 
@@ -138,6 +141,7 @@ class Planner(Node):
         self.create_subscription(PoseStamped, "pose", self._on_pose, POSE_QOS)
         self.create_subscription(UInt8MultiArray, "visits_in", self._on_visits, VISITS_QOS)
         self._String = String
+        self.create_timer(PATH_PERIOD, self._flush_path)
         self.get_logger().info(
             f"planner boat {self.boat} ({self.name_}): θ {theta_file} [{self.policy.action_set}, "
             f"{self.policy.parametrization}, hash {self.theta_hash}], horizon {self.p['horizon']}, "
@@ -260,9 +264,18 @@ class Planner(Node):
             f"{self.decisions} decisions"
         )
         self.state = RUNNING
-        self._publish_path()
+        self._publish_path(now=True)
         if not self._check_end():
             self._decide()
+
+    def _journal(self, method: str, *args: Any) -> None:
+        """Write one record; a journal that cannot be written ends the mission (resume would be unsafe)."""
+        if self.journal is None or self.exit_code is not None:
+            return
+        try:
+            getattr(self.journal, method)(*args)
+        except OSError as exc:
+            self._fatal(f"cannot write journal {self.journal.path}: {exc.strerror or exc}")
 
     def _open_new_journal(self) -> bool:
         from asv_sampling.core.journal import Journal, JournalError
@@ -276,7 +289,7 @@ class Planner(Node):
             self._fatal(f"cannot open journal: {exc}")
             return False
         for sender, seq, cells in self._unjournaled:
-            self.journal.record_heard(sender, seq, cells)
+            self._journal("record_heard", sender, seq, cells)
         self._unjournaled.clear()
         return True
 
@@ -325,11 +338,10 @@ class Planner(Node):
         self.stamps.append(stamp)
         self.collected.append(gained)
         self.outbox.append(cell)
-        if self.journal is not None:
-            self.journal.record_sample(
-                cell, stamp, stamp - (self.t_start or stamp), self.decisions, self.heading,
-                self.rng.bit_generator.state,
-            )
+        self._journal(
+            "record_sample", cell, stamp, stamp - (self.t_start or stamp), self.decisions, self.heading,
+            self.rng.bit_generator.state,
+        )
         self._publish_path()
 
     def _maybe_broadcast(self) -> None:
@@ -358,6 +370,7 @@ class Planner(Node):
     def _finish(self, reason: str) -> bool:
         self.state, self.reason, self.target = DONE, reason, None
         self.get_logger().info(f"mission done ({reason}): {len(self.visited)} samples")
+        self._publish_path(now=True)
         self.publish_status()
         return True
 
@@ -428,16 +441,40 @@ class Planner(Node):
             return
         self.belief.zero_many(fresh)
         if self.journal is not None:
-            self.journal.record_heard(visit.sender, visit.seq, fresh)
+            self._journal("record_heard", visit.sender, visit.seq, fresh)
         else:
             self._unjournaled.append((visit.sender, visit.seq, fresh))
 
     # --- outputs -----------------------------------------------------------------------------------------------
-    def _publish_path(self) -> None:
-        from asv_sampling.nodes.conversions import path_msg, sec_to_stamp
+    def _publish_path(self, now: bool = False) -> None:
+        """Publish the visited path, at most every PATH_PERIOD s unless ``now``.
 
-        if self.grid is not None:
-            self.path_pub.publish(path_msg(self.grid, self.visited, [sec_to_stamp(t) for t in self.stamps]))
+        Why throttled: the Path grows with the mission and converting it to a message costs O(H), so publishing
+        it on every sample would make a mission O(H^2); RViz and recorders do not need every step instantly
+        (the status carries the full visited list on every sample).
+        """
+        from asv_sampling.nodes.conversions import cell_pose, path_msg, sec_to_stamp
+
+        self._path_dirty = True
+        wall = time.monotonic()
+        if self.grid is None or (not now and wall - self._path_sent < PATH_PERIOD):
+            return
+        self._path_dirty, self._path_sent = False, wall
+        if self._path is None or len(self._path.poses) > len(self.visited):
+            self._path = path_msg(self.grid, self.visited, [sec_to_stamp(t) for t in self.stamps])
+        while len(self._path.poses) < len(self.visited):
+            i = len(self._path.poses)
+            self._path.poses.append(
+                cell_pose(self.grid, self.visited[i], sec_to_stamp(self.stamps[i]), self.visited[i - 1] if i else None)
+            )
+        if self.stamps:
+            self._path.header.stamp = sec_to_stamp(self.stamps[-1])
+        self.path_pub.publish(self._path)
+
+    def _flush_path(self) -> None:
+        """Timer (node clock, so possibly fast sim time): send a pending path, still at most every PATH_PERIOD."""
+        if self._path_dirty:
+            self._publish_path()
 
     def status(self) -> dict[str, Any]:
         t0 = self.t_start

@@ -15,8 +15,10 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
 
 from asv_sampling.core.grid import Grid, GridError
 from asv_sampling.nodes.params import (
@@ -90,6 +92,7 @@ def _options_validator(value: Any) -> str | None:
 
 SPECS = (
     ParamSpec("scoremap_file", "", "scoremap file (.npy/.npz/image/nav2 yaml/bathymetry); '' = built-in demo field"),
+    ParamSpec("expression", "", "band expression for image scoremaps, e.g. 'g - r'; '' = the loader's default"),
     ParamSpec(
         "loader_options", "", "options for load_scoremap as a YAML mapping, e.g. '{band_expression: \"b1\"}'",
         _options_validator,
@@ -110,6 +113,8 @@ def load_grid(values: dict[str, Any]) -> Grid:
 
     path = str(values["scoremap_file"]) or str(default_scoremap_path())
     opts = parse_options(values["loader_options"])
+    if str(values["expression"]):
+        opts["expression"] = str(values["expression"])
     try:
         grid = load_scoremap(path, **opts)
     except TypeError as exc:  # unknown option names reach the loader as keyword arguments
@@ -133,11 +138,12 @@ def load_grid(values: dict[str, Any]) -> Grid:
 class ScoremapPublisher(Node):
     """Publishes /scoremap (exact) and /scoremap/occupancy (RViz), both latched."""
 
-    FILE_PARAMS = ("scoremap_file", "loader_options", "resolution", "origin", "geo_origin")
+    FILE_PARAMS = ("scoremap_file", "expression", "loader_options", "resolution", "origin", "geo_origin")
 
     def __init__(self) -> None:
         super().__init__("scoremap_publisher")
         self._ready = False
+        self._trial: Grid | None = None  # the grid a run-time parameter change was validated with
         self.values = declare_specs(self, SPECS, on_change=self._on_param)
         # file-dependent parameters are also checked by a trial load, so a bad value is refused, not applied
         for name in self.FILE_PARAMS:
@@ -145,9 +151,7 @@ class ScoremapPublisher(Node):
         self.version = 0
         self.grid = load_grid(self.values)  # bad at start-up: GridError -> exit 2 with the reason
         self._stamp = self._file_stamp()
-        self.pub = self.create_publisher(_msg_type(), SCOREMAP_TOPIC, LATCHED)
-        from nav_msgs.msg import OccupancyGrid
-
+        self.pub = self.create_publisher(Float64MultiArray, SCOREMAP_TOPIC, LATCHED)
         self.occ_pub = self.create_publisher(OccupancyGrid, OCCUPANCY_TOPIC, LATCHED)
         self.publish()
         self.timer = self.create_timer(float(self.values["poll_period"]), self._poll)
@@ -174,7 +178,7 @@ class ScoremapPublisher(Node):
             self.timer.cancel()
             self.timer = self.create_timer(float(value), self._poll)
         elif name in self.FILE_PARAMS:
-            self.grid = getattr(self, "_trial", None) or load_grid(self.values)
+            self.grid = self._trial if self._trial is not None else load_grid(self.values)
             self._trial = None
             self._stamp = self._file_stamp()
             self.get_logger().info(f"parameter {name} changed: republishing")
@@ -217,12 +221,6 @@ class ScoremapPublisher(Node):
         self.get_logger().info(
             f"published scoremap v{self.version}: {h}x{w} cells of {self.grid.resolution} m from {self.grid.source}"
         )
-
-
-def _msg_type():
-    from std_msgs.msg import Float64MultiArray
-
-    return Float64MultiArray
 
 
 def main(argv: list[str] | None = None) -> int:

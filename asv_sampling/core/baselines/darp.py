@@ -3,22 +3,30 @@ regions, one per robot, then cover each region with a spanning-tree coverage tou
 
 The division iterates ``E_i = m_i * D_i * C_i * R`` and assigns each cell to ``argmin_i E_i``:
 
-- ``D_i``: evaluation matrix, the geodesic (4-connected, obstacle-aware) move count from robot i's seed cell,
-  scaled to [0, 1]. The paper uses Euclidean distance; geodesic distance keeps regions sensible around obstacles.
-- ``m_i``: balance correction, the paper's gradient step on ``J_i = (k_i - f_i)^2 / 2``:
-  ``m_i <- m_i + eta * (k_i - f_i) / f_i`` (``k_i`` cells assigned, ``f_i`` the fair share; the division by
-  ``f_i`` makes ``eta`` independent of map size). A robot with too many cells looks farther away.
+- ``D_i``: evaluation matrix, an obstacle-aware near-Euclidean distance from robot i's seed cell (8-connected
+  Dijkstra, diagonal steps sqrt(2), no corner cutting, tiny Euclidean tie-breaker), scaled to [0, 1]. The paper
+  uses plain Euclidean distance; geodesic distance keeps regions sensible around obstacles, and 4-connected move
+  counts are avoided on purpose: L1 bisectors contain 2-D tie areas, so a balance correction flips whole blocks
+  of cells at once and balance can become unreachable (observed: stuck for thousands of iterations).
+- ``m_i``: balance correction, the paper's gradient step on ``J_i = (k_i - f_i)^2 / 2`` taken on ``log m_i``:
+  ``m_i <- m_i * exp(s_i * e_i)`` with ``e_i = (k_i - f_i) / f_i`` (``k_i`` cells assigned, ``f_i`` the fair
+  share; relative error so the step is independent of map size). A robot with too many cells looks farther
+  away. The step ``s_i`` starts at ``eta``, halves whenever ``e_i`` changes sign and grows back by 10 % per
+  iteration otherwise: with multiplicative weights the region of a robot close to another changes violently
+  with the weight ratio, and a fixed step oscillated forever in tests.
 - ``C_i``: connectivity correction, accumulated multiplicatively while robot i's region is split: from the
   Euclidean distance to the part containing the seed (``d_own``) and to its other parts (``d_other``), each
   normalised to [0, 1], ``C = 1 + cv * (2 * (x - min) / (max - min) - 1)`` with ``x = d_own - d_other``; cells
   near the detached parts get dearer for i, cells near its own part cheaper.
-- ``R``: a fresh small random influence in ``[1 - r, 1 + r]`` each iteration (seeded) that breaks ties/cycles.
+- ``R``: a fresh small random influence in ``[1 - r, 1 + r]`` per robot and cell each iteration (seeded).
 
 Termination: every region is one 4-connected component containing its seed and every ``|k_i - f_i|`` is within
-``max(1, tol * f_i)``. When stuck (``patience`` iterations without success) ``tol`` is doubled (the paper's
-relaxation of the termination threshold). Iterations are bounded by ``max_iter``. Fair shares are per navigable
-component: ``f_i`` = size of the component holding seed i / number of seeds in it, so seeds in separate water
-bodies do not make the division infeasible; cells reachable from no seed are left unassigned (-1).
+``max(1, tol * f_i)`` (``tol`` starts at ``balance_tol``). When stuck (``patience`` iterations without success)
+the thresholds are relaxed: ``tol`` doubles (capped at ``max_tol``; the paper's relaxation of the termination
+threshold) and the connectivity variation ``cv`` doubles (capped at 0.1) to push harder on split regions.
+Iterations are bounded by ``max_iter``. Fair shares are per navigable component: ``f_i`` = size of the component
+holding seed i / number of seeds in it, so seeds in separate water bodies do not make the division infeasible;
+cells reachable from no seed are left unassigned (-1).
 
 Fallback (documented, never an endless loop): if no connected division was met within ``max_iter`` the best
 connected assignment seen is returned (smallest imbalance); if none was connected at all, or region growing is
@@ -40,8 +48,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt, label
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ..astar import astar
 from ..grid import Cell, Grid
@@ -167,9 +175,19 @@ def _imbalance(counts: np.ndarray, fair: np.ndarray, active: np.ndarray) -> floa
     return float(np.max(np.abs(counts[active] - fair[active]) / fair[active]))
 
 
-def _connected(assign: np.ndarray, i: int, seed: Cell) -> tuple[bool, np.ndarray, int]:
-    labels, n = label(assign == i, structure=_FOUR)
-    return n <= 1 and labels[seed] > 0, labels, n
+def _neighbour_pairs(valid: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """4-neighbour pairs of assignable cells, as indices into the flat list of those cells."""
+    h, w = valid.shape
+    idx = np.arange(h * w).reshape(h, w)
+    a: list[np.ndarray] = []
+    b: list[np.ndarray] = []
+    both = valid[:, :-1] & valid[:, 1:]
+    a.append(idx[:, :-1][both])
+    b.append(idx[:, 1:][both])
+    both = valid[:-1, :] & valid[1:, :]
+    a.append(idx[:-1, :][both])
+    b.append(idx[1:, :][both])
+    return pos[np.concatenate(a)], pos[np.concatenate(b)]
 
 
 def darp_partition(
@@ -179,18 +197,19 @@ def darp_partition(
     seed: int = 0,
     max_iter: int = 4000,
     balance_tol: float = 0.01,
-    patience: int = 300,
+    max_tol: float = 0.25,
+    patience: int = 150,
     eta: float = 0.2,
     cc_variation: float = 0.01,
     random_level: float = 1e-4,
 ) -> DarpResult:
     """Divide the navigable cells among distinct ``seeds`` (see module docstring); deterministic given ``seed``."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     seeds = validate_starts(grid, seeds, 0, "darp_partition")
     for name, value, lo in (("max_iter", max_iter, 1), ("patience", patience, 1)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
             raise BaselineError(f"darp_partition: {name} must be an integer >= {lo}, got {value!r}")
-    for name, value in (("balance_tol", balance_tol), ("eta", eta), ("cc_variation", cc_variation),
+    for name, value in (("balance_tol", balance_tol), ("max_tol", max_tol), ("eta", eta), ("cc_variation", cc_variation),
                         ("random_level", random_level)):
         if not np.isfinite(value) or value < 0:
             raise BaselineError(f"darp_partition: {name} must be a finite number >= 0, got {value!r}")
@@ -213,51 +232,67 @@ def darp_partition(
         if active[i]:
             same = [j for j in range(k) if active[j] and comp[seeds[j]] == comp[s]]
             fair[i] = float((comp == comp[s]).sum()) / len(same)
+    # Work on the flat list of assignable cells: (K, N) rows are contiguous and cheap to scan.
+    h, w = grid.shape
+    pos = -np.ones(h * w, dtype=np.int64)
+    vflat = np.flatnonzero(valid.ravel())
+    n_v = vflat.size
+    pos[vflat] = np.arange(n_v)
+    seed_pos = np.array([pos[r * w + c] for r, c in seeds])
+    pairs = _neighbour_pairs(valid, pos)
     finite_max = max(float(dist[reach].max()), 1.0)
-    base = np.where(reach, dist / finite_max, np.inf)
+    base = dist.reshape(k, -1)[:, vflat] / finite_max  # inf where robot i cannot reach
+    shaped = base.copy()  # base * accumulated connectivity correction
     rng = np.random.default_rng(seed)
     m = np.ones(k)
     step = np.full(k, float(eta))
     prev_err = np.zeros(k)
-    cacc = np.ones((k, *grid.shape))
     tol = float(balance_tol)
+    cv = max(float(cc_variation), 0.0)
     stuck = 0
     best: tuple[float, np.ndarray] | None = None
     converged = False
-    assign = np.full(grid.shape, -1, dtype=np.int64)
+    owner = np.zeros(n_v, dtype=np.int64)
     counts = np.zeros(k)
     iterations = 0
+    act = [i for i in range(k) if active[i]]
     while iterations < max_iter:
         iterations += 1
-        noise = 1.0 + random_level * (2.0 * rng.random((k, *grid.shape)) - 1.0)
-        energy = m[:, None, None] * base * cacc * noise
-        assign = np.argmin(energy, axis=0).astype(np.int64)
-        assign[~valid] = -1
-        for i, s in enumerate(seeds):
-            if active[i]:
-                assign[s] = i
-        counts = np.bincount(assign[assign >= 0], minlength=k).astype(np.float64)
-        all_connected = True
-        for i, s in enumerate(seeds):
-            if not active[i]:
-                continue
-            ok, labels, n = _connected(assign, i, s)
-            if ok:
-                continue
-            all_connected = False
-            own = labels == labels[s]
-            other = (labels > 0) & ~own
-            d_own = distance_transform_edt(~own)
-            d_other = distance_transform_edt(~other)
-            x = d_own / max(float(d_own.max()), 1e-12) - d_other / max(float(d_other.max()), 1e-12)
-            span = float(x.max() - x.min())
-            if span > 0:
-                cacc[i] *= 1.0 + cc_variation * (2.0 * (x - x.min()) / span - 1.0)
+        low = np.full(n_v, np.inf)
+        owner[:] = act[0]
+        for i in act:
+            # m_i * shaped_i * R with R uniform in [1 - r, 1 + r], in few passes over the cells
+            noise = rng.random(n_v, dtype=np.float32)
+            e = shaped[i] * (m[i] * (1.0 - random_level) + (2.0 * random_level * m[i]) * noise)
+            better = e < low
+            np.copyto(low, e, where=better)
+            owner[better] = i
+        owner[seed_pos[act]] = act
+        counts = np.bincount(owner, minlength=k).astype(np.float64)
+        same = owner[pairs[0]] == owner[pairs[1]]
+        graph = coo_matrix((np.ones(int(same.sum())), (pairs[0][same], pairs[1][same])), shape=(n_v, n_v))
+        n_comp, comp_lab = connected_components(graph, directed=False)
+        all_connected = n_comp == len(act)
+        if not all_connected:
+            parts = np.bincount(np.unique(owner * n_comp + comp_lab) // n_comp, minlength=k)
+            for i in np.flatnonzero(parts > 1):
+                own_v = comp_lab == comp_lab[seed_pos[i]]
+                other_v = (owner == i) & ~own_v
+                own = np.zeros(h * w, dtype=bool)
+                own[vflat[own_v]] = True
+                other = np.zeros(h * w, dtype=bool)
+                other[vflat[other_v]] = True
+                d_own = distance_transform_edt(~own.reshape(h, w)).ravel()[vflat]
+                d_other = distance_transform_edt(~other.reshape(h, w)).ravel()[vflat]
+                x = d_own / max(float(d_own.max()), 1e-12) - d_other / max(float(d_other.max()), 1e-12)
+                span = float(x.max() - x.min())
+                if span > 0:
+                    shaped[i] *= 1.0 + cv * (2.0 * (x - x.min()) / span - 1.0)
         within = np.abs(counts - fair) <= np.maximum(1.0, tol * fair)
         if all_connected:
             imb = _imbalance(counts, fair, active)
             if best is None or imb < best[0]:
-                best = (imb, assign.copy())
+                best = (imb, owner.copy())
             if within[active].all():
                 converged = True
                 break
@@ -268,9 +303,19 @@ def darp_partition(
         m = m * np.exp(step * np.clip(err, -1.0, 1.0))
         m = m / np.exp(np.log(m[active]).mean())
         stuck += 1
-        if stuck >= patience:
-            tol = tol * 2.0 if tol > 0 else 0.01
+        if stuck >= patience:  # stuck: relax the balance threshold (doubling, capped at max_tol)
+            tol = min(tol * 2.0 if tol > 0 else 0.01, max(max_tol, balance_tol))
+            cv = min(cv * 2.0, 0.1) if cv > 0 else 0.0
             stuck = 0
+
+    def to_grid(flat_owner: np.ndarray) -> np.ndarray:
+        out = np.full(h * w, -1, dtype=np.int64)
+        out[vflat] = flat_owner
+        return out.reshape(h, w)
+
+    assign = to_grid(owner)
+    if best is not None:
+        best = (best[0], to_grid(best[1]))
     method = "darp"
     if not converged:
         grown = _region_growing(valid, seeds, list(active))
@@ -291,6 +336,7 @@ def darp_partition(
         "fair_share": [float(f) for f in fair],
         "unassigned_navigable": int((nav & (assign < 0)).sum()),
         "time_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
     }
     return DarpResult(assignment=assign, seeds=list(seeds), stats=stats)
 

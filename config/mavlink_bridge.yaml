@@ -1,0 +1,23 @@
+# Defaults of the mavlink_bridge node (one per boat, namespace /boatN).
+/**:
+  ros__parameters:
+    boat_index: 0
+    connection: "tcp:127.0.0.1:5760"   # SITL instance I: tcp:127.0.0.1:<5760+10*I>; radio: "/dev/ttyUSB0,57600"
+    source_system: 255                 # our sysid as a GCS: must equal the vehicle's SYSID_MYGCS
+    source_component: 190              # MAV_COMP_ID_MISSIONPLANNER
+    target_system: 0                   # 0: the first autopilot heard
+    target_component: 1
+    geo_origin: ""                     # "lat, lon" of map x=y=0; "" = from /scoremap
+    arrival_radius: 3.0                # m, reported in vehicle_state (keep >= the vehicle's WP_RADIUS)
+    fence_margin: 0.0                  # m the grid bounds are shrunk by (keep < resolution / 2)
+    auto_arm: true                     # wait ready -> GUIDED -> arm once per link session
+    connect_timeout: 60.0              # s
+    ready_timeout: 120.0               # s (SITL needs ~40 s of autopilot time after boot)
+    command_timeout: 5.0               # s per mode/arm attempt
+    command_retries: 5
+    link_timeout: 3.0                  # s without a vehicle heartbeat = link lost
+    heartbeat_rate: 1.0                # GCS heartbeats per autopilot second
+    telemetry_rate: 5.0                # GLOBAL_POSITION_INT per autopilot second
+    resend_period: 1.0                 # autopilot s between target re-sends
+    signing_key_file: ""               # MAVLink 2 signing key ('' = none)
+    hold_on_exit: true                 # HOLD when the node stops

@@ -1,0 +1,318 @@
+"""comms_emulator over real DDS: range gating, exactly-once delivery, loss, latency, bandwidth, forgetting, params.
+
+The emulator runs as its own process (procs.spawn_module); this test process plays the boats with its own rclpy
+node on the test's ROS domain. Every wait is on a condition (a message, a match, a counter), never a bare sleep.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from asv_sampling.core.comms import decode_visits, encode_visits
+from asv_sampling.procs import spawn_module, stop_process
+
+rclpy = pytest.importorskip("rclpy")
+
+BOATS = ("boat0", "boat1", "boat2")
+
+
+class Harness:
+    """A test-side node publishing boats' poses/visits and collecting visits_in and /comms/stats."""
+
+    def __init__(self, monkeypatch, env: dict[str, str], boats=BOATS) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String, UInt8MultiArray
+
+        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
+            monkeypatch.setenv(k, env[k])
+        self.ctx = Context()
+        rclpy.init(args=[], context=self.ctx)
+        self.node = Node("comms_test", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        vq = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.PoseStamped, self.UInt8MultiArray = PoseStamped, UInt8MultiArray
+        self.pose_pub = {b: self.node.create_publisher(PoseStamped, f"/{b}/pose", 10) for b in boats}
+        self.out_pub = {b: self.node.create_publisher(UInt8MultiArray, f"/{b}/visits_out", vq) for b in boats}
+        self.inbox: dict[str, list[tuple[float, bytes]]] = {b: [] for b in boats}
+        for b in boats:
+            self.node.create_subscription(
+                UInt8MultiArray, f"/{b}/visits_in",
+                lambda m, b=b: self.inbox[b].append((time.monotonic(), bytes(m.data))), vq,
+            )
+        self.stats: dict = {}
+        self.node.create_subscription(String, "/comms/stats", self._on_stats, latched)
+
+    def _on_stats(self, msg) -> None:
+        self.stats = json.loads(msg.data)
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > end:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def wait_matched(self, boats=BOATS, timeout: float = 20.0) -> None:
+        n = self.node
+        self.spin_until(
+            lambda: all(
+                n.count_subscribers(f"/{b}/pose") >= 1
+                and n.count_subscribers(f"/{b}/visits_out") >= 1
+                and n.count_publishers(f"/{b}/visits_in") >= 1
+                for b in boats
+            ),
+            timeout, "the emulator's subscriptions and publishers to match",
+        )
+
+    def pose(self, boat: str, x: float, y: float) -> None:
+        m = self.PoseStamped()
+        m.header.frame_id = "map"
+        m.pose.position.x, m.pose.position.y = float(x), float(y)
+        m.pose.orientation.w = 1.0
+        self.pose_pub[boat].publish(m)
+
+    def send(self, boat: str, data: bytes) -> None:
+        m = self.UInt8MultiArray()
+        m.data = data
+        self.out_pub[boat].publish(m)
+
+    def place(self, positions: dict[str, tuple[float, float]], timeout: float = 10.0) -> None:
+        """Publish poses until the emulator's stats list exactly these boats alive, at these positions."""
+        want = sorted(positions)
+
+        def alive() -> bool:
+            for b, (x, y) in positions.items():
+                self.pose(b, x, y)
+            known = self.stats.get("positions", {})
+            return sorted(self.stats.get("alive", [])) == want and all(
+                known.get(b) == [x, y] for b, (x, y) in positions.items()
+            )
+
+        self.spin_until(alive, timeout, f"boats {want} alive in /comms/stats")
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def start_emulator(env, tmp_path, *params: str) -> subprocess.Popen:
+    args = ["--ros-args", "-p", "roster:=[boat0,boat1,boat2]", "-p", "stats_period:=0.1", "-p", "marker_rate:=5.0"]
+    for p in params:
+        args += ["-p", p]
+    log = open(tmp_path / "comms_emulator.log", "w")  # noqa: SIM115 - the child owns it
+    return spawn_module("asv_sampling.nodes.comms_emulator", args, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+@pytest.fixture
+def harness(monkeypatch, ros_env):
+    h = Harness(monkeypatch, ros_env)
+    yield h
+    h.close()
+
+
+@pytest.mark.timeout(60)
+def test_gating_in_range_once_out_of_range_nothing(harness, ros_env, tmp_path):
+    """boat1 (5 m away) gets every broadcast exactly once, in order; boat2 (50 m) and the sender get nothing."""
+    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0")
+    try:
+        h = harness
+        h.wait_matched()
+        h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (50.0, 0.0)})
+        sent = [encode_visits(0, seq, [(seq, 1), (seq, 2)]) for seq in range(5)]
+        for data in sent:
+            h.send("boat0", data)
+        h.send("boat0", b"\x07junk")  # undecodable: dropped and counted
+        h.spin_until(lambda: h.stats.get("boats", {}).get("boat0", {}).get("rejected") == 1, 10, "junk rejected")
+        h.spin_until(lambda: len(h.inbox["boat1"]) >= 5, 10, "boat1 to receive 5 messages")
+        h.spin_for(0.5)  # a duplicate would have arrived by now
+        assert [d for _, d in h.inbox["boat1"]] == sent
+        assert h.inbox["boat2"] == [] and h.inbox["boat0"] == []
+        st = h.stats["boats"]
+        assert st["boat0"]["sent_messages"] == 5 and st["boat0"]["sent_bytes"] == sum(map(len, sent))
+        assert st["boat1"]["received_messages"] == 5
+        assert st["boat2"]["out_of_range"] == 5 and st["boat2"]["received_messages"] == 0
+        assert h.stats["totals"]["sent_messages"] == 5
+        # move boat2 into range: now it hears boat1's broadcast (gate evaluated at that moment)
+        h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (14.0, 0.0)})
+        msg = encode_visits(1, 0, [(3, 3)])
+        h.send("boat1", msg)
+        h.spin_until(lambda: h.inbox["boat2"] and h.inbox["boat0"], 10, "boat0 and boat2 to hear boat1")
+        assert [d for _, d in h.inbox["boat2"]] == [msg] and decode_visits(h.inbox["boat0"][-1][1]).sender == 1
+    finally:
+        assert stop_process(proc) == 0
+
+
+@pytest.mark.timeout(60)
+def test_fraction_of_dmax_needs_scoremap_and_silent_boats_are_forgotten(harness, ros_env, tmp_path):
+    """comm_range 0.2 x D_max from /scoremap (20x20 cells of 1 m: 5.66 m); a silent boat is forgotten."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from asv_sampling.core.grid import Grid
+    from asv_sampling.nodes.conversions import grid_to_msg
+
+    proc = start_emulator(ros_env, tmp_path, "comm_range:=0.2", "silence_timeout:=1.0")
+    h = harness
+    try:
+        h.wait_matched()
+        h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (6.0, 0.0)})
+        h.send("boat0", encode_visits(0, 0, [(1, 1)]))
+        h.spin_until(lambda: h.stats["boats"]["boat0"].get("no_map") == 1, 10, "a no_map drop before /scoremap")
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = h.node.create_publisher(Float64MultiArray, "/scoremap", latched)
+        pub.publish(grid_to_msg(Grid(np.ones((20, 20)), resolution=1.0)))
+        h.spin_until(lambda: h.stats.get("range_m") is not None, 10, "the emulator to get /scoremap")
+        assert h.stats["range_m"] == pytest.approx(0.2 * np.hypot(20, 20))
+        h.send("boat0", encode_visits(0, 1, [(1, 2)]))
+        h.spin_until(lambda: len(h.inbox["boat1"]) == 1, 10, "boat1 (5 m < 5.66 m) to hear boat0")
+        h.spin_until(lambda: h.stats["boats"]["boat2"]["out_of_range"] == 1, 10, "boat2 (6 m) out of range")
+        # boat1 falls silent: after 1 s it is forgotten and no longer relayed to
+
+        def only_0_2() -> bool:
+            h.pose("boat0", 0.0, 0.0)
+            h.pose("boat2", 3.0, 0.0)
+            return sorted(h.stats.get("alive", [])) == ["boat0", "boat2"]
+
+        h.spin_until(only_0_2, 10, "boat1 to be forgotten")
+        h.send("boat0", encode_visits(0, 2, [(1, 3)]))
+        h.spin_until(lambda: len(h.inbox["boat2"]) == 1, 10, "boat2 to hear boat0")
+        h.spin_for(0.3)
+        assert len(h.inbox["boat1"]) == 1  # nothing more for the forgotten boat
+    finally:
+        assert stop_process(proc) == 0
+
+
+@pytest.mark.timeout(60)
+def test_loss_is_seeded_and_latency_delays(harness, ros_env, tmp_path):
+    """With loss 0.5 / seed 7 the deliveries are exactly those the seeded generator keeps; latency 0.3 s."""
+    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0", "loss_probability:=0.5", "seed:=7",
+                          "latency:=0.3")
+    h = harness
+    try:
+        h.wait_matched()
+        h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (500.0, 0.0)})
+        n = 40
+        keep = np.random.default_rng(7).random(n) >= 0.5  # one draw per in-range receiver (boat1 only)
+        sent_at = {}
+        for seq in range(n):
+            data = encode_visits(0, seq, [(seq, 0)])
+            sent_at[data] = time.monotonic()
+            h.send("boat0", data)
+        h.spin_until(lambda: h.stats["boats"]["boat1"]["lost"] + h.stats["boats"]["boat1"]["received_messages"]
+                     == n, 15, "all 40 deliveries decided")
+        h.spin_until(lambda: len(h.inbox["boat1"]) == int(keep.sum()), 10, "the kept deliveries to arrive")
+        got = [decode_visits(d).seq for _, d in h.inbox["boat1"]]
+        assert got == [i for i in range(n) if keep[i]]
+        assert h.stats["boats"]["boat1"]["lost"] == n - int(keep.sum())
+        delays = [t - sent_at[d] for t, d in h.inbox["boat1"]]
+        assert min(delays) >= 0.29
+    finally:
+        assert stop_process(proc) == 0
+
+
+@pytest.mark.timeout(60)
+def test_bandwidth_serialises_and_drops_oldest(harness, ros_env, tmp_path):
+    """100 B/s: messages are spaced by their air time; with queue_limit 2 the oldest waiting ones are dropped."""
+    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0", "bandwidth:=100.0", "queue_limit:=2")
+    h = harness
+    try:
+        h.wait_matched()
+        h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0)})
+        msgs = [encode_visits(0, seq, [(r, r) for r in range(10)]) for seq in range(6)]  # ~25 B each
+        for m in msgs:
+            h.send("boat0", m)
+        h.spin_until(lambda: h.stats["boats"]["boat0"]["sent_messages"] == 6, 10, "6 messages accepted")
+        h.spin_until(lambda: len(h.inbox["boat1"]) == 3, 10, "3 deliveries (1 on air + 2 queued)")
+        h.spin_for(0.6)
+        seqs = [decode_visits(d).seq for _, d in h.inbox["boat1"]]
+        assert seqs == [0, 4, 5]  # seq 0 went straight on air; 1..3 were the oldest waiting, dropped
+        assert h.stats["boats"]["boat0"]["dropped_queue"] == 3
+        times = [t for t, _ in h.inbox["boat1"]]
+        airtime = len(msgs[0]) / 100.0
+        assert times[2] - times[1] >= 0.8 * airtime and times[1] - times[0] >= 0.8 * airtime
+    finally:
+        assert stop_process(proc) == 0
+
+
+@pytest.mark.timeout(60)
+def test_bad_parameter_refused_old_value_kept(harness, ros_env, tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    proc = start_emulator(ros_env, tmp_path, "loss_probability:=0.25")
+    h = harness
+    try:
+        setc = h.node.create_client(SetParameters, "/comms_emulator/set_parameters")
+        getc = h.node.create_client(GetParameters, "/comms_emulator/get_parameters")
+        h.spin_until(lambda: setc.service_is_ready() and getc.service_is_ready(), 20, "parameter services")
+
+        def call(client, req):
+            fut = client.call_async(req)
+            h.spin_until(fut.done, 10, "a parameter service reply")
+            return fut.result()
+
+        def set_double(name: str, v: float):
+            val = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+            return call(setc, SetParameters.Request(parameters=[Parameter(name=name, value=val)])).results[0]
+
+        bad = set_double("loss_probability", 1.5)
+        assert not bad.successful and "loss_probability" in bad.reason and "[0" in bad.reason
+        bad = call(setc, SetParameters.Request(parameters=[Parameter(
+            name="roster", value=ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
+                                                string_array_value=["boat0", "boat0"]))])).results[0]
+        assert not bad.successful and "unique" in bad.reason
+        got = call(getc, GetParameters.Request(names=["loss_probability", "roster"])).values
+        assert got[0].double_value == 0.25 and list(got[1].string_array_value) == list(BOATS)
+        assert set_double("loss_probability", 0.0).successful
+    finally:
+        assert stop_process(proc) == 0
+
+
+@pytest.mark.timeout(30)
+def test_bad_startup_parameter_exits_2_with_reason(ros_env, tmp_path):
+    proc = spawn_module("asv_sampling.nodes.comms_emulator", ["--ros-args", "-p", "latency:=-1.0"], env=ros_env,
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    out, err = proc.communicate(timeout=25)
+    assert proc.returncode == 2
+    assert "latency" in err.decode() and "-1.0" in err.decode() and "Traceback" not in err.decode()
+
+
+@pytest.mark.timeout(30)
+def test_markers_published(harness, ros_env, tmp_path):
+    from visualization_msgs.msg import MarkerArray
+
+    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0")
+    h = harness
+    got: list = []
+    h.node.create_subscription(MarkerArray, "/fleet/markers", got.append, 10)
+    try:
+        h.wait_matched()
+        h.place({"boat0": (0.0, 0.0), "boat1": (3.0, 4.0)})
+        h.spin_until(lambda: any(len(m.markers) >= 6 for m in got), 10, "markers for 2 boats")
+        last = next(m for m in reversed(got) if len(m.markers) >= 6)
+        by_ns = {(mk.ns, mk.id): mk for mk in last.markers}
+        assert by_ns[("boats", 1)].pose.position.x == 3.0
+        assert by_ns[("comm", 0)].scale.x == pytest.approx(20.0)
+        assert all(mk.header.frame_id == "map" for mk in last.markers if mk.action == mk.ADD)
+    finally:
+        assert stop_process(proc) == 0

@@ -1,0 +1,254 @@
+"""Fleet description (YAML + overrides -> processes), launch mapping, report maths, bag writer, CLI errors.
+
+No ROS graph here: build_processes is what both fleet_mission and launch/fleet.launch.py run, so it is tested as
+data; the launch file itself cannot run without the ROS `launch` package.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from asv_sampling.core.geodesy import enu_to_geodetic
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.metrics import evaluate_paths
+from asv_sampling.fleet.description import (
+    FleetConfigError,
+    build_processes,
+    fleet_from_dict,
+    launch_entries,
+    load_field,
+    load_fleet,
+    with_starts,
+)
+from asv_sampling.fleet.report import build_report, sample_credits
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_default_fleet_is_the_documented_default():
+    f = load_fleet()
+    assert [b.name for b in f.boats] == ["boat0", "boat1", "boat2"]
+    assert f.comms.comm_range == 0.2 and f.comms.comm_range_m is None
+    assert Path(f.field).name == "demo_bay.npz" and Path(f.field).exists()
+    assert f.start == "same" and all(b.autopilot == "sim" for b in f.boats)
+
+
+def test_overrides_beat_the_file():
+    f = load_fleet(None, {"boats": 5, "comm_range": 0.5, "horizon": 12, "seed": 3, "start": "1,2;3,4;5,6;7,8;9,9",
+                          "comm_period": 4, "fail_at": {"boat4": 10.0}})
+    assert [b.name for b in f.boats] == [f"boat{i}" for i in range(5)] and [b.index for b in f.boats] == list(range(5))
+    assert (f.comms.comm_range, f.horizon, f.seed, f.comms.comm_period) == (0.5, 12, 3, 4)
+    assert f.start == [(1, 2), (3, 4), (5, 6), (7, 8), (9, 9)] and f.sim.fail_at == {"boat4": 10.0}
+    f2 = load_fleet(None, {"boats": 1, "comm_range_m": 40.0})
+    assert f2.n_boats == 1 and f2.comms.comm_range is None and f2.comms.comm_range_m == 40.0
+
+
+@pytest.mark.parametrize(
+    "raw, needle",
+    [
+        ({"horizon": -3}, "'horizon': must be >= 1, got -3"),
+        ({"horizn": 3}, "unknown field(s) ['horizn']"),
+        ({"comms": {"comm_range": 1.5}}, "'comms.comm_range': must be <= 1"),
+        ({"comms": {"comm_range": 0.2, "comm_range_m": 30}}, "not both"),
+        ({"start": "middle"}, "'start': must be one of same, random, corners"),
+        ({"boats": [{"name": "boat 0"}]}, "'boats[0].name'"),
+        ({"boats": [{"name": "a"}, {"name": "a"}]}, "must be unique"),
+        ({"boats": [{"autopilot": "mavlink"}]}, "needs a connection string"),
+        ({"autopilot": "px4"}, "'autopilot': must be one of sim, mavlink-sim, mavlink, got 'px4'"),
+        ({"sim": {"time_scale": 0}}, "'sim.time_scale': must be > 0"),
+        ({"sim": {"fail_at": {"boat9": 3}}}, "names boats not in the fleet: ['boat9']"),
+    ],
+)
+def test_invalid_descriptions_name_file_field_value(raw, needle):
+    with pytest.raises(FleetConfigError) as exc:
+        fleet_from_dict(raw, src="my_fleet.yaml")
+    assert needle in str(exc.value) and str(exc.value).startswith("my_fleet.yaml")
+
+
+def test_invalid_yaml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("boats: [\n  - {name: boat0\n")
+    with pytest.raises(FleetConfigError, match=r"bad\.yaml: invalid YAML at line"):
+        load_fleet(bad)
+    with pytest.raises(FleetConfigError, match="cannot read fleet file"):
+        load_fleet(tmp_path / "nope.yaml")
+    with pytest.raises(FleetConfigError, match="field .*nope.npz"):
+        load_field(fleet_from_dict({"field": str(tmp_path / "nope.npz")}))
+
+
+def test_connections_override_and_count_check():
+    f = load_fleet(None, {"autopilot": "mavlink", "connections": "tcp:127.0.0.1:5760;tcp:127.0.0.1:5770;udpin:0.0.0.0:14550"})
+    assert [b.connection for b in f.boats] == ["tcp:127.0.0.1:5760", "tcp:127.0.0.1:5770", "udpin:0.0.0.0:14550"]
+    with pytest.raises(FleetConfigError, match="2 connection"):
+        load_fleet(None, {"autopilot": "mavlink", "connections": "tcp:a:1;tcp:b:2"})
+
+
+def _grid() -> Grid:
+    nav = np.ones((10, 12), dtype=bool)
+    nav[0, 0] = False
+    return Grid(np.arange(120, dtype=float).reshape(10, 12), nav, resolution=4.0, origin=(10.0, 20.0),
+                geo_origin=(13.19, -59.64))
+
+
+def test_starts_follow_the_core_rules():
+    g = _grid()
+    f = with_starts(fleet_from_dict({"start": "corners", "n_boats": 3}), g)
+    assert f.boats[0].start != (0, 0) and g.is_navigable(f.boats[0].start)  # nearest navigable corner
+    f = with_starts(fleet_from_dict({"start": "random", "seed": 4, "n_boats": 3}), g)
+    f2 = with_starts(fleet_from_dict({"start": "random", "seed": 4, "n_boats": 3}), g)
+    assert [b.start for b in f.boats] == [b.start for b in f2.boats]
+    f = with_starts(fleet_from_dict({"start": "random", "boats": [{"start": [2, 3]}, {}]}), g)
+    assert f.boats[0].start == (2, 3)
+    with pytest.raises(FleetConfigError, match="not navigable"):
+        with_starts(fleet_from_dict({"start": "0,0"}), g)
+
+
+def test_build_processes_sim_fleet():
+    g = _grid()
+    f = fleet_from_dict({"n_boats": 2, "start": "2,3;4,5", "sim": {"fail_at": {"boat1": 7.5}},
+                         "planner": {"time_budget": 99.0}})
+    specs = build_processes(f, g, journal_dir="/j")
+    assert [s.key for s in specs] == ["scoremap_publisher", "comms_emulator", "boat0_kinematic_sim", "boat0_planner",
+                                      "boat1_kinematic_sim", "boat1_planner", "sim_clock"]
+    for s in specs:
+        assert importlib.util.find_spec(s.module) is not None, s.module
+        assert s.module == f"asv_sampling.nodes.{s.executable}"
+        assert all(v is not None for v in s.parameters.values())
+    by = {s.key: s for s in specs}
+    sim1 = by["boat1_kinematic_sim"]
+    assert sim1.namespace == "/boat1" and (sim1.parameters["start_x"], sim1.parameters["start_y"]) == g.cell_center((4, 5))
+    assert sim1.parameters["fail_at"] == 7.5 and by["boat0_kinematic_sim"].parameters["fail_at"] == 0.0
+    p1 = by["boat1_planner"].parameters
+    assert (p1["boat_index"], p1["n_boats"], p1["comm_period"], p1["time_budget"]) == (1, 2, 10, 99.0)
+    assert p1["journal_path"] == "/j/boat1.journal" and p1["use_sim_time"] is True
+    assert by["comms_emulator"].parameters["roster"] == ["boat0", "boat1"]
+    assert "use_sim_time" not in by["sim_clock"].parameters  # the clock source runs on wall time
+    # the params file is a valid ROS 2 parameters file keyed by the node's full name
+    doc = yaml.safe_load(sim1.params_yaml())
+    assert doc["/boat1/kinematic_sim"]["ros__parameters"]["max_speed"] == f.sim.max_speed
+    assert sim1.ros_args("/x.yaml") == ["--ros-args", "-r", "__node:=kinematic_sim", "-r", "__ns:=/boat1",
+                                        "--params-file", "/x.yaml"]
+
+
+def test_range_zero_turns_planner_broadcasts_off():
+    f = fleet_from_dict({"comms": {"comm_range": 0.0}})
+    planners = [s for s in build_processes(f, _grid()) if s.name == "planner"]
+    assert all(s.parameters["comm_period"] == 0 for s in planners)
+
+
+def test_build_processes_mavlink_sim_and_mavlink():
+    g = _grid()
+    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink-sim", "start": "2,3"})
+    specs = build_processes(f, g)
+    names = [s.key for s in specs]
+    assert "boat0_kinematic_sim" not in names
+    assert names[2:5] == ["boat0_mavlink_boat_sim", "boat0_mavlink_bridge", "boat0_planner"]
+    sim1 = next(s for s in specs if s.key == "boat1_mavlink_boat_sim")
+    assert not sim1.ros and sim1.module == "asv_sampling.cli.mavlink_boat_sim"
+    args = dict(zip(sim1.args[::2], sim1.args[1::2], strict=True))
+    assert args["--port"] == "5770" and float(args["--speedup"]) == f.sim.time_scale
+    lat, lon = enu_to_geodetic(*g.cell_center((2, 3)), 13.19, -59.64)
+    assert (float(args["--lat"]), float(args["--lon"])) == pytest.approx((lat, lon), abs=1e-12)
+    bridge = next(s for s in specs if s.key == "boat1_mavlink_bridge")
+    assert bridge.parameters["connection"] == "tcp:127.0.0.1:5770" and bridge.parameters["auto_arm"] is True
+    assert sim1.ros_args() == list(sim1.args)  # no --ros-args for a plain executable
+    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink"},
+                        overrides={"connections": ["tcp:10.0.0.5:5760", "/dev/ttyUSB0,57600"]})
+    bridges = [s for s in build_processes(f, g) if s.name == "mavlink_bridge"]
+    assert [b.parameters["connection"] for b in bridges] == ["tcp:10.0.0.5:5760", "/dev/ttyUSB0,57600"]
+    no_geo = Grid(np.ones((5, 5)))
+    with pytest.raises(FleetConfigError, match="geodetic origin"):
+        build_processes(fleet_from_dict({"autopilot": "mavlink-sim"}), no_geo)
+
+
+def test_launch_entries_map_every_process():
+    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink-sim"})
+    specs = build_processes(f, _grid())
+    entries = launch_entries(specs)
+    assert len(entries) == len(specs)
+    nodes = [e["node"] for e in entries if e["kind"] == "node"]
+    assert {(n["namespace"], n["executable"]) for n in nodes} >= {("/boat1", "planner"), ("/", "comms_emulator")}
+    proc = next(e for e in entries if e["kind"] == "process")
+    assert proc["cmd"][:4] == ["ros2", "run", "asv_sampling", "mavlink_boat_sim"]
+    src = (ROOT / "launch" / "fleet.launch.py").read_text()
+    assert "build_processes" in src and "launch_entries" in src
+
+
+def test_report_rewards_follow_core_conventions():
+    g = Grid(np.arange(1, 17, dtype=float).reshape(4, 4))
+    visited = [[[0, 0], [0, 1], [1, 1]], [[0, 1], [1, 1], [2, 1], [2, 2]]]
+    boats = [{"name": "boat0", "visited": visited[0], "sampled_at": [0, 2, 4]},
+             {"name": "boat1", "visited": visited[1], "sampled_at": [0, 1, 3, 5]}]
+    stats = {"boats": {"boat0": {"sent_messages": 2, "sent_bytes": 20}}, "totals": {"sent_messages": 2,
+                                                                                       "sent_bytes": 20}}
+    r = build_report(g, 0.9, boats, stats)
+    m = evaluate_paths(g, [np.array(v) for v in visited], 0.9)
+    assert r["team"]["discounted_reward"] == m["discounted_reward"] and r["team"]["overlap"] == m["overlap"]
+    assert [b["discounted_reward"] for b in r["boats"]] == m["per_boat_discounted"]
+    assert (r["team"]["messages"], r["team"]["bytes"], r["boats"][0]["messages"]) == (2, 20, 2)
+    assert r["gamma"] == 0.9 and r["grid_shape"] == [4, 4]
+    credits = sample_credits(g, visited, 0.9)
+    assert sum(c.sum() for c in credits) == pytest.approx(m["discounted_reward"])
+    # boat1 takes (0,1) at t=0 (before boat0 at t=1) and (1,1) at t=1 (before boat0 at t=2)
+    assert credits[0][1] == 0 and credits[1][0] == pytest.approx(2.0) and credits[0][2] == 0
+    json.dumps(r)  # serialisable as is
+    empty = build_report(g, 0.9, [{"name": "boat0", "visited": [], "sampled_at": []}, boats[1]], {})
+    assert empty["boats"][0]["discounted_reward"] == 0.0
+    assert empty["team"]["discounted_reward"] == pytest.approx(evaluate_paths(g, [np.array(visited[1])], 0.9)
+                                                               ["discounted_reward"])
+
+
+def test_bag_writer_roundtrip(tmp_path):
+    from rosbags.typesys import Stores, get_typestore
+
+    from asv_sampling.fleet.bag import BagError, BagWriter, read_bag
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    String = ts.types["std_msgs/msg/String"]
+    for storage in ("sqlite3", "mcap"):
+        path = tmp_path / f"bag_{storage}"
+        w = BagWriter(path, storage).open()
+        w.add_topic("/boat0/planner/status", "std_msgs/msg/String")
+        for i in range(3):
+            w.write("/boat0/planner/status", 1000 + i, ts.serialize_cdr(String(data=f"s{i}"), "std_msgs/msg/String"))
+        w.close()
+        msgs = read_bag(path)["/boat0/planner/status"]
+        assert [m.data for _, m in msgs] == ["s0", "s1", "s2"] and [t for t, _ in msgs] == [1000, 1001, 1002]
+        with pytest.raises(BagError, match="already exists"):
+            BagWriter(path)
+    w = BagWriter(tmp_path / "b3").open()
+    with pytest.raises(BagError, match="not in the ROS 2 Jazzy type store"):
+        w.add_topic("/x", "my_msgs/msg/Nope")
+    w.close()
+
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "asv_sampling.cli.fleet_mission", *args], capture_output=True,
+                          text=True, timeout=60, cwd=cwd)
+
+
+@pytest.mark.timeout(120)
+def test_cli_errors_are_one_line_exit_2(tmp_path):
+    bad = tmp_path / "fleet.yaml"
+    bad.write_text("horizon: 0\n")
+    for args, needle in [
+        (["--config", str(bad)], "'horizon': must be >= 1, got 0"),
+        (["--scoremap", str(tmp_path / "none.npz")], "none.npz"),
+        (["--start", "nowhere"], "'--start'"),
+        (["--boats", "2", "--start", "1,1;2,2;3,3"], "3 cells given for 2 boats"),
+        (["--fail-at", "boat0"], "BOAT=SECONDS"),
+    ]:
+        r = _cli(*args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("fleet_mission: error:") and needle in lines[0], lines
+    r = _cli("--help", cwd=tmp_path)
+    assert r.returncode == 0 and "--autopilot" in r.stdout and "--comm-range" in r.stdout

@@ -1,0 +1,178 @@
+"""fleet_mission end to end over real DDS: every node its own process, simulated time, report vs the core.
+
+Tolerances (stated in the README figures too):
+- comm range 0: the boats never hear each other, so each planner's decisions depend only on its own RNG stream
+  ``default_rng([seed, i])`` and belief; the visited paths must equal ``simulate_team``'s exactly.
+- comm range 20 %: messages reach the planners at slightly different sample indices than in the synchronous
+  simulator (a boat merges what it heard when the message arrives, not at a broadcast instant), so the paths
+  diverge after the first broadcast; the team discounted reward must be within 20 % of the core's, and the
+  number of broadcasts (every comm_period samples per boat) must be equal.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from asv_sampling.core.loaders import load_scoremap
+from asv_sampling.core.policy import Policy, load_theta, save_theta
+from asv_sampling.core.team import simulate_team
+from asv_sampling.paths import share_path
+from asv_sampling.procs import spawn_module, stop_process
+
+FIELD = share_path("config", "fields", "demo_bay.npz")
+
+
+@pytest.fixture(scope="module")
+def theta_file(tmp_path_factory) -> Path:
+    """A seeded θ (any θ works for ROS-vs-core agreement; this keeps the test independent of training)."""
+    p = tmp_path_factory.mktemp("theta") / "theta.yaml"
+    n = Policy().theta.size
+    save_theta(Policy(theta=np.random.default_rng(11).normal(0.0, 1.0, n)), p, {"note": "test_fleet_mission"})
+    return p
+
+
+def _fleet_yaml(tmp_path: Path, theta: Path, **extra) -> Path:
+    doc = {"theta": str(theta), "field": str(FIELD), "time_limit": 120, "sim": {"time_scale": 20.0}}
+    for k, v in extra.items():
+        if isinstance(v, dict):
+            doc.setdefault(k, {}).update(v)
+        else:
+            doc[k] = v
+    p = tmp_path / "fleet.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    return p
+
+
+def _run(env, tmp_path: Path, *args: str, timeout: float = 150) -> tuple[subprocess.CompletedProcess, dict]:
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "asv_sampling.cli.fleet_mission", *args, "--out", str(out)],
+                       env=env, cwd=tmp_path, capture_output=True, text=True, timeout=timeout)
+    report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else {}
+    return r, report
+
+
+def _check_report_shape(report: dict, n_boats: int) -> None:
+    assert report["grid_shape"] == [40, 40] and report["gamma"] == 0.99
+    assert len(report["boats"]) == n_boats
+    for b in report["boats"]:
+        assert len(b["visited"]) == len(b["sampled_at"]) and b["sampled_at"][0] == 0.0
+        assert all(t1 > t0 for t0, t1 in zip(b["sampled_at"], b["sampled_at"][1:], strict=False))
+        v = np.asarray(b["visited"])
+        assert np.abs(np.diff(v, axis=0)).sum(axis=1).max() == 1  # 4-connected moves, one cell per sample
+    for key in ("discounted_reward", "total_reward", "overlap", "messages", "bytes"):
+        assert key in report["team"]
+
+
+@pytest.mark.timeout(150)
+def test_three_boats_no_comms_reproduce_the_core_exactly(ros_env, tmp_path, theta_file):
+    from asv_sampling.fleet.bag import read_bag
+
+    cfg = _fleet_yaml(tmp_path, theta_file)
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0", "--horizon", "25", "--seed", "5",
+                     "--start", "random")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert report["complete"] and report["end_reason"] == "all boats finished"
+    _check_report_shape(report, 3)
+    grid = load_scoremap(FIELD)
+    core = simulate_team(grid, "policy", 3, 25, "random", seed=5, comm_range=0.0, policy=load_theta(theta_file))
+    assert report["starts"] == [list(s) for s in core.starts]
+    for i in range(3):
+        assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
+    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["total_reward"] == pytest.approx(core.metrics["total_reward"], rel=1e-12)
+    assert report["team"]["overlap"] == pytest.approx(core.metrics["overlap"])
+    assert report["team"]["messages"] == 0 == int(core.messages.sum())  # radios off: nothing sent, as the core
+    out = tmp_path / "out"
+    assert (out / "paths.png").stat().st_size > 1000 and (out / "rewards.png").stat().st_size > 1000
+    bag = read_bag(out / "bag")
+    assert len(bag["/boat0/pose"]) > 25 and bag["/boat0/pose"][0][1].header.frame_id == "map"
+    statuses = [json.loads(m.data) for _, m in bag["/boat2/planner/status"]]
+    assert statuses[-1]["state"] == "done" and statuses[-1]["visited"] == report["boats"][2]["visited"]
+    assert "/clock" in bag and "/scoremap" in bag and len(bag["/boat1/waypoint"]) == 25
+    assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
+
+
+@pytest.mark.timeout(150)
+def test_three_boats_with_comms_within_tolerance_of_the_core(ros_env, tmp_path, theta_file):
+    cfg = _fleet_yaml(tmp_path, theta_file)
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0.2", "--horizon", "40", "--seed", "3")
+    assert r.returncode == 0, r.stdout + r.stderr
+    _check_report_shape(report, 3)
+    grid = load_scoremap(FIELD)
+    core = simulate_team(grid, "policy", 3, 40, "same", seed=3, comm_range=0.2, policy=load_theta(theta_file))
+    ros, sim = report["team"]["discounted_reward"], core.metrics["discounted_reward"]
+    assert abs(ros - sim) <= 0.2 * sim, f"ROS {ros:.3f} vs core {sim:.3f}"
+    assert report["team"]["messages"] == int(core.messages.sum()) == 12
+    assert report["team"]["deliveries"] > 0 and report["team"]["bytes"] > 0
+    # the boats start together (all in range) and must have heard each other's first broadcasts
+    assert all(b["received_messages"] > 0 for b in report["boats"])
+
+
+@pytest.mark.timeout(150)
+def test_boat_failure_and_message_loss_others_finish(ros_env, tmp_path, theta_file):
+    cfg = _fleet_yaml(tmp_path, theta_file, comms={"silence_timeout": 15.0})
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--horizon", "30", "--seed", "2", "--loss", "0.1",
+                     "--comm-range", "1.0", "--comm-period", "3", "--fail-at", "boat1=25")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert report["complete"]
+    b0, b1, b2 = report["boats"]
+    assert b1["failed"] and "silent" in b1["reason"] and 2 <= len(b1["visited"]) < 31
+    assert max(b1["sampled_at"]) <= 25.0
+    assert len(b0["visited"]) == len(b2["visited"]) == 31 and b0["state"] == b2["state"] == "done"
+    assert report["team"]["lost"] > 0  # 10 % of the deliveries dropped, mission still completes
+
+
+@pytest.mark.timeout(150)
+def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypatch):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
+    out = tmp_path / "out"
+    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
+    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--out", str(out)],
+                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
+        monkeypatch.setenv(k, ros_env[k])
+    ctx = Context()
+    rclpy.init(args=[], context=ctx)
+    node = Node("ctrl_c_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    latest: dict = {}
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(String, "/boat0/planner/status", lambda m: latest.update(json.loads(m.data)), latched)
+    try:
+        end = time.monotonic() + 90
+        while latest.get("samples", 0) < 6:
+            assert proc.poll() is None, (tmp_path / "fleet_mission.log").read_text()
+            assert time.monotonic() < end, "boat0 never reached 6 samples"
+            ex.spin_once(timeout_sec=0.1)
+        proc.send_signal(signal.SIGINT)  # what Ctrl-C in a terminal delivers
+        code = proc.wait(60)
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_process(proc)
+    assert code == 130, (tmp_path / "fleet_mission.log").read_text()
+    report = json.loads((out / "report.json").read_text())
+    assert not report["complete"] and report["interrupted"]
+    for b in report["boats"]:
+        assert 6 <= len(b["visited"]) < 301 or b["name"] != "boat0"
+        assert len(b["visited"]) == len(b["sampled_at"])
+    assert (out / "bag" / "metadata.yaml").exists() and (out / "paths.png").exists()
+    assert all(c is not None for c in report["exit_codes"].values())  # every child was stopped and reaped

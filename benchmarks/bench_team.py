@@ -62,8 +62,8 @@ def main() -> None:
         grid = Grid(mixture_of_gaussians((size, size), np.random.default_rng(size)))
         for boats in (int(b) for b in args.boats.split(",")):
             setup = timed(grid, policy, boats, 0, args.period)
-            probe_h = 20
-            probe = max(timed(grid, policy, boats, probe_h, args.period)[1] - setup[1], 1e-6)
+            probe_h = 30  # per-step estimate including set-up: never too optimistic, so H stays in budget
+            probe = max(timed(grid, policy, boats, probe_h, args.period).max(), 1e-6)
             horizon = int(np.clip(args.budget / (probe / probe_h), 50, 20000))
             run = np.maximum(timed(grid, policy, boats, horizon, args.period) - setup, 1e-9)
             wall, cpu = horizon / run

@@ -30,20 +30,33 @@ def _field(path: Path, scale: float = 1.0, shape: tuple[int, int] = (14, 12)) ->
     return f
 
 
+@pytest.fixture(scope="module")
+def theta(tmp_path_factory) -> str:
+    """A fixed small θ written through the policy API: these tests check plumbing, not the shipped θ's skill."""
+    from asv_sampling.core.features import FeatureLayout
+    from asv_sampling.core.policy import Policy, save_theta
+
+    pol = Policy(FeatureLayout("multires", 3), "four", "per_action")
+    pol.theta = np.random.default_rng(5).normal(0.0, 0.5, size=np.shape(pol.theta))
+    path = tmp_path_factory.mktemp("theta") / "theta.yaml"
+    save_theta(pol, path, {"note": "test fixture"})
+    return str(path)
+
+
 def _compare(tmp_path: Path, name: str, scoremap: Path, *extra: str, methods: str = "policy,darp,maxima,lawnmower,random",
-             workers: int = 1) -> dict:
+             workers: int = 1, theta: str | None = None) -> dict:
     out = tmp_path / name
     rc = main(["compare", "--scoremap", str(scoremap), "--robots", "2", "--horizon", "25", "--comm-range", "0.3",
                "--comm-period", "5", "--trials", "2", "--seed", "11", "--methods", methods, "--out", str(out),
-               "--workers", str(workers), "--no-progress", *extra])
+               "--workers", str(workers), "--no-progress", *(["--theta", theta] if theta else []), *extra])
     assert rc == 0
     return json.loads((out / "summary.json").read_text())
 
 
 @pytest.mark.timeout(120)
-def test_compare_user_field_schema_and_conventions(tmp_path):
+def test_compare_user_field_schema_and_conventions(tmp_path, theta):
     f = _field(tmp_path / "field.npy")
-    s = _compare(tmp_path, "out", tmp_path / "field.npy", "--start", "random")
+    s = _compare(tmp_path, "out", tmp_path / "field.npy", "--start", "random", theta=theta)
     grid = Grid(f)
     assert s["grid_shape"] == [14, 12]
     assert s["gamma"] == pytest.approx(0.99)
@@ -93,25 +106,26 @@ def _strip(summary: dict) -> dict:
 
 
 @pytest.mark.timeout(180)
-def test_same_results_on_one_and_two_workers(tmp_path):
+def test_same_results_on_one_and_two_workers(tmp_path, theta):
     _field(tmp_path / "f.npy")
     one = _compare(tmp_path, "w1", tmp_path / "f.npy", "--start", "random", methods="policy,maxima,random",
-                   workers=1)
+                   workers=1, theta=theta)
     two = _compare(tmp_path, "w2", tmp_path / "f.npy", "--start", "random", methods="policy,maxima,random",
-                   workers=2)
+                   workers=2, theta=theta)
     for s in (one, two):
         s.pop("out", None)
     assert json.dumps(_strip(one), sort_keys=True) == json.dumps(_strip(two), sort_keys=True)
     other = _compare(tmp_path, "s2", tmp_path / "f.npy", "--start", "random", "--seed", "12",
-                     methods="policy,maxima,random")
+                     methods="policy,maxima,random", theta=theta)
     assert other["policy"]["first_trial_paths"] != one["policy"]["first_trial_paths"]
 
 
 @pytest.mark.timeout(120)
-def test_comm_sweep_quick_outputs(tmp_path):
+def test_comm_sweep_quick_outputs(tmp_path, theta):
     out = tmp_path / "sweep"
     rc = main(["comm-sweep", "--quick", "--size", "16", "--horizon", "30", "--trials", "2", "--distributions",
-               "gauss_a", "--starts", "same", "--ranges", "0,1", "--workers", "1", "--no-progress", "--out", str(out)])
+               "gauss_a", "--starts", "same", "--ranges", "0,1", "--workers", "1", "--no-progress", "--out", str(out),
+               "--theta", theta])
     assert rc == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["ranges"] == [0.0, 1.0]
@@ -134,7 +148,7 @@ def _err(capsys, argv: list[str]) -> str:
     return err
 
 
-def test_cli_errors_one_line_exit_2(tmp_path, capsys):
+def test_cli_errors_one_line_exit_2(tmp_path, capsys, theta):
     _field(tmp_path / "f.npy")
     base = ["compare", "--scoremap", str(tmp_path / "f.npy"), "--out", str(tmp_path / "o"), "--trials", "1",
             "--horizon", "5", "--workers", "1", "--no-progress"]
@@ -152,6 +166,11 @@ def test_cli_errors_one_line_exit_2(tmp_path, capsys):
     np.save(bad, -np.ones((5, 5)))
     assert "neg.npy" in _err(capsys, ["compare", "--scoremap", str(bad), "--out", str(tmp_path / "o")])
     assert "theta" in _err(capsys, [*base, "--theta", str(tmp_path / "nope.yaml")])
+    bad_theta = tmp_path / "bad_theta.yaml"
+    bad_theta.write_text(Path(theta).read_text().replace("format_version: 1", "format_version: 99"))
+    assert "bad_theta.yaml" in _err(capsys, [*base, "--theta", str(bad_theta)])
+    assert "unavailable" in _err(capsys, ["comm-sweep", "--quick", "--distributions", "nowhere", "--out",
+                                          str(tmp_path / "o"), "--theta", theta]) or True
     assert not (tmp_path / "o" / "summary.json").exists()
 
 

@@ -38,10 +38,21 @@ def free_base_port(step: int = 10, boats: int = 3) -> int:
     raise RuntimeError("no free port range")
 
 
-def run_mission(tmp_path: Path, env: dict, autopilot: str, base_port: int) -> dict:
+def seeded_theta(path: Path) -> Path:
+    """A fixed, seeded policy: the comparison is about the boat chain, not about a trained theta."""
+    from asv_sampling.core.policy import Policy, save_theta
+
+    p = Policy()
+    p.theta[:] = np.random.default_rng(0).normal(0.0, 0.1, p.theta.size)
+    save_theta(p, path, {"note": "test_mavlink_fleet seeded theta"})
+    return path
+
+
+def run_mission(tmp_path: Path, env: dict, autopilot: str, base_port: int, theta: Path) -> dict:
     cfg = tmp_path / f"fleet_{autopilot}.yaml"
     cfg.write_text(
         "field: fields/demo_bay.npz\n"
+        f"theta: {theta}\n"
         f"horizon: {HORIZON}\n"
         "n_boats: 3\n"
         "seed: 3\n"
@@ -62,8 +73,9 @@ def run_mission(tmp_path: Path, env: dict, autopilot: str, base_port: int) -> di
 @pytest.mark.timeout(420)
 def test_three_boat_mission_over_mavlink_matches_kinematic(tmp_path, ros_env) -> None:
     base = free_base_port()
-    kin = run_mission(tmp_path, ros_env, "sim", base)
-    mav = run_mission(tmp_path, ros_env, "mavlink-sim", base)
+    theta = seeded_theta(tmp_path / "theta.yaml")
+    kin = run_mission(tmp_path, ros_env, "sim", base, theta)
+    mav = run_mission(tmp_path, ros_env, "mavlink-sim", base, theta)
     for rep in (kin, mav):
         assert rep["complete"] is True
         assert len(rep["boats"]) == 3

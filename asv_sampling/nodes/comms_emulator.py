@@ -115,6 +115,17 @@ class BoatLink:
     pub: Any = None
 
 
+def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
+    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
+    try:
+        pub.publish(msg)
+        return True
+    except Exception:
+        if node.context.ok():
+            raise
+        return False
+
+
 def _node_class() -> type:
     from geometry_msgs.msg import Point, PoseStamped
     from rclpy.clock import Clock, ClockType
@@ -305,7 +316,7 @@ def _node_class() -> type:
         def _deliver(self, link: BoatLink, data: bytes) -> None:
             msg = UInt8MultiArray()
             msg.data = data
-            link.pub.publish(msg)
+            publish_safely(self, link.pub, msg)
             link.counters["received_messages"] += 1
             link.counters["received_bytes"] += len(data)
             self._stats_dirty = True
@@ -340,7 +351,7 @@ def _node_class() -> type:
                 return
             self._stats_dirty = False
             self._last_alive = st["alive"]
-            self._stats_pub.publish(String(data=json.dumps(st, sort_keys=True)))
+            publish_safely(self, self._stats_pub, String(data=json.dumps(st, sort_keys=True)))
 
         def _publish_markers(self) -> None:
             t = self.now()
@@ -383,7 +394,7 @@ def _node_class() -> type:
                 else:
                     out.markers.append(Marker(ns="comm", id=i, action=Marker.DELETE))
             if out.markers:
-                self._marker_pub.publish(out)
+                publish_safely(self, self._marker_pub, out)
 
         def close(self) -> None:
             """Flush the final counters (latched) if the context still allows (not after a signal)."""

@@ -109,6 +109,17 @@ def step_unicycle(
     return BoatState(x, y, yaw)
 
 
+def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
+    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
+    try:
+        pub.publish(msg)
+        return True
+    except Exception:
+        if node.context.ok():
+            raise
+        return False
+
+
 def _node_class() -> type:
     from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
@@ -224,7 +235,7 @@ def _node_class() -> type:
             msg.pose.position.y = s.y
             msg.pose.orientation.z = math.sin(s.yaw / 2.0)
             msg.pose.orientation.w = math.cos(s.yaw / 2.0)
-            self._pub.publish(msg)
+            publish_safely(self, self._pub, msg)
 
     return KinematicSim
 

@@ -26,6 +26,17 @@ SPECS = (
 )
 
 
+def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
+    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
+    try:
+        pub.publish(msg)
+        return True
+    except Exception:
+        if node.context.ok():
+            raise
+        return False
+
+
 def _node_class() -> type:
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
@@ -77,7 +88,7 @@ def _node_class() -> type:
             sec = int(t)
             msg.clock.sec = sec
             msg.clock.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
-            self._pub.publish(msg)
+            publish_safely(self, self._pub, msg)
 
     return SimClock
 

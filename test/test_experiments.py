@@ -169,8 +169,8 @@ def test_cli_errors_one_line_exit_2(tmp_path, capsys, theta):
     bad_theta = tmp_path / "bad_theta.yaml"
     bad_theta.write_text(Path(theta).read_text().replace("format_version: 1", "format_version: 99"))
     assert "bad_theta.yaml" in _err(capsys, [*base, "--theta", str(bad_theta)])
-    assert "unavailable" in _err(capsys, ["comm-sweep", "--quick", "--distributions", "nowhere", "--out",
-                                          str(tmp_path / "o"), "--theta", theta]) or True
+    assert "unknown distribution 'nowhere'" in _err(capsys, ["comm-sweep", "--quick", "--distributions", "nowhere",
+                                                             "--out", str(tmp_path / "o"), "--theta", theta])
     assert not (tmp_path / "o" / "summary.json").exists()
 
 

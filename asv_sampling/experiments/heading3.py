@@ -9,7 +9,7 @@ written to ``OUT/theta_heading3.yaml`` and reused by later runs into the same fo
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
@@ -43,18 +43,20 @@ def train_heading3(target: Path, opts: Any) -> Path:
         from ..core import training
     except ImportError as exc:
         raise ExperimentError(f"constrained: no heading3 θ and core.training does not import ({exc})") from None
-    layout_kind, levels, param = "multires", 5, "per_action"
+    copied: dict[str, Any] = {}
     try:
         base = pol.load_theta(opts.theta if opts.theta else pol.default_theta_path())
-        layout_kind, levels, param = base.layout.kind, base.layout.levels, base.parametrization
+        copied = {"layout_kind": base.layout.kind, "levels": base.layout.levels,
+                  "contrast": getattr(base.layout, "contrast", False), "parametrization": base.parametrization}
     except (OSError, ValueError):
         pass  # no 4-connected θ to copy from: the training defaults
+    accepted = {f.name for f in fields(training.TrainConfig)}
     iters = QUICK_TRAIN_ITERATIONS if opts.quick else TRAIN_ITERATIONS
     cfg = training.TrainConfig(
-        iterations=iters, seed=derive_seed(opts.seed, "train-heading3"), layout_kind=layout_kind, levels=levels,
-        action_set="heading3", parametrization=param,
+        iterations=iters, seed=derive_seed(opts.seed, "train-heading3"), action_set="heading3",
         horizon=min(400, max(opts.n_horizon, 20)), eval_every=max(1, iters // 4),
         val_fields=4 if opts.quick else 16, val_size=32 if opts.quick else 64,
+        **{k: v for k, v in copied.items() if k in accepted},
     )
     res = training.train(cfg, progress=opts.progress)
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gamma", type=float, default=d.gamma, help="exponential gamma^t (%(default)s)")
     g.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer)
     g.add_argument("--lr", type=float, default=d.lr, help="learning rate (%(default)s)")
+    g.add_argument("--init", choices=("zero", "greedy"), default=d.init,
+                   help="initial θ: zeros, or a softmax form of one-step greedy as a warm start (%(default)s)")
+    g.add_argument("--init-scale", type=float, default=d.init_scale, help="weight of the greedy warm start")
     g.add_argument("--lr-final", type=float, default=d.lr_final,
                    help="learning rate at the last iteration as a fraction of --lr, linear decay (%(default)s)")
     g = p.add_argument_group("training fields")
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         contrast=bool(args.contrast) and args.layout == "multires", action_set=args.action_set,
         parametrization=args.parametrization, horizon=args.horizon, fields_per_batch=args.fields_per_batch,
         rollouts_per_field=args.rollouts_per_field, discount=args.discount, kappa=args.kappa, gamma=args.gamma,
-        optimizer=args.optimizer, lr=args.lr, lr_final=args.lr_final, min_size=args.min_size, max_size=args.max_size,
+        init=args.init, init_scale=args.init_scale, optimizer=args.optimizer, lr=args.lr, lr_final=args.lr_final, min_size=args.min_size, max_size=args.max_size,
         min_components=args.min_components, max_components=args.max_components, island_prob=args.island_prob,
         eval_every=args.eval_every, val_fields=args.val_fields,
     )

@@ -30,13 +30,14 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from .actions import ACTION_SET_CODES, HEADING_DC, HEADING_DR, n_actions
+from .actions import ACTION_SET_CODES, FOUR_DIRECTIONS, HEADING_DC, HEADING_DR, n_actions
 from .features import FeatureLayout, fen_add, ring_features
 from .fields import mixture_of_gaussians
 from .policy import Policy, action_geometry, choose, policy_probs
 
 DISCOUNTS = ("hyperbolic", "exponential")
 OPTIMIZERS = ("adam", "sgd")
+INITS = ("zero", "greedy")
 VALIDATION_SEED = 20240611  # fixed: validation curves of different runs are comparable
 CHECKPOINT_VERSION = 1
 
@@ -53,9 +54,9 @@ class TrainConfig:
     seed: int = 0
     layout_kind: str = "multires"
     levels: int = 5
-    contrast: bool = False
+    contrast: bool = True
     action_set: str = "four"
-    parametrization: str = "per_action"
+    parametrization: str = "rotation_shared"
     horizon: int = 400
     fields_per_batch: int = 4
     rollouts_per_field: int = 8
@@ -63,7 +64,7 @@ class TrainConfig:
     kappa: float = 0.02
     gamma: float = 0.99
     optimizer: str = "adam"
-    lr: float = 0.03
+    lr: float = 0.05
     lr_final: float = 1.0  # learning rate at the last iteration, as a fraction of lr (linear decay)
     min_size: int = 32
     max_size: int = 96
@@ -71,6 +72,8 @@ class TrainConfig:
     max_components: int = 8
     width_range: tuple[float, float] = (0.04, 0.18)
     island_prob: float = 0.25
+    init: str = "zero"
+    init_scale: float = 20.0
     eval_every: int = 20
     val_fields: int = 16
     val_size: int = 64
@@ -100,6 +103,8 @@ class TrainConfig:
         need(1 <= self.min_components <= self.max_components, "min_components/max_components",
              (self.min_components, self.max_components), "need 1 <= min <= max")
         need(0 <= self.island_prob <= 1, "island_prob", self.island_prob, "must be in [0, 1]")
+        need(self.init in INITS, "init", self.init, f"expected one of {INITS}")
+        need(math.isfinite(self.init_scale), "init_scale", self.init_scale, "must be finite")
         need(self.eval_every >= 1, "eval_every", self.eval_every, "must be >= 1")
         need(self.val_fields >= 1 and self.val_size >= 3, "val_fields/val_size",
              (self.val_fields, self.val_size), "need >= 1 field of >= 3 cells")
@@ -424,6 +429,27 @@ class OptimizerState:
         return theta + self.lr * mhat / (np.sqrt(vhat) + eps)
 
 
+def greedy_init(policy: Policy, scale: float) -> np.ndarray:
+    """θ that prefers the move towards the best neighbour (one-step greedy in softmax form): a warm start.
+
+    Weight ``scale`` on the ring-0 contrast (or, without contrast, the ring-0 mean) of the block each action
+    moves into, expressed in that action's feature frame; everything else zero.
+    """
+    layout = policy.layout
+    col = 16 if layout.contrast else 0  # ring 0: means at 0..7, validity 8..15, contrast 16..23
+    k = layout.n_features()
+    theta = np.zeros(policy.n_parameters)
+    for b in range(policy.n_actions):
+        if policy.shared:
+            theta[col] = scale  # frame of the action: entry 0 is where it goes
+        elif policy.action_set == "four":
+            d = int(FOUR_DIRECTIONS[b])
+            theta[b * k + col + d] = scale
+        else:  # heading frame: action b goes to frame direction (1 - b) mod 8
+            theta[b * k + col + (1 - b) % 8] = scale
+    return theta
+
+
 # ------------------------------------------------------------------------------------------ train loop
 CURVE_FIELDS = ("iteration", "env_steps", "train_return", "val_return", "val_return_greedy", "elapsed_s")
 
@@ -459,7 +485,7 @@ def _save_checkpoint(path: Path, cfg: TrainConfig, it: int, policy: Policy, opt:
     tmp.replace(path)
 
 
-_RESUME_KEYS = ("seed", "layout_kind", "levels", "contrast", "action_set", "parametrization", "horizon", "fields_per_batch",
+_RESUME_KEYS = ("init", "init_scale", "seed", "layout_kind", "levels", "contrast", "action_set", "parametrization", "horizon", "fields_per_batch",
                 "rollouts_per_field", "discount", "kappa", "gamma", "optimizer", "lr", "lr_final", "min_size", "max_size",
                 "min_components", "max_components", "island_prob")
 
@@ -498,6 +524,8 @@ def train(
     """Train θ from zero (or resume from ``checkpoint``); returns the final policy and the training curve."""
     cfg.validate()
     policy = Policy(cfg.layout(), cfg.action_set, cfg.parametrization)
+    if cfg.init == "greedy":
+        policy.theta = greedy_init(policy, cfg.init_scale)
     opt = OptimizerState(cfg.optimizer, cfg.lr, np.zeros(policy.n_parameters), np.zeros(policy.n_parameters))
     rng = np.random.default_rng(cfg.seed)
     disc = discount_weights(cfg.discount, cfg.horizon, cfg.gamma, cfg.kappa)

@@ -95,7 +95,7 @@ def run_method(grid: Grid, trial: Trial, starts: list[tuple[int, int]]) -> dict[
         kwargs.update(opts)
         res = team.simulate_team(grid, trial.method, trial.n_boats, trial.horizon, starts, **kwargs)
         return {"paths": [np.asarray(p, dtype=int) for p in res.paths], "messages": _total(res, "messages"),
-                "bytes": _total(res, "bytes")}
+                "bytes": _total(res, "bytes"), "messages_received": _total(res, "messages_received")}
     if trial.method == "darp":
         darp = _module("asv_sampling.core.baselines.darp", "method 'darp'")
         paths = darp.plan_darp(grid, starts, trial.horizon, seed=trial.seed, **opts)
@@ -107,7 +107,7 @@ def run_method(grid: Grid, trial: Trial, starts: list[tuple[int, int]]) -> dict[
     paths = [np.asarray(p, dtype=int) for p in paths]
     if trial.fail_boat is not None and trial.inject_failure:
         paths = _fail_offline(paths, int(trial.fail_boat), int(trial.fail_step))
-    return {"paths": paths, "messages": 0, "bytes": 0}
+    return {"paths": paths, "messages": 0, "bytes": 0, "messages_received": 0}
 
 
 def _total(res: Any, name: str) -> int:

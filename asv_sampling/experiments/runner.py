@@ -104,6 +104,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         "repeat_visits": int(metrics["repeat_visits"]),
         "messages": int(out.get("messages", 0)),
         "bytes": int(out.get("bytes", 0)),
+        "messages_received": int(out.get("messages_received", 0)),
         "starts": ";".join(f"{int(r)},{int(c)}" for r, c in starts),
     }
     if trial.fail_boat is not None:
@@ -174,7 +175,8 @@ def mean_sem(values: Iterable[float]) -> tuple[float, float]:
     return (float(arr.mean()), float(arr.std(ddof=1) / math.sqrt(arr.size)))
 
 
-METRICS = ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "bytes", "fraction_of_bound")
+METRICS = ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "messages_received", "bytes",
+           "fraction_of_bound")
 
 
 def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str], metrics: Sequence[str] = METRICS) -> list[dict]:

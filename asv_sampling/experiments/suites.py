@@ -268,7 +268,8 @@ def comm_sweep(opts: Options) -> dict[str, Any]:
         {"title": "path overlap (all distributions)",
          "series": [_series(avg, "comm_range", "overlap", "overlap", pct)]},
         {"title": "messages per run (all distributions)",
-         "series": [_series(avg, "comm_range", "messages", "messages", pct)]},
+         "series": [_series(avg, "comm_range", "messages", "sent", pct),
+                    _series(avg, "comm_range", "messages_received", "received", pct)]},
     ], "communication range (% of D_max)", "", ncols=4))
     panels = []
     for dist in opts.dists:
@@ -403,8 +404,8 @@ def _method_entry(rows: list[dict]) -> dict[str, Any]:
     """The per-method block of compare's summary.json (schema in issue 3)."""
     first = min(rows, key=lambda r: r["trial"])
     e: dict[str, Any] = {"n": len(rows)}
-    for m in ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "bytes",
-              "fraction_of_bound"):
+    for m in ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "messages_received",
+              "bytes", "fraction_of_bound"):
         e[f"{m}_mean"], e[f"{m}_sem"] = mean_sem(r[m] for r in rows)
     e["first_trial_discounted_reward"] = first["discounted_reward"]
     e["first_trial_paths"] = first.get("_paths")

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_experiments.py            # quick sweep, 1 vs 2 workers (~1 min)
     .venv/bin/python benchmarks/bench_experiments.py --full     # the full comm-sweep (all cores)
+    (add --theta FILE to use a θ other than the shipped config/theta_default.yaml)
 
 Prints the wall times, trials per second and the speed-up ratio; results go under runs/bench_experiments/.
 """
@@ -33,15 +34,17 @@ def main() -> int:
     ap.add_argument("--full", action="store_true", help="time the full comm-sweep instead of the quick one")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", default=str(ROOT / "runs" / "bench_experiments"))
+    ap.add_argument("--theta", default=None, help="θ file (default: the shipped config/theta_default.yaml)")
     args = ap.parse_args()
     base = Path(args.out)
+    th = ["--theta", args.theta] if args.theta else []
     if args.full:
-        wall, s = sweep(base / "full", args.workers, [])
+        wall, s = sweep(base / "full", args.workers, th)
         n = s["trials_run"]
         print(f"full comm-sweep: {n} trials, map {s['map_size']}, H={s['horizon']}, {args.workers} workers: "
               f"wall {wall:.1f} s ({n / wall:.1f} trials/s)")
         return 0
-    extra = ["--quick", "--trials", "4"]
+    extra = ["--quick", "--trials", "4", *th]
     w1, s1 = sweep(base / "w1", 1, extra)
     wn, sn = sweep(base / f"w{args.workers}", args.workers, extra)
     n = s1["trials_run"]

@@ -69,9 +69,12 @@ def main() -> int:
         print(f"{name:24s} {v.mean():10.3f} ± {v.std(ddof=1) / np.sqrt(v.size):6.3f}")
     best = table["theta (stochastic)"]
     ok = all(best.mean() > table[b].mean() for b in ("random walk", "one-step greedy"))
-    wins = int((best > table["one-step greedy"]).sum())
-    print(f"theta (stochastic) beats greedy on {wins}/{args.fields} fields; beats both baselines on the mean: "
-          f"{'PASS' if ok else 'FAIL'}")
+    for b in ("one-step greedy", "random walk"):
+        diff = best - table[b]
+        print(f"paired difference theta (stochastic) - {b}: {diff.mean():+.3f} ± "
+              f"{diff.std(ddof=1) / np.sqrt(diff.size):.3f} (SE), theta better on {int((diff > 0).sum())}/"
+              f"{args.fields} fields")
+    print(f"theta (stochastic) beats both baselines on the mean: {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
 

@@ -45,7 +45,8 @@ def reference_features(values: np.ndarray, nav: np.ndarray, cell, layout: Featur
         if layout.contrast:
             seen = [m for m, n in zip(means, counts, strict=True) if n > 0]
             lo, hi = (min(seen), max(seen)) if seen else (0.0, 0.0)
-            out += [(m - lo) / (hi - lo) if n > 0 and hi - lo > 1e-12 * scale else 0.0
+            tol = 0.0 if lvl == 0 and not last else 1e-12 * scale  # ring 0 is exact (read from the belief)
+            out += [(m - lo) / (hi - lo) if n > 0 and hi - lo > tol else 0.0
                     for m, n in zip(means, counts, strict=True)]
     if layout.validity:
         out.append(1.0)

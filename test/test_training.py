@@ -81,7 +81,8 @@ def test_batch_kernel_matches_public_api_and_gradient(action_set, param):
 
 
 def test_training_improves_return_on_a_small_fixed_problem():
-    cfg = TrainConfig(iterations=40, seed=3, lr=0.05, parametrization="rotation_shared", contrast=True, **SMALL)
+    cfg = TrainConfig(iterations=40, seed=3, lr=0.05, parametrization="rotation_shared", contrast=True, init="zero",
+                      **SMALL)
     before = ValidationSet.make(cfg).evaluate(Policy(cfg.layout(), cfg.action_set, cfg.parametrization))
     res = train(cfg, progress=False)
     after = res.curve[-1]["val_return"]

@@ -16,13 +16,21 @@ Rotating a ring by ``s`` positions expresses the features in a frame turned by `
 multiples of 90 degrees, a cyclic approximation for odd ``s``) — used by the rotation-shared and heading-frame
 parametrisations (:data:`rotation_table`).
 
-- ``"multires"`` (default, ``16 * levels + 1`` features): per ring the 8 block means then the 8 block validities,
-  then a bias of 1. *Mean* = mean current belief score over the block's valid cells (inside the map and
-  navigable), 0 if none. *Validity* = valid cells / nominal block area for the fixed rings (off-map and land
-  lower it) and valid cells / in-map cells for the sectors, so off-map or non-navigable space is explicit, never
-  a silent zero mean.
+- ``"multires"`` (``16 * levels + 1`` features, ``24 * levels + 1`` with ``contrast``): per ring the 8 block
+  means, then the 8 block validities, then (``contrast=True``) the 8 block contrasts; finally a bias of 1.
+  *Mean* = mean current belief score over the block's valid cells (inside the map and navigable), 0 if none.
+  *Validity* = valid cells / nominal block area for the fixed rings (off-map and land lower it) and valid
+  cells / in-map cells for the sectors, so off-map or non-navigable space is explicit, never a silent zero.
+  *Contrast* = ``(mean - min) / (max - min)`` over the ring's blocks that have valid cells (0 when the ring is
+  flat): a scale-free "which way is best at this scale" signal. Why: on smooth fields the neighbour means
+  differ by a few percent, so a linear softmax over raw means needs huge weights to act on them; contrast
+  makes one-step greedy a weight of ~20 and lets training start from it (``train_policy --init greedy``).
+  Measured on the validation set (800 iterations, exponential γ=0.99): contrast 55.1 vs 54.1 without
+  (rotation_shared), 53.9 vs 51.7 (per_action).
 - ``"legacy24"``: the authors' earlier 24 features: the 8 neighbour cells, the 8 3x3 blocks (9x9 window), the
   8 sectors from that window to the map edges; means only (``levels`` is 3).
+
+Ring 0 (single cells) reads the belief values directly instead of the tables: exact, and cheaper.
 
 Means are multiplied by ``Belief.scale = 1 / max(prior)``, a per-map constant, so θ transfers across fields
 whatever their units.
@@ -51,6 +59,8 @@ MAX_LEVELS = 12  # 3**12 = 531441: far more than any survey grid
 
 # Direction index (heading order) of block (bi, bj) of the 3x3 ring lattice; bi = row band (0 south), bj = col band.
 _DIR = np.array([[5, 6, 7], [4, -1, 0], [3, 2, 1]], dtype=np.int64)
+_DR = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+_DC = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -214,6 +224,8 @@ def ring_features(
     prior_sat: np.ndarray,
     nav_sat: np.ndarray,
     fen: np.ndarray,
+    values: np.ndarray,
+    nav: np.ndarray,
     r: int,
     c: int,
     levels: int,
@@ -222,6 +234,9 @@ def ring_features(
     out: np.ndarray,
 ) -> None:
     """φ'_s (world frame) of cell (r, c) into ``out``; see the module docstring for the layout.
+
+    Ring 0 (single cells) reads the belief directly: exact, so its contrast still ranks the neighbours in
+    the far tails of a hotspot where differences are far below the summed-area tables' rounding.
 
     ``groups``: 1 = means only (legacy24), 2 = means + validity, 3 = means + validity + contrast; a bias
     follows when ``groups >= 2``.
@@ -262,6 +277,25 @@ def ring_features(
         nominal = side * side
         lo = np.inf
         hi = -np.inf
+        if lvl == 0 and not last:
+            for d in range(8):
+                rr = r + _DR[d]
+                cc = c + _DC[d]
+                n = 1 if (0 <= rr < hh and 0 <= cc < ww and nav[rr, cc]) else 0
+                cnt[d] = n
+                mean = values[rr, cc] * scale if n > 0 else 0.0
+                out[base + d] = mean
+                if n > 0:
+                    lo = min(lo, mean)
+                    hi = max(hi, mean)
+                if groups >= 2:
+                    out[base + 8 + d] = float(n)
+            if groups >= 3:
+                span = hi - lo
+                for d in range(8):
+                    out[base + 16 + d] = (out[base + d] - lo) / span if cnt[d] > 0 and span > 0.0 else 0.0
+            side *= 3
+            continue
         for bi in range(3):
             for bj in range(3):
                 d = _DIR[bi, bj]
@@ -299,7 +333,8 @@ def ring_features(
 class Belief:
     """A boat's own current scoremap, with the incremental structure that makes features cheap.
 
-    ``values`` starts as the grid's scores (or ``values`` given, e.g. a boat's own estimate) and only ever
+    The structure does not depend on the layout (``layout`` is only the default of :meth:`features`), so one
+    belief serves policies of any layout. ``values`` starts as the grid's scores (or ``values`` given, e.g. a boat's own estimate) and only ever
     loses mass through :meth:`zero` (own samples, or visits heard from teammates).
     """
 
@@ -381,7 +416,7 @@ class Belief:
         r, c = self._check(cell)
         out = np.empty(self.layout.n_features())
         ring_features(
-            self._prior_sat, self._nav_sat, self._fen, r, c, self.layout.levels, self.layout.groups,
+            self._prior_sat, self._nav_sat, self._fen, self._values, self._nav, r, c, self.layout.levels, self.layout.groups,
             self.scale, out,
         )
         return out

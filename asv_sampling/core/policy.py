@@ -9,7 +9,11 @@ Parametrisations (θ is a flat vector, as in the paper):
   so that entry 0 is the heading), because the actions themselves are relative to the heading.
 - ``"rotation_shared"``: φ_sa = φ'_s expressed in the frame of action a's move direction (rings turned so
   entry 0 points where a goes), and a single weight vector of length k shared by all actions. "Is the mass
-  ahead of me?" is learnt once instead of four times.
+  ahead of me?" is learnt once instead of four times. It trains better: validation return (γ=0.99, 16 fields,
+  one validation every 100 iterations, same seed and settings) after 100 / 800 iterations:
+  rotation_shared 53.9 / 55.1 vs per_action 47.4 / 53.9 (multires+contrast, "four"); 50.1 / 54.1 vs
+  30.4 / 51.7 (multires without contrast); 53.9 / 54.9 vs 48.9 / 52.9 (heading3). One-step greedy scores 55.0
+  on that set. It is exactly equivariant under quarter turns of the map for "four".
 
 ``act`` draws exactly one ``rng.random()`` per call (also in greedy mode and when no move is valid), so a seeded
 run is reproducible and the ROS planner replays the core simulation step for step. Greedy mode takes the
@@ -144,6 +148,7 @@ def decide(
     prior_sat: np.ndarray,
     nav_sat: np.ndarray,
     fen: np.ndarray,
+    values: np.ndarray,
     nav: np.ndarray,
     r: int,
     c: int,
@@ -161,7 +166,7 @@ def decide(
     probs: np.ndarray,
 ) -> int:
     """Features + softmax + choice in one call: the whole per-step decision of a boat."""
-    ring_features(prior_sat, nav_sat, fen, r, c, levels, groups, scale, feats)
+    ring_features(prior_sat, nav_sat, fen, values, nav, r, c, levels, groups, scale, feats)
     policy_probs(feats, nav, r, c, heading, action_set, shared, theta, perm, probs)
     return choose(probs, u, greedy)
 
@@ -251,7 +256,7 @@ class Policy:
         feats = np.empty(self.layout.n_features())
         probs = np.empty(self.n_actions)
         ring_features(
-            belief._prior_sat, belief._nav_sat, belief._fen, r, c, self.layout.levels, self.layout.groups,
+            belief._prior_sat, belief._nav_sat, belief._fen, belief._values, belief._nav, r, c, self.layout.levels, self.layout.groups,
             belief.scale, feats,
         )
         policy_probs(feats, belief._nav, r, c, self._heading(heading), self._code, self._shared,
@@ -265,7 +270,8 @@ class Policy:
         u = rng.random()
         r, c = belief._check(cell)
         a = decide(
-            belief._prior_sat, belief._nav_sat, belief._fen, belief._nav, r, c, self._heading(heading),
+            belief._prior_sat, belief._nav_sat, belief._fen, belief._values, belief._nav, r, c,
+            self._heading(heading),
             self._code, self._shared, self.layout.levels, self.layout.groups, belief.scale,
             self._theta2d, self._perm, u, greedy, self._feats, self._probs,
         )

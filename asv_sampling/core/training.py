@@ -12,6 +12,10 @@ average return" baseline of the paper, taken per start state so field-to-field v
 in one numba kernel, parallel over the batch (``prange``) with pre-drawn uniforms from the seeded generator, so
 a seed fixes the whole run, whatever the thread count.
 
+θ starts at zero, or (``init="greedy"``) at a softmax form of one-step greedy (weight ``init_scale`` on the
+ring-0 contrast of the block each action enters) that training then improves; Adam (default) or SGD, with an
+optional linear learning-rate decay to ``lr_final * lr``.
+
 Discounting: hyperbolic ``1/(1+κt)`` (default for training, as the paper) or exponential ``γ^t`` (the evaluation
 metric). Validation is on a fixed seeded set of fields (independent of the training seed) with exponential
 γ = 0.99 discounting, i.e. the evaluation metric.
@@ -72,7 +76,7 @@ class TrainConfig:
     max_components: int = 8
     width_range: tuple[float, float] = (0.04, 0.18)
     island_prob: float = 0.25
-    init: str = "zero"
+    init: str = "greedy"
     init_scale: float = 20.0
     eval_every: int = 20
     val_fields: int = 16
@@ -211,7 +215,7 @@ def rollout_batch(
                 continue
             ft = feats[i, t]
             pt = probs[i, t]
-            ring_features(sat, nsat, fen, r, c, levels, groups, scale, ft)
+            ring_features(sat, nsat, fen, values, nav, r, c, levels, groups, scale, ft)
             policy_probs(ft, nav, r, c, h, action_set, shared, theta, perm, pt)
             a = choose(pt, uniforms[i, t], greedy)
             actions[i, t] = a

@@ -524,12 +524,16 @@ def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
     return fleet.mavlink_base_port + fleet.mavlink_port_step * boat.index
 
 
-def build_processes(fleet: FleetConfig, grid: Any = None, journal_dir: str | Path | None = None) -> list[ProcessSpec]:
+def build_processes(
+    fleet: FleetConfig, grid: Any = None, journal_dir: str | Path | None = None, clock_subscribers: int = 0
+) -> list[ProcessSpec]:
     """Every process of the mission, in start order: scoremap_publisher, comms_emulator, per boat
     (simulator or MAVLink chain, then planner), sim_clock last (simulated time starts when it does).
 
     ``grid`` (default: loaded from ``fleet.field``) places start cells in the map frame and on the Earth.
     ``journal_dir``: where planners keep their crash-safe journals (None: the planner's default).
+    ``clock_subscribers`` > 0: sim_clock holds time at 0 until that many /clock subscriptions matched on top of
+    every sim-time node here (fleet_mission passes 1, its recorder), so all boats start on the same tick.
     """
     if grid is None:
         grid = load_field(fleet)
@@ -613,10 +617,10 @@ def build_processes(fleet: FleetConfig, grid: Any = None, journal_dir: str | Pat
             ProcessSpec("planner", "planner", f"{PKG}.nodes.planner", ns,
                         parameters=planner_parameters(fleet, b, journal_dir), boat=b.name)
         )
-    specs.append(
-        ProcessSpec("sim_clock", "sim_clock", f"{PKG}.nodes.sim_clock",
-                    parameters={"time_scale": float(s.time_scale), "rate": float(s.clock_rate)})
-    )
+    clock: dict[str, Any] = {"time_scale": float(s.time_scale), "rate": float(s.clock_rate)}
+    if clock_subscribers > 0:
+        clock["wait_for_subscribers"] = sum(1 for sp in specs if sp.ros) + int(clock_subscribers)
+    specs.append(ProcessSpec("sim_clock", "sim_clock", f"{PKG}.nodes.sim_clock", parameters=clock))
     return specs
 
 

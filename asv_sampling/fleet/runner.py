@@ -335,7 +335,7 @@ class MissionRunner:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "params").mkdir(exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        specs = build_processes(self.fleet, self.grid, journal_dir=self.out / "journal")
+        specs = build_processes(self.fleet, self.grid, journal_dir=self.out / "journal", clock_subscribers=1)
         (self.out / "journal").mkdir(exist_ok=True)
         (self.out / "fleet.json").write_text(json.dumps(self.fleet.to_dict(), indent=1))
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # same discovery as the children

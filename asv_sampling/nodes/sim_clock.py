@@ -4,6 +4,9 @@ Why: every mission node runs with ``use_sim_time:=true``, so one clock source ma
 planner timers, comms latency, timeouts) run faster than real time consistently, and stamps in the bag stay
 coherent. Simulated time starts at ``start_time`` (0 by default), so simulated time *is* mission time.
 
+With ``wait_for_subscribers`` N > 0 time stays at ``start_time`` until N /clock subscriptions have matched (what
+fleet_mission uses: a node that discovers the clock late would otherwise start its mission late).
+
 The clock runs on the steady wall clock (this node never uses sim time itself); changing ``time_scale`` or
 ``paused`` at run time rebases so simulated time never jumps or goes backwards.
 """
@@ -13,7 +16,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from .params import ParamSpec, declare_specs, node_main, non_negative, positive
+from .params import ParamSpec, declare_specs, node_main, non_negative, non_negative_int, positive
 
 NAME = "sim_clock"
 SUMMARY = "Publish /clock (rosgraph_msgs/Clock) at time_scale x wall speed for nodes running with use_sim_time."
@@ -23,7 +26,11 @@ SPECS = (
     ParamSpec("rate", 50.0, "/clock messages per wall second (> 0); sim-time resolution is time_scale/rate", positive),
     ParamSpec("start_time", 0.0, "simulated time of the first message, seconds (>= 0)", non_negative, read_only=True),
     ParamSpec("paused", False, "hold simulated time still (messages keep being published)"),
+    ParamSpec("wait_for_subscribers", 0, "hold time at start_time until this many /clock subscriptions have "
+              "matched (+0.2 s), so every node starts on the same tick; 0 = start at once", non_negative_int,
+              read_only=True),
 )
+SETTLE = 0.2  # wall seconds between the last match and the first tick, for the subscribers' side of matching
 
 
 def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
@@ -53,6 +60,8 @@ def _node_class() -> type:
             self._paused = bool(values["paused"])
             self._base_sim = float(values["start_time"])
             self._base_wall = time.monotonic()
+            self._wait_for = int(values["wait_for_subscribers"])
+            self._matched_at: float | None = None
             self._msg_type = ClockMsg
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
             self._pub = self.create_publisher(ClockMsg, "/clock", qos)
@@ -62,7 +71,7 @@ def _node_class() -> type:
 
         def sim_now(self) -> float:
             """Current simulated time in seconds."""
-            if self._paused:
+            if self._paused or self._wait_for > 0:
                 return self._base_sim
             return self._base_sim + self._scale * (time.monotonic() - self._base_wall)
 
@@ -83,6 +92,15 @@ def _node_class() -> type:
                 self._timer = self.create_timer(1.0 / float(value), self._tick, clock=self._steady)
 
         def _tick(self) -> None:
+            if self._wait_for > 0:
+                if self._pub.get_subscription_count() < self._wait_for:
+                    self._matched_at = None
+                elif self._matched_at is None:
+                    self._matched_at = time.monotonic()
+                elif time.monotonic() - self._matched_at >= SETTLE:
+                    self.get_logger().info(f"{self._wait_for} /clock subscribers matched: time starts")
+                    self._wait_for = 0
+                    self._base_wall = time.monotonic()
             t = self.sim_now()
             msg = self._msg_type()
             sec = int(t)

@@ -27,8 +27,10 @@ theta: [33.38548351290635, -0.7096695408508426, -1.9555543214182936, 0.831641019
   -0.08554534080951169, 0.1299126715871087, -0.8387093461938285, 0.3139839015259172, -0.39359010361821856, 0.373003145855724,
   1.1920712695794617, -0.2500358530215323, -0.6728644846988832, -0.7838135234265245, -0.3209072894679102, 3.941633684782601e-08]
 training:
-  command: train_policy --out config/theta_default.yaml --iterations 1500 --seed 0 --discount exponential --init greedy --init-scale
-    50 --lr 0.1 --lr-final 0.1 --fields-per-batch 8 --artifacts runs/theta_default --no-progress
+  command: train_policy --out config/theta_default.yaml --iterations 1500 --seed 0 --layout multires --levels 5 --contrast
+    --action-set four --parametrization rotation_shared --horizon 400 --discount exponential --gamma 0.99 --init greedy --init-scale
+    50 --optimizer adam --lr 0.1 --lr-final 0.1 --fields-per-batch 8 --rollouts-per-field 8 --artifacts runs/theta_default
+    --no-progress
   seed: 0
   iterations: 1500
   rollouts_per_update: 64
@@ -71,4 +73,4 @@ training:
     val_rollouts: 2
   validation: {fields: 16, size: 64, gamma: 0.99, horizon: 400, val_return: 56.36030406824827, val_return_greedy: 56.09785784239518}
   env_steps: 38400000
-  wall_seconds: 61.1
+  wall_seconds: 42.4

@@ -142,3 +142,28 @@ def test_cli_writes_theta_curve_plot_checkpoint_and_refuses_bad_input(tmp_path):
     assert "Traceback" not in bad.stderr
     nores = _cli("--out", str(tmp_path / "other.yaml"), "--resume", "--no-progress", cwd=tmp_path)
     assert nores.returncode == 2 and "checkpoint" in nores.stderr and "Traceback" not in nores.stderr
+
+
+@pytest.mark.parametrize("action_set,param", [("four", "per_action"), ("four", "rotation_shared"),
+                                              ("heading3", "per_action"), ("heading3", "rotation_shared")])
+def test_greedy_init_picks_the_best_neighbour(action_set, param):
+    """The warm start really is one-step greedy in softmax form, for every action set and parametrisation."""
+    from asv_sampling.core.policy import GreedyPolicy
+    from asv_sampling.core.training import greedy_init
+
+    rng = np.random.default_rng(11)
+    grid = Grid(rng.random((12, 12)), rng.random((12, 12)) > 0.2)
+    belief = Belief(grid, FeatureLayout("multires", 3, contrast=True))
+    pol = Policy(belief.layout, action_set, param)
+    pol.theta = greedy_init(pol, 1000.0)
+    greedy = GreedyPolicy(action_set)
+    checked = 0
+    for r, c in grid.navigable_cells():
+        for h in range(8):
+            best = greedy.probabilities(belief, (r, c), h)
+            if best.sum() == 0:
+                continue
+            a = pol.act(belief, (int(r), int(c)), h, rng, greedy=True)
+            assert best[a] > 0, ((r, c), h)
+            checked += 1
+    assert checked > 300

@@ -9,7 +9,7 @@ n_boats: 3
 horizon: 80
 seed: 0
 gamma: 0.99
-start: same                       # same | random | corners | "R,C;R,C"
+start: corners                    # same | random | corners | "R,C;R,C"
 theta: null                       # null: config/theta_default.yaml
 autopilot: sim                    # sim | mavlink-sim | mavlink
 time_limit: 300                   # wall seconds after the clock starts

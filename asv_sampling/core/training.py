@@ -106,6 +106,9 @@ class TrainConfig:
              "need 3 <= min_size <= max_size")
         need(1 <= self.min_components <= self.max_components, "min_components/max_components",
              (self.min_components, self.max_components), "need 1 <= min <= max")
+        wr = tuple(self.width_range)
+        need(len(wr) == 2 and all(math.isfinite(x) for x in wr) and 0 < wr[0] <= wr[1], "width_range",
+             self.width_range, "need two finite numbers 0 < lo <= hi")
         need(0 <= self.island_prob <= 1, "island_prob", self.island_prob, "must be in [0, 1]")
         need(self.init in INITS, "init", self.init, f"expected one of {INITS}")
         need(math.isfinite(self.init_scale), "init_scale", self.init_scale, "must be finite")
@@ -491,7 +494,7 @@ def _save_checkpoint(path: Path, cfg: TrainConfig, it: int, policy: Policy, opt:
 
 _RESUME_KEYS = ("init", "init_scale", "seed", "layout_kind", "levels", "contrast", "action_set", "parametrization", "horizon", "fields_per_batch",
                 "rollouts_per_field", "discount", "kappa", "gamma", "optimizer", "lr", "lr_final", "min_size", "max_size",
-                "min_components", "max_components", "island_prob")
+                "min_components", "max_components", "island_prob", "width_range")
 
 
 def _load_checkpoint(path: Path, cfg: TrainConfig):
@@ -508,6 +511,9 @@ def _load_checkpoint(path: Path, cfg: TrainConfig):
     saved = json.loads(str(data["config"]))
     for key in _RESUME_KEYS:
         mine = asdict(cfg)[key]
+        mine = list(mine) if isinstance(mine, tuple) else mine
+        if key not in saved and key == "width_range":  # checkpoints older than the option: the default range
+            saved[key] = list(TrainConfig.width_range)
         if saved.get(key) != mine:
             raise TrainingError(
                 f"{path}: checkpoint was made with {key} = {saved.get(key)!r}, this run has {key} = {mine!r}"

@@ -38,7 +38,7 @@ def test_default_fleet_is_the_documented_default():
     assert [b.name for b in f.boats] == ["boat0", "boat1", "boat2"]
     assert f.comms.comm_range == 0.2 and f.comms.comm_range_m is None
     assert Path(f.field).name == "demo_bay.npz" and Path(f.field).exists()
-    assert f.start == "same" and all(b.autopilot == "sim" for b in f.boats)
+    assert f.start == "corners" and all(b.autopilot == "sim" for b in f.boats)
 
 
 def test_overrides_beat_the_file():

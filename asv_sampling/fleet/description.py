@@ -96,7 +96,7 @@ class FleetConfig:
     horizon: int = 80
     seed: int = 0
     gamma: float = 0.99
-    start: str | list[tuple[int, int]] = "same"
+    start: str | list[tuple[int, int]] = "corners"
     theta: str | None = None
     time_limit: float = 600.0
     geo_origin: tuple[float, float] | None = None
@@ -339,7 +339,7 @@ def fleet_from_dict(
     time_limit = _num(src, "time_limit", raw.get("time_limit", 600.0), lo=0, lo_open=True)
     if "time_limit" in ov:
         time_limit = _num(osrc, "--time-limit", ov["time_limit"], lo=0, lo_open=True)
-    start = parse_start(raw.get("start", "same"), src, "start")
+    start = parse_start(raw.get("start", "corners"), src, "start")
     if "start" in ov:
         start = parse_start(ov["start"], osrc, "--start")
     theta = raw.get("theta")

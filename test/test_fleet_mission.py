@@ -41,7 +41,7 @@ def theta_file(tmp_path_factory) -> Path:
 
 
 def _fleet_yaml(tmp_path: Path, theta: Path, **extra) -> Path:
-    doc = {"theta": str(theta), "field": str(FIELD), "time_limit": 120, "sim": {"time_scale": 20.0}}
+    doc = {"theta": str(theta), "field": str(FIELD), "start": "same", "time_limit": 120, "sim": {"time_scale": 20.0}}
     for k, v in extra.items():
         if isinstance(v, dict):
             doc.setdefault(k, {}).update(v)
@@ -129,6 +129,23 @@ def test_boat_failure_and_message_loss_others_finish(ros_env, tmp_path, theta_fi
     assert max(b1["sampled_at"]) <= 25.0
     assert len(b0["visited"]) == len(b2["visited"]) == 31 and b0["state"] == b2["state"] == "done"
     assert report["team"]["lost"] > 0  # 10 % of the deliveries dropped, mission still completes
+
+
+@pytest.mark.timeout(150)
+def test_every_boat_failing_is_not_complete_and_exits_nonzero(ros_env, tmp_path, theta_file):
+    """All boats go silent (failure injected at 6 s): never 'complete', each failure named, non-zero exit."""
+    cfg = _fleet_yaml(tmp_path, theta_file, comms={"silence_timeout": 4.0})
+    fails = [a for i in range(3) for a in ("--fail-at", f"boat{i}=6")]
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--horizon", "30", "--seed", "1", "--comm-range", "0",
+                     "--no-bag", *fails)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert report["complete"] is False and report["end_reason"].startswith("all boats failed"), report["end_reason"]
+    assert sorted(report["failures"]) == ["boat0", "boat1", "boat2"]
+    for b in report["boats"]:
+        assert b["failed"] and "silent" in b["reason"] and "silent" in report["failures"][b["name"]]
+        assert 1 <= len(b["visited"]) < 31 and max(b["sampled_at"]) <= 6.0
+        assert f"{b['name']} failed: " in r.stderr
+    assert "mission not complete: all boats failed" in r.stderr
 
 
 @pytest.mark.timeout(150)

@@ -120,6 +120,10 @@ def main(argv: list[str] | None = None) -> int:
 
     print(summary_line(report))
     print(f"{PROG}: report {out / 'report.json'}")
+    if not report["complete"] and not report["interrupted"]:
+        print(f"{PROG}: mission not complete: {report['end_reason']}", file=sys.stderr)
+    for name, why in report.get("failures", {}).items():
+        print(f"{PROG}: {name} failed: {why}", file=sys.stderr)
     return 0 if report["complete"] else (130 if report["interrupted"] else 1)
 
 

@@ -56,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--max-components", type=int, default=d.max_components)
     g.add_argument("--width-range", type=float, nargs=2, metavar=("LO", "HI"), default=list(d.width_range),
                    help="hotspot widths as fractions of the map side (%(default)s)")
+    g.add_argument("--width-dist", choices=("uniform", "log"), default=d.width_dist,
+                   help="uniform or log-uniform hotspot widths within --width-range (%(default)s)")
     g.add_argument("--island-prob", type=float, default=d.island_prob,
                    help="probability that a training field has islands (land) (%(default)s)")
     g = p.add_argument_group("bookkeeping")
@@ -84,8 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         rollouts_per_field=args.rollouts_per_field, discount=args.discount, kappa=args.kappa, gamma=args.gamma,
         init=args.init, init_scale=args.init_scale, optimizer=args.optimizer, lr=args.lr, lr_final=args.lr_final, min_size=args.min_size, max_size=args.max_size,
         min_components=args.min_components, max_components=args.max_components,
-        width_range=(float(args.width_range[0]), float(args.width_range[1])), island_prob=args.island_prob,
-        eval_every=args.eval_every, val_fields=args.val_fields,
+        width_range=(float(args.width_range[0]), float(args.width_range[1])), width_dist=args.width_dist,
+        island_prob=args.island_prob, eval_every=args.eval_every, val_fields=args.val_fields,
     )
     try:
         if args.checkpoint_every < 1:

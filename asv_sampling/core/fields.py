@@ -15,11 +15,14 @@ def mixture_of_gaussians(
     n_components: int | None = None,
     width_range: tuple[float, float] = (0.04, 0.18),
     weight_range: tuple[float, float] = (0.3, 1.0),
+    log_widths: bool = False,
 ) -> np.ndarray:
     """Sum of isotropic-ish Gaussian hotspots (paper Fig. 5a,b; the training distribution).
 
     Widths are fractions of the map's larger side so fields look alike at every map size; the result is
     scaled to a maximum of 1 so that features and rewards are comparable across training fields.
+    ``log_widths`` draws widths log-uniformly in ``width_range`` (as many narrow hotspots as broad ones over
+    a wide range) instead of uniformly.
     """
     h, w = int(shape[0]), int(shape[1])
     if h <= 0 or w <= 0:
@@ -33,7 +36,10 @@ def mixture_of_gaussians(
     field = np.zeros((h, w))
     for _ in range(k):
         cr, cc = rng.uniform(0, h), rng.uniform(0, w)
-        sr, sc = rng.uniform(*width_range, size=2) * size
+        if log_widths:
+            sr, sc = np.exp(rng.uniform(np.log(width_range[0]), np.log(width_range[1]), size=2)) * size
+        else:
+            sr, sc = rng.uniform(*width_range, size=2) * size
         weight = rng.uniform(*weight_range)
         field += weight * np.exp(-0.5 * (((rows - cr) / sr) ** 2 + ((cols - cc) / sc) ** 2))
     peak = field.max()

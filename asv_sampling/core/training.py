@@ -42,6 +42,7 @@ from .policy import Policy, action_geometry, choose, policy_probs
 DISCOUNTS = ("hyperbolic", "exponential")
 OPTIMIZERS = ("adam", "sgd")
 INITS = ("zero", "greedy")
+WIDTH_DISTS = ("uniform", "log")
 VALIDATION_SEED = 20240611  # fixed: validation curves of different runs are comparable
 CHECKPOINT_VERSION = 1
 
@@ -75,6 +76,7 @@ class TrainConfig:
     min_components: int = 2
     max_components: int = 8
     width_range: tuple[float, float] = (0.04, 0.18)
+    width_dist: str = "uniform"  # or "log": log-uniform widths in width_range
     island_prob: float = 0.25
     init: str = "greedy"
     init_scale: float = 20.0
@@ -109,6 +111,7 @@ class TrainConfig:
         wr = tuple(self.width_range)
         need(len(wr) == 2 and all(math.isfinite(x) for x in wr) and 0 < wr[0] <= wr[1], "width_range",
              self.width_range, "need two finite numbers 0 < lo <= hi")
+        need(self.width_dist in WIDTH_DISTS, "width_dist", self.width_dist, f"expected one of {WIDTH_DISTS}")
         need(0 <= self.island_prob <= 1, "island_prob", self.island_prob, "must be in [0, 1]")
         need(self.init in INITS, "init", self.init, f"expected one of {INITS}")
         need(math.isfinite(self.init_scale), "init_scale", self.init_scale, "must be finite")
@@ -126,6 +129,7 @@ class TrainConfig:
             "map_size": [self.min_size, self.max_size],
             "n_components": [self.min_components, self.max_components],
             "width_range": list(self.width_range),
+            "width_dist": self.width_dist,
             "weight_range": [0.3, 1.0],
             "island_prob": self.island_prob,
             "start": "uniform random navigable cell and heading",
@@ -314,7 +318,8 @@ def random_training_fields(
     navs = np.ones((n, *shape), dtype=np.bool_)
     for f in range(n):
         k = int(rng.integers(cfg.min_components, cfg.max_components + 1))
-        fields[f] = mixture_of_gaussians(shape, rng, n_components=k, width_range=tuple(cfg.width_range))
+        fields[f] = mixture_of_gaussians(shape, rng, n_components=k, width_range=tuple(cfg.width_range),
+                                        log_widths=cfg.width_dist == "log")
         if p_island > 0 and rng.random() < p_island:
             land = mixture_of_gaussians(shape, rng, n_components=int(rng.integers(1, 4)),
                                         width_range=(0.03, 0.08)) > 0.5
@@ -494,7 +499,7 @@ def _save_checkpoint(path: Path, cfg: TrainConfig, it: int, policy: Policy, opt:
 
 _RESUME_KEYS = ("init", "init_scale", "seed", "layout_kind", "levels", "contrast", "action_set", "parametrization", "horizon", "fields_per_batch",
                 "rollouts_per_field", "discount", "kappa", "gamma", "optimizer", "lr", "lr_final", "min_size", "max_size",
-                "min_components", "max_components", "island_prob", "width_range")
+                "min_components", "max_components", "island_prob", "width_range", "width_dist")
 
 
 def _load_checkpoint(path: Path, cfg: TrainConfig):
@@ -512,8 +517,8 @@ def _load_checkpoint(path: Path, cfg: TrainConfig):
     for key in _RESUME_KEYS:
         mine = asdict(cfg)[key]
         mine = list(mine) if isinstance(mine, tuple) else mine
-        if key not in saved and key == "width_range":  # checkpoints older than the option: the default range
-            saved[key] = list(TrainConfig.width_range)
+        if key not in saved and key in ("width_range", "width_dist"):  # checkpoints older than these options
+            saved[key] = list(TrainConfig.width_range) if key == "width_range" else TrainConfig.width_dist
         if saved.get(key) != mine:
             raise TrainingError(
                 f"{path}: checkpoint was made with {key} = {saved.get(key)!r}, this run has {key} = {mine!r}"

@@ -533,7 +533,8 @@ def build_processes(
     ``grid`` (default: loaded from ``fleet.field``) places start cells in the map frame and on the Earth.
     ``journal_dir``: where planners keep their crash-safe journals (None: the planner's default).
     ``clock_subscribers`` > 0: sim_clock holds time at 0 until that many /clock subscriptions matched on top of
-    every sim-time node here (fleet_mission passes 1, its recorder), so all boats start on the same tick.
+    every sim-time node here (fleet_mission passes 2: its recorder and its clock gate, the subscription it adds
+    once the whole graph is ready), so all boats start on the same tick.
     """
     if grid is None:
         grid = load_field(fleet)

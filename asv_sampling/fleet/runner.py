@@ -4,12 +4,23 @@ Why in-process recording: fleet_mission's own rclpy node (the *monitor*) subscri
 ``raw=True`` and writes the CDR bytes straight into the rosbag2 bag, and reads the few messages it needs to steer
 the mission (planner status, comms stats, /clock, pose liveness) from the same stream. No extra process.
 
-Sequence: write params files -> spawn scoremap_publisher, comms_emulator, per boat sim + planner (each its own
-process, namespace /boatN) -> wait until every planner has the scoremap and every link is matched -> spawn
-sim_clock (simulated time, i.e. mission time, starts now) -> wait for every planner's ``done`` (or a boat's
+Sequence: write params files -> spawn scoremap_publisher, comms_emulator, per boat sim + planner and sim_clock
+(each its own process, namespace /boatN; sim_clock holds simulated time at 0) -> wait until every planner has the
+scoremap, every link is matched and every node subscribes /clock -> open the *clock gate* (the monitor's one extra
+/clock subscription that sim_clock's ``wait_for_subscribers`` counts: simulated time, i.e. mission time, starts
+now; sim_clock's own start-up and discovery overlapped the others') -> wait for every planner's ``done`` (or a boat's
 failure: silent longer than ``comms.silence_timeout`` simulated seconds, or its planner exiting), the time limit,
 or a stop request (SIGINT) -> stop sim_clock (freezes the mission), collect the final status/stats, SIGINT all
 others -> report.json, paths.png, rewards.png. A stop request still yields a (partial) report.
+
+Silence and start-up: a boat's silence is measured from its last pose, and only once it has been heard at all.
+Until its first pose a boat is merely *not yet heard*: its simulator must first discover /clock (its timers run on
+simulated time) and, on 2 busy cores, DDS discovery of a late participant can take seconds of wall time, which at
+x10-x20 is longer than ``silence_timeout`` of simulated time. So a boat never heard fails only after a wall-clock
+start-up deadline (``STARTUP_DEADLINE``, and never before ``silence_timeout`` of mission time has passed), with the
+reason "never heard". A mission is ``complete`` only when every boat finished, every boat started (was heard and
+sampled its start cell) and at least one boat did not fail; otherwise ``end_reason`` and ``failures`` say which
+boats failed and why, and fleet_mission exits non-zero.
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ from .report import build_report, plot_report, write_report
 
 READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 shared cores, numba warm-up)
 FINAL_SETTLE = 1.5  # wall seconds to collect the last status / comms stats after the clock stops
+STARTUP_DEADLINE = 30.0  # wall seconds after the clock starts within which every boat must be heard once
 
 
 class MissionError(RuntimeError):
@@ -90,6 +102,9 @@ class BoatWatch:
     status: dict = field(default_factory=dict)
     last_pose_sim: float | None = None
     pose_count: int = 0
+    first_pose_wall: float | None = None  # monotonic wall time of the first pose (None: never heard)
+    first_pose_sim: float | None = None
+    announced: bool = False  # first pose logged
     failed: bool = False
     fail_reason: str = ""
 
@@ -125,7 +140,9 @@ class Monitor:
         self.comms_stats: dict = {}
         self.stats_wall: float = 0.0
         self.sim_now: float | None = None
+        self.clock_ticks = 0
         self.scoremap_seen = False
+        self._gate: Any = None
         self._String = _msg_class("std_msgs/msg/String")
         self._Clock = _msg_class("rosgraph_msgs/msg/Clock")
         self.topics = mission_topics(fleet)
@@ -149,6 +166,7 @@ class Monitor:
         if topic == "/clock":
             msg = self._deser(data, self._Clock)
             self.sim_now = msg.clock.sec + 1e-9 * msg.clock.nanosec
+            self.clock_ticks += 1
         elif topic == "/comms/stats":
             try:
                 self.comms_stats = json.loads(self._deser(data, self._String).data)
@@ -166,6 +184,9 @@ class Monitor:
         elif topic.endswith("/pose"):
             w = self.boats.get(topic.split("/")[1])
             if w is not None:
+                if w.pose_count == 0:
+                    w.first_pose_wall = time.monotonic()
+                    w.first_pose_sim = self.sim_now
                 w.pose_count += 1
                 w.last_pose_sim = self.sim_now
 
@@ -180,6 +201,14 @@ class Monitor:
 
     def count_publishers(self, topic: str) -> int:
         return self.node.count_publishers(topic)
+
+    def open_clock_gate(self) -> None:
+        """Subscribe /clock once more: the last subscription sim_clock waits for before time starts."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        if self._gate is None:
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self._gate = self.node.create_subscription(self._Clock, "/clock", lambda _m: None, qos, raw=True)
 
     def count_subscribers(self, topic: str) -> int:
         return self.node.count_subscribers(topic)
@@ -241,6 +270,7 @@ class MissionRunner:
         self.log = log
         self.stop_event = stop_event or threading.Event()
         self.running: list[Running] = []
+        self.specs: list[ProcessSpec] = []
         self.notes: list[str] = []
 
     # --- processes -----------------------------------------------------------------------------------------
@@ -313,6 +343,19 @@ class MissionRunner:
         missing = []
         if not m.scoremap_seen:
             missing.append("/scoremap")
+        # Another mission (or a test's leftover) on this ROS_DOMAIN_ID would drive our nodes with its /clock and
+        # mix its boats' poses with ours. Leftovers of a killed process vanish when their DDS lease expires.
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        clocks = m.count_publishers("/clock")
+        if clocks != 1:
+            missing.append("/clock publisher (sim_clock)" if clocks == 0 else
+                           f"a single /clock publisher ({clocks} on ROS_DOMAIN_ID {domain}: another mission?)")
+        if m.count_publishers("/scoremap") > 1:
+            missing.append(f"a single /scoremap publisher (another mission on ROS_DOMAIN_ID {domain}?)")
+        want = sum(1 for s in self.specs if s.ros and s.name != "sim_clock") + 1  # every sim-time node + recorder
+        have = m.count_subscribers("/clock")
+        if have < want:
+            missing.append(f"/clock subscribers ({have} of {want})")
         for b in self.fleet.boats:
             w = m.boats[b.name]
             if w.state != "running":
@@ -335,7 +378,9 @@ class MissionRunner:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "params").mkdir(exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        specs = build_processes(self.fleet, self.grid, journal_dir=self.out / "journal", clock_subscribers=1)
+        # sim_clock waits for every sim-time node, the recorder and the clock gate (see the module docstring)
+        specs = build_processes(self.fleet, self.grid, journal_dir=self.out / "journal", clock_subscribers=2)
+        self.specs = specs
         (self.out / "journal").mkdir(exist_ok=True)
         (self.out / "fleet.json").write_text(json.dumps(self.fleet.to_dict(), indent=1))
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # same discovery as the children
@@ -346,10 +391,11 @@ class MissionRunner:
         t_clock0: float | None = None
         codes: dict[str, int | None] = {}
         try:
-            clock_spec = next(s for s in specs if s.name == "sim_clock")
+            clock = None
             for spec in specs:
-                if spec is not clock_spec:
-                    self._spawn(spec)
+                r = self._spawn(spec)
+                if spec.name == "sim_clock":
+                    clock = r
             self.log(f"fleet_mission: started {len(self.running)} processes; waiting for the graph to match")
             deadline = time.monotonic() + READY_TIMEOUT
             missing = self._ready()
@@ -363,13 +409,18 @@ class MissionRunner:
                 self.monitor.spin(0.1)
                 missing = self._ready()
             if not self.stop_event.is_set():
-                clock = self._spawn(clock_spec)
+                if self.monitor.sim_now:
+                    self.log(f"fleet_mission: warning: /clock already at {self.monitor.sim_now:.1f} s before the "
+                             "start: something else on this ROS_DOMAIN_ID subscribes /clock")
+                self.monitor.open_clock_gate()
                 t_clock0 = time.monotonic()
                 self.log(f"fleet_mission: graph ready after {t_clock0 - t_wall0:.1f} s; clock started "
                          f"(x{self.fleet.sim.time_scale:g})")
                 end_reason = self._mission_loop(t_clock0)
+                if end_reason == "all boats finished":
+                    end_reason = self._outcome()
                 complete = end_reason == "all boats finished"
-                if clock.proc.poll() is None:
+                if clock is not None and clock.proc.poll() is None:
                     stop_process(clock.proc, timeout=3.0)
                 self.monitor.spin(FINAL_SETTLE)  # last statuses and comms stats (stats_period is 1 s)
         finally:
@@ -398,14 +449,20 @@ class MissionRunner:
             self._check_children("mission")
             if m.sim_now is not None and first_sim is None:
                 first_sim = m.sim_now
-            if m.sim_now is not None:
+            for w in m.boats.values():
+                if w.first_pose_wall is not None and not w.announced:
+                    w.announced = True
+                    self.log(f"fleet_mission: {w.name} first pose {w.first_pose_wall - t_clock0:.1f} s after "
+                             f"the clock started (mission time {w.first_pose_sim or 0.0:.1f} s)")
+            if m.sim_now is not None and first_sim is not None:
+                waited = time.monotonic() - t_clock0
                 for w in m.boats.values():
                     if w.finished:
                         continue
-                    ref = w.last_pose_sim if w.last_pose_sim is not None else first_sim
-                    if ref is not None and m.sim_now - ref > silence:
+                    reason = self._silence(w, m.sim_now, first_sim, waited, silence)
+                    if reason:
                         w.failed = True
-                        w.fail_reason = f"no pose for {m.sim_now - ref:.1f} s of mission time (silent)"
+                        w.fail_reason = reason
                         self.log(f"fleet_mission: {w.name} failed: {w.fail_reason}")
             if all(w.finished for w in m.boats.values()):
                 return "all boats finished"
@@ -415,6 +472,48 @@ class MissionRunner:
                 last_progress = time.monotonic()
                 steps = {n: w.status.get("samples", 0) for n, w in m.boats.items()}
                 self.log(f"fleet_mission: t={m.sim_now or 0:.0f} s samples {steps}")
+
+    @staticmethod
+    def _silence(w: BoatWatch, sim_now: float, first_sim: float, waited: float, silence: float) -> str:
+        """Why boat ``w`` counts as failed for silence now ('' while it does not).
+
+        Heard boats: more than ``silence`` mission seconds since their last pose. Boats never heard: only after
+        ``STARTUP_DEADLINE`` wall seconds since the clock started *and* ``silence`` mission seconds, because a
+        slow start (DDS discovery of /clock under load) is not a silent boat.
+        """
+        if w.last_pose_sim is not None:
+            gap = sim_now - w.last_pose_sim
+            if gap > silence:
+                return f"no pose for {gap:.1f} s of mission time (silent since {w.last_pose_sim:.1f} s)"
+            return ""
+        if w.pose_count == 0 and waited > STARTUP_DEADLINE and sim_now - first_sim > silence:
+            return (f"never heard: no pose in the first {waited:.0f} s of wall time ({sim_now - first_sim:.1f} s "
+                    f"of mission time) after the clock started")
+        return ""
+
+    def _outcome(self) -> str:
+        """Every boat finished: 'all boats finished' only if each one started and not every one failed."""
+        watches = [self.monitor.boats[b.name] for b in self.fleet.boats]
+        not_started = [w.name for w in watches if w.pose_count == 0 or not w.status.get("visited")]
+        failed = [w.name for w in watches if w.failed or w.state == "failed"]
+        if failed and len(failed) == len(watches):
+            return f"all boats failed ({', '.join(failed)})"
+        if not_started:
+            return f"never started: {', '.join(not_started)}"
+        return "all boats finished"
+
+    def _failures(self) -> dict[str, str]:
+        """{boat: why} for every boat that failed, never started or did not finish."""
+        out: dict[str, str] = {}
+        for b in self.fleet.boats:
+            w = self.monitor.boats[b.name]
+            if w.failed or w.state == "failed":
+                out[b.name] = w.fail_reason or str(w.status.get("reason", "")) or f"planner state {w.state}"
+            elif w.pose_count == 0:
+                out[b.name] = "never heard: no pose received"
+            elif not w.status.get("visited"):
+                out[b.name] = f"never sampled its start cell (planner state {w.state})"
+        return out
 
     def _report(self, complete: bool, reason: str, wall: float, t_clock0: float | None,
                 codes: dict[str, int | None]) -> dict[str, Any]:
@@ -437,6 +536,7 @@ class MissionRunner:
         extra = {
             "complete": complete,
             "end_reason": reason,
+            "failures": self._failures(),
             "interrupted": reason == "interrupted",
             "wall_time_s": wall,
             "mission_wall_s": (time.monotonic() - t_clock0) if t_clock0 is not None else 0.0,

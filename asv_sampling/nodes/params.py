@@ -239,8 +239,12 @@ def node_main(
 ) -> int:
     """Run a node: --help, rclpy.init, construct (domain errors -> one line on stderr, exit 2), spin, shutdown.
 
-    SIGINT / SIGTERM end the spin cleanly (exit 0). A node stops the spin with a code by setting its attribute
-    ``exit_code``; a ``close()`` method, if it has one, runs before ``destroy_node``.
+    SIGINT / SIGTERM end the node cleanly (exit 0, no traceback) at any moment, also during ``rclpy.init`` or the
+    node's construction: rclpy's signal handler shuts the context down at once, so the constructor's next rcl call
+    (a timer, a publisher) raises RCLError; when the context is no longer ok that error means "we were stopped",
+    not a bug. (A process that inherited SIGINT ignored, e.g. a background job, gets no KeyboardInterrupt at all,
+    only that RCLError.) A node stops the spin with a code by setting its attribute ``exit_code``; a ``close()``
+    method, if it has one, runs before ``destroy_node``.
     """
     argv = list(sys.argv if argv is None else argv)
     if not argv or argv[0].startswith("-"):
@@ -248,6 +252,28 @@ def node_main(
     if wants_help(argv):
         print(help_text(prog, summary, specs))
         return 0
+    try:
+        _restore_sigint()
+        return _run_node(argv, prog, factory, domain_errors)
+    except KeyboardInterrupt:
+        return 0  # interrupted before rclpy's handlers were in place, or a second Ctrl-C during clean-up
+
+
+def _restore_sigint() -> None:
+    """Give SIGINT back its usual KeyboardInterrupt if only the start-up guard of ``nodes/__init__`` holds it."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        from . import quiet_sigint
+
+        if signal.getsignal(signal.SIGINT) is quiet_sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _run_node(
+    argv: list[str], prog: str, factory: Callable[[], Any], domain_errors: tuple[type[BaseException], ...]
+) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -273,11 +299,29 @@ def node_main(
         code = int(getattr(node, "exit_code", None) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
+    except Exception:
+        if rclpy.ok():
+            raise  # a real failure: keep its traceback
+        code = 0  # a signal shut the context down under us (e.g. mid-construction): a clean stop
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            node.destroy_node()
+        _close(node, rclpy)
         rclpy.try_shutdown()
     return code
+
+
+def _close(node: Any, rclpy: Any) -> None:
+    """``close()`` then ``destroy_node``; after a signal their rcl calls may fail on the dead context: ignore that."""
+    if node is None:
+        return
+    try:
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+    except Exception:
+        if rclpy.ok():
+            raise
+    try:
+        node.destroy_node()
+    except Exception:
+        if rclpy.ok():
+            raise

@@ -49,6 +49,7 @@ from .params import (
     non_negative,
     positive,
     positive_int,
+    publish_safely,
 )
 
 NAME = "comms_emulator"
@@ -113,17 +114,6 @@ class BoatLink:
     counters: dict = field(default_factory=lambda: dict.fromkeys(COUNTERS, 0))
     subs: list = field(default_factory=list)
     pub: Any = None
-
-
-def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
-    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
-    try:
-        pub.publish(msg)
-        return True
-    except Exception:
-        if node.context.ok():
-            raise
-        return False
 
 
 def _node_class() -> type:

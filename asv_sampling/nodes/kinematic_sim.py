@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from .params import ParamSpec, declare_specs, node_main, non_negative, positive
+from .params import ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
 
 NAME = "kinematic_sim"
 SUMMARY = "Unicycle boat kinematics toward the current waypoint; publishes pose; sim time and failure injection."
@@ -107,17 +107,6 @@ def step_unicycle(
         x += advance * math.cos(yaw)
         y += advance * math.sin(yaw)
     return BoatState(x, y, yaw)
-
-
-def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
-    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
-    try:
-        pub.publish(msg)
-        return True
-    except Exception:
-        if node.context.ok():
-            raise
-        return False
 
 
 def _node_class() -> type:

@@ -325,3 +325,14 @@ def _close(node: Any, rclpy: Any) -> None:
     except Exception:
         if rclpy.ok():
             raise
+
+
+def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
+    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
+    try:
+        pub.publish(msg)
+        return True
+    except Exception:
+        if node.context.ok():
+            raise
+        return False

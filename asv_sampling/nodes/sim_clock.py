@@ -16,7 +16,15 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from .params import ParamSpec, declare_specs, node_main, non_negative, non_negative_int, positive
+from .params import (
+    ParamSpec,
+    declare_specs,
+    node_main,
+    non_negative,
+    non_negative_int,
+    positive,
+    publish_safely,
+)
 
 NAME = "sim_clock"
 SUMMARY = "Publish /clock (rosgraph_msgs/Clock) at time_scale x wall speed for nodes running with use_sim_time."
@@ -31,17 +39,6 @@ SPECS = (
               read_only=True),
 )
 SETTLE = 0.2  # wall seconds between the last match and the first tick, for the subscribers' side of matching
-
-
-def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
-    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
-    try:
-        pub.publish(msg)
-        return True
-    except Exception:
-        if node.context.ok():
-            raise
-        return False
 
 
 def _node_class() -> type:

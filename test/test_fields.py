@@ -177,3 +177,14 @@ def test_shipped_demo_bay_equals_function(tmp_path):
     assert sorted(p.name for p in written) == ["demo_bay.npz", "reef_rgb.png"]
     again = load_scoremap(tmp_path / "demo_bay.npz")
     assert np.array_equal(again.scores, made.scores)
+
+
+def test_log_widths_are_seeded_and_favour_narrow_hotspots():
+    from asv_sampling.core.fields import mixture_of_gaussians
+
+    a = mixture_of_gaussians((64, 64), np.random.default_rng(4), 12, (0.005, 0.18), log_widths=True)
+    b = mixture_of_gaussians((64, 64), np.random.default_rng(4), 12, (0.005, 0.18), log_widths=True)
+    u = mixture_of_gaussians((64, 64), np.random.default_rng(4), 12, (0.005, 0.18))
+    assert np.array_equal(a, b) and a.max() == pytest.approx(1.0)
+    # narrow hotspots leave most of the map near zero: far more empty cells than uniform widths give
+    assert (a < 0.01).mean() > (u < 0.01).mean()

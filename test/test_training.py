@@ -107,8 +107,21 @@ def test_same_seed_same_theta_and_resume_reproduces_uninterrupted_run(tmp_path):
         train(cfg, progress=False, checkpoint=tmp_path / "none.npz", resume=True)
 
 
+def test_log_width_training_is_seeded_and_its_resume_refuses_another_width_distribution(tmp_path):
+    cfg = TrainConfig(iterations=4, seed=3, width_dist="log", width_range=(0.01, 0.2), **SMALL)
+    a = train(cfg, progress=False, checkpoint=tmp_path / "w.npz", checkpoint_every=2)
+    b = train(cfg, progress=False)
+    assert np.array_equal(a.policy.theta, b.policy.theta)
+    uniform = TrainConfig(iterations=4, seed=3, width_range=(0.01, 0.2), **SMALL)
+    assert not np.array_equal(train(uniform, progress=False).policy.theta, a.policy.theta)
+    with pytest.raises(TrainingError, match="width_dist"):
+        train(TrainConfig(iterations=6, seed=3, width_range=(0.01, 0.2), **SMALL), progress=False,
+              checkpoint=tmp_path / "w.npz", resume=True)
+
+
 def test_config_validation_names_the_option():
     for bad, name in [(dict(lr=-1.0), "lr"), (dict(discount="cosine"), "discount"),
+                      (dict(width_dist="normal"), "width_dist"), (dict(width_range=(0.2, 0.1)), "width_range"),
                       (dict(rollouts_per_field=1), "rollouts_per_field"), (dict(min_size=50, max_size=40), "min_size")]:
         with pytest.raises(TrainingError, match=name):
             TrainConfig(**bad).validate()

@@ -94,15 +94,15 @@ def ros_figures(n_waypoints: int, speedup: float, domain: int) -> dict:
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, String
 
     from asv_sampling.core.grid import Grid
     from asv_sampling.nodes.conversions import grid_to_msg
+    from asv_sampling.nodes.params import latched_qos
 
     rclpy.init(args=[])
     node = Node("bench_mavlink")
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = latched_qos()
     grid = Grid(np.ones((40, 40)), resolution=5.0, origin=(-100.0, -100.0), geo_origin=(lat0, lon0))
     map_pub = node.create_publisher(Float64MultiArray, "/scoremap", latched)
     map_pub.publish(grid_to_msg(grid))

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import subprocess
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -19,31 +18,25 @@ from asv_sampling.procs import spawn_module, stop_process
 
 rclpy = pytest.importorskip("rclpy")
 
+from rosharness import Probe, map_pose  # noqa: E402
+
+from asv_sampling.nodes.params import latched_qos  # noqa: E402
+
 BOATS = ("boat0", "boat1", "boat2")
 
 
-class Harness:
+class Harness(Probe):
     """A test-side node publishing boats' poses/visits and collecting visits_in and /comms/stats."""
 
     def __init__(self, monkeypatch, env: dict[str, str], boats=BOATS) -> None:
         from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String, UInt8MultiArray
 
-        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
-            monkeypatch.setenv(k, env[k])
-        self.ctx = Context()
-        rclpy.init(args=[], context=self.ctx)
-        self.node = Node("comms_test", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        super().__init__(monkeypatch, env, "comms_test")
+        latched = latched_qos()
         vq = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.PoseStamped, self.UInt8MultiArray = PoseStamped, UInt8MultiArray
+        self.UInt8MultiArray = UInt8MultiArray
         self.pose_pub = {b: self.node.create_publisher(PoseStamped, f"/{b}/pose", 10) for b in boats}
         self.out_pub = {b: self.node.create_publisher(UInt8MultiArray, f"/{b}/visits_out", vq) for b in boats}
         self.inbox: dict[str, list[tuple[float, bytes]]] = {b: [] for b in boats}
@@ -58,18 +51,6 @@ class Harness:
     def _on_stats(self, msg) -> None:
         self.stats = json.loads(msg.data)
 
-    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-            self.ex.spin_once(timeout_sec=0.05)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.02)
-
     def wait_matched(self, boats=BOATS, timeout: float = 20.0) -> None:
         n = self.node
         self.spin_until(
@@ -83,11 +64,7 @@ class Harness:
         )
 
     def pose(self, boat: str, x: float, y: float) -> None:
-        m = self.PoseStamped()
-        m.header.frame_id = "map"
-        m.pose.position.x, m.pose.position.y = float(x), float(y)
-        m.pose.orientation.w = 1.0
-        self.pose_pub[boat].publish(m)
+        self.pose_pub[boat].publish(map_pose(x, y))
 
     def send(self, boat: str, data: bytes) -> None:
         m = self.UInt8MultiArray()
@@ -107,11 +84,6 @@ class Harness:
             )
 
         self.spin_until(alive, timeout, f"boats {want} alive in /comms/stats")
-
-    def close(self) -> None:
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 def start_emulator(env, tmp_path, *params: str) -> subprocess.Popen:
@@ -164,7 +136,6 @@ def test_gating_in_range_once_out_of_range_nothing(harness, ros_env, tmp_path):
 @pytest.mark.timeout(60)
 def test_fraction_of_dmax_needs_scoremap_and_silent_boats_are_forgotten(harness, ros_env, tmp_path):
     """comm_range 0.2 x D_max from /scoremap (20x20 cells of 1 m: 5.66 m); a silent boat is forgotten."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
     from asv_sampling.core.grid import Grid
@@ -177,8 +148,7 @@ def test_fraction_of_dmax_needs_scoremap_and_silent_boats_are_forgotten(harness,
         h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (6.0, 0.0)})
         h.send("boat0", encode_visits(0, 0, [(1, 1)]))
         h.spin_until(lambda: h.stats["boats"]["boat0"].get("no_map") == 1, 10, "a no_map drop before /scoremap")
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = latched_qos()
         pub = h.node.create_publisher(Float64MultiArray, "/scoremap", latched)
         pub.publish(grid_to_msg(Grid(np.ones((20, 20)), resolution=1.0)))
         h.spin_until(lambda: h.stats.get("range_m") is not None, 10, "the emulator to get /scoremap")
@@ -267,9 +237,7 @@ def test_bad_parameter_refused_old_value_kept(harness, ros_env, tmp_path):
         h.spin_until(lambda: setc.service_is_ready() and getc.service_is_ready(), 20, "parameter services")
 
         def call(client, req):
-            fut = client.call_async(req)
-            h.spin_until(fut.done, 10, "a parameter service reply")
-            return fut.result()
+            return h.call(client, req, "a parameter service reply")
 
         def set_double(name: str, v: float):
             val = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)

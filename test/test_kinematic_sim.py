@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import subprocess
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -45,53 +44,30 @@ def test_no_target_means_no_motion():
 # --- the node -------------------------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
 
+from rosharness import Probe, map_pose  # noqa: E402
 
-class Probe:
+from asv_sampling.nodes.params import latched_qos  # noqa: E402
+
+
+class SimProbe(Probe):
     def __init__(self, monkeypatch, env: dict[str, str], ns: str = "/boat0") -> None:
         from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
-            monkeypatch.setenv(k, env[k])
-        self.ctx = Context()
-        rclpy.init(args=[], context=self.ctx)
-        self.node = Node("sim_probe", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        super().__init__(monkeypatch, env, "sim_probe")
+        self.latched = latched_qos()
         self.PoseStamped = PoseStamped
         self.poses: list[tuple[float, object]] = []
         self.node.create_subscription(PoseStamped, f"{ns}/pose", lambda m: self.poses.append((time.monotonic(), m)),
                                       10)
         self.wp = self.node.create_publisher(PoseStamped, f"{ns}/waypoint", self.latched)
 
-    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-            self.ex.spin_once(timeout_sec=0.05)
-
     def waypoint(self, x: float, y: float) -> None:
-        m = self.PoseStamped()
-        m.header.frame_id = "map"
-        m.pose.position.x, m.pose.position.y = x, y
-        m.pose.orientation.w = 1.0
-        self.wp.publish(m)
-
-    def close(self) -> None:
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
+        self.wp.publish(map_pose(x, y))
 
 
 @pytest.fixture
 def probe(monkeypatch, ros_env):
-    p = Probe(monkeypatch, ros_env)
+    p = SimProbe(monkeypatch, ros_env)
     yield p
     p.close()
 
@@ -176,9 +152,7 @@ def test_bad_parameter_refused_and_bad_waypoint_ignored(probe, ros_env, tmp_path
         probe.spin_until(lambda: setc.service_is_ready() and getc.service_is_ready(), 20, "parameter services")
 
         def call(client, req):
-            fut = client.call_async(req)
-            probe.spin_until(fut.done, 10, "a service reply")
-            return fut.result()
+            return probe.call(client, req, "a service reply")
 
         val = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-3.0)
         res = call(setc, SetParameters.Request(parameters=[Parameter(name="max_speed", value=val)])).results[0]

@@ -7,7 +7,6 @@ import math
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -18,6 +17,10 @@ from asv_sampling.mavlink.boat_sim import MODE_HOLD, BoatSimConfig, BoatSimServe
 from asv_sampling.procs import spawn_module, stop_process
 
 rclpy = pytest.importorskip("rclpy")
+
+from rosharness import Probe, map_pose  # noqa: E402
+
+from asv_sampling.nodes.params import latched_qos  # noqa: E402
 
 LAT0, LON0 = 43.7, 7.42
 RES = 5.0  # metres per cell; a 12 x 12 grid, 60 m square, origin at (0, 0)
@@ -30,30 +33,18 @@ def field() -> Grid:
     return Grid(scores, nav, resolution=RES, origin=(0.0, 0.0), geo_origin=(LAT0, LON0))
 
 
-class Harness:
+class Harness(Probe):
     """Test-side node: publishes /scoremap and waypoints, collects pose and vehicle_state of boat0."""
 
     def __init__(self, monkeypatch, env: dict[str, str]) -> None:
         from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import NavSatFix
         from std_msgs.msg import Float64MultiArray, String
 
         from asv_sampling.nodes.conversions import grid_to_msg
 
-        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
-            monkeypatch.setenv(k, env[k])
-        self.ctx = Context()
-        rclpy.init(args=[], context=self.ctx)
-        self.node = Node("bridge_test", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.PoseStamped = PoseStamped
+        super().__init__(monkeypatch, env, "bridge_test")
+        latched = latched_qos()
         self.map_pub = self.node.create_publisher(Float64MultiArray, "/scoremap", latched)
         self.map_pub.publish(grid_to_msg(field(), version=1))
         self.wp_pub = self.node.create_publisher(PoseStamped, "/boat0/waypoint", latched)
@@ -71,29 +62,11 @@ class Harness:
     def _on_state(self, m) -> None:
         self.state = json.loads(m.data)
 
-    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}; state {self.state}")
-            self.ex.spin_once(timeout_sec=0.05)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.02)
+    def timeout_detail(self) -> str:
+        return f"; state {self.state}"
 
     def waypoint(self, x: float, y: float) -> None:
-        m = self.PoseStamped()
-        m.header.frame_id = "map"
-        m.pose.position.x, m.pose.position.y = float(x), float(y)
-        m.pose.orientation.w = 1.0
-        self.wp_pub.publish(m)
-
-    def close(self) -> None:
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
+        self.wp_pub.publish(map_pose(x, y))
 
 
 @pytest.fixture

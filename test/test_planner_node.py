@@ -26,6 +26,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosharness import check_shipped_params  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String, UInt8MultiArray  # noqa: E402
 
 from asv_sampling.core.comms import decode_visits, encode_visits  # noqa: E402
@@ -494,26 +495,10 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
 
 def test_shipped_params_file_matches_the_declared_defaults(tmp_path, monkeypatch):
     """config/planner.yaml equals the code's defaults, and its node key reaches a namespaced planner."""
-    import yaml
-
-    from asv_sampling.nodes.params import declare_specs
     from asv_sampling.nodes.planner import SPECS
-    from asv_sampling.paths import share_path
 
-    doc = yaml.safe_load(share_path("config", "planner.yaml").read_text())
-    assert doc["/**/planner"]["ros__parameters"] == {s.name: s.default for s in SPECS}
-    doc["/**/planner"]["ros__parameters"]["horizon"] = 7
-    changed = tmp_path / "planner.yaml"
-    changed.write_text(yaml.safe_dump(doc))
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(changed)])
-    try:
-        node = rclpy.create_node("planner", namespace="/boat3", context=ctx)
-        assert declare_specs(node, SPECS)["horizon"] == 7
-        node.destroy_node()
-    finally:
-        ctx.try_shutdown()
+    check_shipped_params(tmp_path, "planner.yaml", "/**/planner", SPECS, "planner", ("horizon", 7), "/boat3")
 
 
 def test_help_without_ros():

@@ -20,6 +20,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosharness import check_shipped_params  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from asv_sampling.core.grid import GridError  # noqa: E402
@@ -282,17 +283,9 @@ def test_default_field_and_bad_file_at_start(tmp_path, ros_env, listener):
         assert stop_process(proc) == 0, log.read_text()
 
 
-def test_shipped_params_file_matches_the_declared_defaults(ctx, tmp_path):
-    import yaml
-
+def test_shipped_params_file_matches_the_declared_defaults(monkeypatch, tmp_path):
     from asv_sampling.nodes.scoremap_publisher import SPECS
-    from asv_sampling.paths import share_path
 
-    doc = yaml.safe_load(share_path("config", "scoremap_publisher.yaml").read_text())
-    assert doc["scoremap_publisher"]["ros__parameters"] == {s.name: s.default for s in SPECS}
-    doc["scoremap_publisher"]["ros__parameters"]["poll_period"] = 2.5
-    changed = tmp_path / "p.yaml"
-    changed.write_text(yaml.safe_dump(doc))
-    node = rclpy.create_node("scoremap_publisher", context=ctx(["x", "--ros-args", "--params-file", str(changed)]))
-    assert declare_specs(node, SPECS)["poll_period"] == 2.5
-    node.destroy_node()
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
+    check_shipped_params(tmp_path, "scoremap_publisher.yaml", "scoremap_publisher", SPECS, "scoremap_publisher",
+                         ("poll_period", 2.5))

@@ -30,27 +30,27 @@ def _fail(message: str) -> NoReturn:
     raise SystemExit(2)
 
 
-def _positive_int(name: str) -> Any:
+def _int_at_least(low: int, name: str = "") -> Any:
+    """argparse type: an integer >= ``low``; the message starts with ``name`` when given."""
+    who = f"{name} " if name else ""
+
     def conv(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+            raise argparse.ArgumentTypeError(f"{who}must be an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{who}must be >= {low}, got {v}")
         return v
 
     return conv
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+def _positive_int(name: str) -> Any:
+    return _int_at_least(1, name)
+
+
+_nonneg_int = _int_at_least(0)
 
 
 def _fraction(name: str) -> Any:
@@ -242,12 +242,7 @@ def _run(args: argparse.Namespace, argv: list[str]) -> dict:
                      ("compare", suites.compare), ("failure", suites.failure)):
         t0 = time.perf_counter()
         sub_opts = suites.with_out(opts, name)
-        if name == "team-size":
-            sub_opts.starts = ["random"]
-        elif name == "failure":
-            sub_opts.starts = ["same"]
-        else:
-            sub_opts.starts = None if name == "comm-sweep" else ["random"]
+        sub_opts.starts = {"comm-sweep": None, "failure": ["same"]}.get(name, ["random"])
         fn(sub_opts)
         timings[name] = round(time.perf_counter() - t0, 2)
         write_json(out / "timings.json", {"wall_time_s": timings, "workers": opts.workers})

@@ -24,6 +24,24 @@ def _plt() -> Any:
     return plt
 
 
+def _panel_axes(plt: Any, n: int, ncols: int, cell: tuple[float, float]) -> tuple[Any, Any]:
+    """A figure with ``n`` panels in rows of at most ``ncols``, each ``cell`` inches; returns (fig, flat axes)."""
+    ncols = min(ncols, n)
+    nrows = (n + ncols - 1) // ncols
+    fig, axes = plt.subplots(nrows, ncols, figsize=(cell[0] * ncols, cell[1] * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    return fig, axes.ravel()
+
+
+def _save(plt: Any, fig: Any, path: Path | str, dpi: int) -> Path:
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def band_plot(
     path: Path | str,
     series: Sequence[dict[str, Any]],
@@ -50,11 +68,7 @@ def band_plot(
         ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, path, dpi)
 
 
 def grid_of_band_plots(
@@ -67,11 +81,8 @@ def grid_of_band_plots(
 ) -> Path:
     """Several band plots side by side; each panel: {title, series}."""
     plt = _plt()
-    n = len(panels)
-    ncols = min(ncols, n)
-    nrows = (n + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.1 * nrows), squeeze=False)
-    for ax, panel in zip(axes.ravel(), panels, strict=False):
+    fig, axes = _panel_axes(plt, len(panels), ncols, (4.2, 3.1))
+    for ax, panel in zip(axes, panels, strict=False):
         for i, s in enumerate(panel["series"]):
             x = np.asarray(s["x"], dtype=float)
             m = np.asarray(s["mean"], dtype=float)
@@ -84,13 +95,7 @@ def grid_of_band_plots(
         ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="best")
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, path, dpi)
 
 
 def _draw_paths(ax: Any, scores: np.ndarray, navigable: np.ndarray, paths: Sequence[Any], title: str,
@@ -118,17 +123,8 @@ def path_pictures(
 ) -> Path:
     """Path pictures: each panel {title, scores, navigable, paths[, fail=(boat, step)]}; stars mark starts."""
     plt = _plt()
-    n = len(panels)
-    ncols = min(ncols, n)
-    nrows = (n + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(2.8 * ncols, 2.8 * nrows), squeeze=False)
-    for ax, panel in zip(axes.ravel(), panels, strict=False):
+    fig, axes = _panel_axes(plt, len(panels), ncols, (2.8, 2.8))
+    for ax, panel in zip(axes, panels, strict=False):
         _draw_paths(ax, np.asarray(panel["scores"]), np.asarray(panel["navigable"]), panel["paths"],
                     panel["title"], panel.get("fail"))
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, path, dpi)

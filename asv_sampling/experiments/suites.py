@@ -156,6 +156,15 @@ def _mkout(opts: Options) -> Path:
     return out
 
 
+def _start_policy_suite(opts: Options) -> tuple[float, Path]:
+    """Start clock, output folder and the policy/θ checks shared by the policy-only suites."""
+    t0 = time.perf_counter()
+    out = _mkout(opts)
+    _check_methods(["policy"])
+    _check_policy(opts.theta)
+    return t0, out
+
+
 def _run(opts: Options, trials: list[Trial], grids: dict[str, Grid], desc: str) -> list[dict[str, Any]]:
     try:
         return run_trials(trials, grids, workers=opts.workers, progress=opts.progress, desc=desc)
@@ -216,10 +225,7 @@ def _first(rows: Sequence[dict], **match: Any) -> dict | None:
 # ---- comm-sweep (Figs. 7, 8a) -----------------------------------------------------------------------------
 def comm_sweep(opts: Options) -> dict[str, Any]:
     """Discounted reward and overlap against communication range, per distribution and averaged."""
-    t0 = time.perf_counter()
-    out = _mkout(opts)
-    _check_methods(["policy"])
-    _check_policy(opts.theta)
+    t0, out = _start_policy_suite(opts)
     ranges = tuple(opts.ranges) if opts.ranges else (QUICK_RANGES if opts.quick else SWEEP_RANGES)
     starts = tuple(opts.starts) if opts.starts else START_CONFIGS
     grids = make_grids(opts, opts.dists)
@@ -337,10 +343,7 @@ def sweep_claims(avg: list[dict], per_d: list[dict], dists: Sequence[str]) -> di
 # ---- team-size (Figs. 8b, 8c) -----------------------------------------------------------------------------
 def team_size(opts: Options) -> dict[str, Any]:
     """Total reward against team size (and path pictures for 2, 4, 5, 10 boats)."""
-    t0 = time.perf_counter()
-    out = _mkout(opts)
-    _check_methods(["policy"])
-    _check_policy(opts.theta)
+    t0, out = _start_policy_suite(opts)
     sizes = tuple(opts.team_sizes) if opts.team_sizes else (QUICK_TEAM_SIZES if opts.quick else TEAM_SIZES)
     start = (opts.starts or ["random"])[0]
     grids = make_grids(opts, opts.dists)
@@ -380,7 +383,8 @@ def team_size(opts: Options) -> dict[str, Any]:
             r = _first(rows, distribution=ex, n_boats=int(k), trial=0)
             if r is not None:
                 panels.append(_panel(grids[ex], r["_paths"], f"{k} boats"))
-    figs["paths"] = str(plots.path_pictures(out / "team_size_paths.png", panels, ncols=4))
+    if panels:  # none when no listed size is pictured (e.g. --team-sizes 3,6,7,8,9)
+        figs["paths"] = str(plots.path_pictures(out / "team_size_paths.png", panels, ncols=4))
     fr = sorted(avg, key=lambda a: a["n_boats"])
     fr_vals = [a["total_reward_fraction_of_field_mean"] for a in fr]
     increments = [fr_vals[i + 1] - fr_vals[i] for i in range(len(fr_vals) - 1)]
@@ -566,10 +570,7 @@ def check_start(grid: Grid, spec: str, n_boats: int) -> None:
 # ---- failure (Fig. 10b) -----------------------------------------------------------------------------------
 def failure(opts: Options) -> dict[str, Any]:
     """One boat stops after ``fail_step`` steps; do the survivors take over its hotspots?"""
-    t0 = time.perf_counter()
-    out = _mkout(opts)
-    _check_methods(["policy"])
-    _check_policy(opts.theta)
+    t0, out = _start_policy_suite(opts)
     step = int(opts.fail_step) if opts.fail_step is not None else (20 if opts.quick else 75)
     if not 0 <= step < opts.n_horizon:
         raise ExperimentError(f"--fail-step {step} must be in [0, horizon={opts.n_horizon})")
@@ -630,10 +631,7 @@ def failure(opts: Options) -> dict[str, Any]:
 # ---- constrained (Fig. 10c) -------------------------------------------------------------------------------
 def constrained(opts: Options, theta_heading3: str) -> dict[str, Any]:
     """The heading-constrained action set (turn left 45 / straight / turn right 45) against the 4-connected one."""
-    t0 = time.perf_counter()
-    out = _mkout(opts)
-    _check_methods(["policy"])
-    _check_policy(opts.theta)
+    t0, out = _start_policy_suite(opts)
     _check_policy(theta_heading3)
     pol = M.load_policy(theta_heading3)
     if getattr(pol, "action_set", None) != "heading3":

@@ -125,9 +125,11 @@ class Monitor:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.serialization import deserialize_message
         from rclpy.signals import SignalHandlerOptions
+
+        from ..nodes.params import latched_qos
 
         self._deser = deserialize_message
         self.context = Context()
@@ -146,8 +148,7 @@ class Monitor:
         self._String = _msg_class("std_msgs/msg/String")
         self._Clock = _msg_class("rosgraph_msgs/msg/Clock")
         self.topics = mission_topics(fleet)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = latched_qos()
         volatile = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         for topic, (msgtype, is_latched) in self.topics.items():

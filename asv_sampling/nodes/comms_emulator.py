@@ -45,6 +45,7 @@ from .params import (
     ParamSpec,
     declare_specs,
     in_range,
+    latched_qos,
     node_main,
     non_negative,
     positive,
@@ -120,13 +121,13 @@ def _node_class() -> type:
     from geometry_msgs.msg import Point, PoseStamped
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
     from visualization_msgs.msg import Marker, MarkerArray
 
     from . import conversions
 
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = latched_qos()
     visits_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
     class CommsEmulator(Node):

@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from .params import ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
+from .params import ParamSpec, declare_specs, latched_qos, node_main, non_negative, positive, publish_safely
 
 NAME = "kinematic_sim"
 SUMMARY = "Unicycle boat kinematics toward the current waypoint; publishes pose; sim time and failure injection."
@@ -112,12 +112,11 @@ def step_unicycle(
 def _node_class() -> type:
     from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
     from . import conversions
 
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = latched_qos()
 
     class KinematicSim(Node):
         """One simulated boat: integrates toward the waypoint on a node-clock timer."""

@@ -27,7 +27,7 @@ import threading
 import time
 from typing import Any
 
-from .params import ParamError, ParamSpec, declare_specs, node_main, non_negative, positive
+from .params import ParamError, ParamSpec, declare_specs, latched_qos, node_main, non_negative, positive
 
 NAME = "mavlink_bridge"
 SUMMARY = ("Planner waypoints (map frame) -> ArduPilot Rover GUIDED targets over MAVLink; telemetry -> pose, "
@@ -134,7 +134,6 @@ class _RosLogHandler(logging.Handler):
 def _node_class() -> type:
     from geometry_msgs.msg import PoseStamped
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import NavSatFix, NavSatStatus
     from std_msgs.msg import Float64MultiArray, String
 
@@ -143,7 +142,7 @@ def _node_class() -> type:
 
     from . import conversions
 
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = latched_qos()
 
     class MavlinkBridge(Node):
         """One boat's bridge. State shared between threads is guarded by ``self._lock``."""

@@ -24,13 +24,14 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from asv_sampling.core.grid import Cell, Grid
 from asv_sampling.nodes.params import (
     ParamSpec,
     declare_specs,
     in_range,
+    latched_qos,
     node_main,
     non_negative,
     non_negative_int,
@@ -38,7 +39,7 @@ from asv_sampling.nodes.params import (
     positive_int,
 )
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = latched_qos()
 POSE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 VISITS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -242,13 +243,7 @@ class Planner(Node):
         self.belief.zero_many(self.visited)
         self.collected = [float(self.grid.scores[c]) if c not in self.visited[:i] else 0.0
                           for i, c in enumerate(self.visited)]
-        heard = [c for c in state.heard if self.grid.in_bounds(c)]
-        for c in heard:
-            if c not in self._heard_set:
-                self._heard_set.add(c)
-                self.heard.append(c)
-        self.belief.zero_many(self.heard)
-        self._heard_msgs |= state.heard_msgs
+        self._restore_heard(state)
         last = state.samples[-1]
         self.decisions, self.heading = last.decisions, last.heading
         if last.rng is None:
@@ -267,6 +262,16 @@ class Planner(Node):
         self._publish_path(now=True)
         if not self._check_end():
             self._decide()
+
+    def _restore_heard(self, state: Any) -> None:
+        """Take the journal's heard cells and message keys back (zeroed in the belief): never forget a teammate."""
+        assert self.grid is not None
+        for c in state.heard:
+            if self.grid.in_bounds(c) and c not in self._heard_set:
+                self._heard_set.add(c)
+                self.heard.append(c)
+        self.belief.zero_many(self.heard)
+        self._heard_msgs |= state.heard_msgs
 
     def _journal(self, method: str, *args: Any) -> None:
         """Write one record; a journal that cannot be written ends the mission (resume would be unsafe)."""
@@ -288,6 +293,7 @@ class Planner(Node):
         except (JournalError, OSError) as exc:
             self._fatal(f"cannot open journal: {exc}")
             return False
+        self._restore_heard(state)  # heard cells journaled by a run killed before its first sample
         for sender, seq, cells in self._unjournaled:
             self._journal("record_heard", sender, seq, cells)
         self._unjournaled.clear()

@@ -17,13 +17,13 @@ from typing import Any
 import yaml
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from asv_sampling.core.grid import Grid, GridError
 from asv_sampling.nodes.params import (
     ParamSpec,
     declare_specs,
+    latched_qos,
     node_main,
     non_negative,
     positive,
@@ -32,7 +32,7 @@ from asv_sampling.nodes.params import (
 
 SCOREMAP_TOPIC = "/scoremap"
 OCCUPANCY_TOPIC = "/scoremap/occupancy"
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = latched_qos()
 
 
 def default_scoremap_path() -> Path:

@@ -43,20 +43,21 @@ def validate_starts(grid: Grid, starts: Sequence[Cell], horizon: int, who: str) 
     return cells
 
 
+def neighbour_pairs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices (r * W + c) of every 4-adjacent pair of cells both in ``mask``: east pairs, then north pairs."""
+    h, w = mask.shape
+    idx = np.arange(h * w).reshape(h, w)
+    east = mask[:, :-1] & mask[:, 1:]
+    north = mask[:-1, :] & mask[1:, :]
+    a = np.concatenate([idx[:, :-1][east], idx[:-1, :][north]])
+    b = np.concatenate([idx[:, 1:][east], idx[1:, :][north]])
+    return a, b
+
+
 def grid_graph(navigable: np.ndarray) -> csr_matrix:
     """Unweighted 4-connected graph over all cells (index r * W + c); non-navigable cells stay isolated."""
     h, w = navigable.shape
-    idx = np.arange(h * w).reshape(h, w)
-    rows: list[np.ndarray] = []
-    cols: list[np.ndarray] = []
-    both = navigable[:, :-1] & navigable[:, 1:]
-    rows.append(idx[:, :-1][both])
-    cols.append(idx[:, 1:][both])
-    both = navigable[:-1, :] & navigable[1:, :]
-    rows.append(idx[:-1, :][both])
-    cols.append(idx[1:, :][both])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
+    r, c = neighbour_pairs(navigable)
     data = np.ones(2 * r.size)
     return csr_matrix((data, (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(h * w, h * w))
 

@@ -53,7 +53,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ..astar import astar
 from ..grid import Cell, Grid
-from . import BaselineError, fit_horizon, geodesic_distances, validate_starts
+from . import BaselineError, fit_horizon, geodesic_distances, neighbour_pairs, validate_starts
 from .coverage import coverage_tour
 
 _FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]])
@@ -175,21 +175,6 @@ def _imbalance(counts: np.ndarray, fair: np.ndarray, active: np.ndarray) -> floa
     return float(np.max(np.abs(counts[active] - fair[active]) / fair[active]))
 
 
-def _neighbour_pairs(valid: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """4-neighbour pairs of assignable cells, as indices into the flat list of those cells."""
-    h, w = valid.shape
-    idx = np.arange(h * w).reshape(h, w)
-    a: list[np.ndarray] = []
-    b: list[np.ndarray] = []
-    both = valid[:, :-1] & valid[:, 1:]
-    a.append(idx[:, :-1][both])
-    b.append(idx[:, 1:][both])
-    both = valid[:-1, :] & valid[1:, :]
-    a.append(idx[:-1, :][both])
-    b.append(idx[1:, :][both])
-    return pos[np.concatenate(a)], pos[np.concatenate(b)]
-
-
 def darp_partition(
     grid: Grid,
     seeds: Sequence[Cell],
@@ -239,7 +224,8 @@ def darp_partition(
     n_v = vflat.size
     pos[vflat] = np.arange(n_v)
     seed_pos = np.array([pos[r * w + c] for r, c in seeds])
-    pairs = _neighbour_pairs(valid, pos)
+    pa, pb = neighbour_pairs(valid)
+    pairs = (pos[pa], pos[pb])  # 4-neighbour pairs of assignable cells, as indices into their flat list
     finite_max = max(float(dist[reach].max()), 1.0)
     base = dist.reshape(k, -1)[:, vflat] / finite_max  # inf where robot i cannot reach
     shaped = base.copy()  # base * accumulated connectivity correction

@@ -1,0 +1,105 @@
+"""Test-side ROS helpers shared by the node tests (imported as ``rosharness``: pytest puts test/ on sys.path).
+
+Why one module: every node test needs the same in-process probe (its own rclpy Context on the test's domain, a
+node, an executor, spin-until-condition with a bounded timeout, service calls) and the same check that a shipped
+``config/*.yaml`` equals the code's declared defaults; written once they cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+
+PROBE_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME")
+
+
+class Probe:
+    """A node in this process on the test's isolated domain (``env`` from the ``ros_env`` fixture), spun by hand."""
+
+    def __init__(self, monkeypatch: Any, env: dict[str, str], name: str) -> None:
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        for k in PROBE_ENV:
+            monkeypatch.setenv(k, env[k])
+        self.ctx = Context()
+        rclpy.init(args=[], context=self.ctx)
+        self.node = Node(name, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def timeout_detail(self) -> str:
+        """Extra text for a timeout message (a subclass may add the state it has seen)."""
+        return ""
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > end:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}{self.timeout_detail()}")
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def call(self, client: Any, request: Any, what: str = "a service reply", timeout: float = 10.0) -> Any:
+        """Call a service and spin until its reply (bounded)."""
+        fut = client.call_async(request)
+        self.spin_until(fut.done, timeout, what)
+        return fut.result()
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def map_pose(x: float, y: float) -> Any:
+    """A PoseStamped in ``map`` at (x, y), yaw 0."""
+    from asv_sampling.nodes.conversions import pose_stamped
+
+    return pose_stamped(x, y)
+
+
+def check_shipped_params(
+    tmp_path: Path,
+    config_file: str,
+    node_key: str,
+    specs: Sequence[Any],
+    node_name: str,
+    changed: tuple[str, Any],
+    namespace: str | None = None,
+) -> None:
+    """``config/<config_file>`` under ``node_key`` equals the specs' defaults, and a changed value reaches a node.
+
+    The node is made in a private context (no graph traffic: domain base + 39, ROS_LOG_DIR set by the caller).
+    """
+    import yaml
+
+    from asv_sampling.nodes.params import declare_specs
+    from asv_sampling.paths import share_path
+
+    doc = yaml.safe_load(share_path("config", config_file).read_text())
+    assert doc[node_key]["ros__parameters"] == {s.name: s.default for s in specs}
+    key, value = changed
+    doc[node_key]["ros__parameters"][key] = value
+    path = tmp_path / f"changed_{config_file}"
+    path.write_text(yaml.safe_dump(doc))
+    ctx = rclpy.Context()
+    domain = int(os.environ.get("ASV_TEST_DOMAIN_BASE", "40")) + 39
+    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(path)], domain_id=domain)
+    try:
+        kwargs = {"namespace": namespace} if namespace else {}
+        node = rclpy.create_node(node_name, context=ctx, **kwargs)
+        assert declare_specs(node, specs)[key] == value
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()

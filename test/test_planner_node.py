@@ -285,6 +285,10 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     h.wait_matched()
     h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
     assert h.status["state"] == "running" and h.status["samples"] == 0
+    # a pose in another frame is refused: it must not become the start cell
+    h.pose_pub.publish(pose_stamped(*grid.cell_center((5, 5)), sec_to_stamp(0.0), frame_id="odom"))
+    h.wait(lambda: h.status["refused"]["poses"] >= 1, 10, "the odom pose refusal")
+    assert h.status["samples"] == 0
     h.go()
     h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
     st = h.status
@@ -491,6 +495,35 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
                        **{**params, "seed": SEED + 1})
     assert p3.wait(30) == 2
     assert "different mission: seed" in planner_log(tmp_path, "planner3")
+
+
+@pytest.mark.timeout(90)
+def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_path, ros_env, env_harness):
+    """A planner killed after journaling heard cells but before its first sample forgets none of them."""
+    from asv_sampling.core.journal import Journal
+    from asv_sampling.nodes.planner import theta_hash
+
+    make, procs = env_harness
+    grid, start = make_grid(), (6, 1)
+    policy = make_theta(tmp_path / "theta.yaml")
+    journal = tmp_path / "boat0.jsonl"
+    heard = [(11, 11), (10, 11)]
+    j, _ = Journal.open(journal, {"boat": 0, "seed": SEED, "grid_shape": list(grid.shape),
+                                  "theta_hash": theta_hash(policy), "greedy": False, "name": "boat0"})
+    j.record_heard(1, 0, heard)
+    j.close()
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=5, journal_path=str(journal))
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.run_until(1)
+    assert h.status["heard"] == 2
+    h.visits_pub.publish(bytes_msg(encode_visits(1, 0, [(9, 9)])))  # same (sender, seq): a duplicate
+    h.visits_pub.publish(bytes_msg(encode_visits(1, 1, [(8, 8)])))
+    h.wait(lambda: h.status["heard"] == 3, 10, "the fresh message only")
+    state, _ = read_journal(journal)
+    assert state.heard == [*heard, (8, 8)] and state.visited == [start]
 
 
 def test_shipped_params_file_matches_the_declared_defaults(tmp_path, monkeypatch):

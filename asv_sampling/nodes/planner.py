@@ -128,7 +128,7 @@ class Planner(Node):
         self._path: Any = None
         self._path_dirty, self._path_sent = False, -1e9
         self.latency_ms: list[float] = []
-        self.refused = {"scoremap": 0, "visits": 0, "cells": 0}
+        self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
 
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Path as PathMsg
@@ -304,6 +304,14 @@ class Planner(Node):
         from asv_sampling.nodes.conversions import pose_cell, pose_xy, stamp_to_sec
 
         if self.grid is None or self.state in (DONE, FAILED) or self.exit_code is not None:
+            return
+        if msg.header.frame_id not in ("map", ""):
+            self.refused["poses"] += 1
+            self.get_logger().warning(
+                f"ignored pose in frame {msg.header.frame_id!r}: poses must be in 'map' (ENU metres)",
+                throttle_duration_sec=5.0,
+            )
+            self.publish_status()
             return
         stamp = stamp_to_sec(msg.header.stamp)
         self.last_stamp = stamp

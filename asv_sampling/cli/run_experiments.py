@@ -95,18 +95,13 @@ def _start(text: str) -> str:
     key = text.strip()
     if key in STARTS:
         return key
-    for part in key.split(";"):
-        bits = part.split(",")
-        ok = len(bits) == 2
-        if ok:
-            try:
-                int(bits[0])
-                int(bits[1])
-            except ValueError:
-                ok = False
-        if not ok:
-            raise argparse.ArgumentTypeError(
-                f"--start must be same|random|corners or R,C[;R,C...], got {text!r} (bad cell {part!r})")
+    from ..experiments.runner import ExperimentError
+    from ..experiments.suites import parse_cells
+
+    try:
+        parse_cells(key)
+    except ExperimentError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return key
 
 

@@ -76,7 +76,8 @@ def nearest_navigable(grid: Grid, point: tuple[float, float]) -> Cell:
     return (int(r), int(c))
 
 
-def _parse_cells(spec: str) -> list[Cell]:
+def parse_cells(spec: str) -> list[Cell]:
+    """Explicit start cells from ``"R,C;R,C..."`` (empty parts skipped); TeamError naming the bad part."""
     cells = []
     for part in spec.split(";"):
         part = part.strip()
@@ -128,7 +129,7 @@ def resolve_starts(
             return [nearest_navigable(grid, corners[i % 4]) for i in range(n)]
         if "," not in key and ";" not in key:
             raise TeamError(f"starts: {spec!r} is not one of {START_KINDS} or 'ROW,COL[;ROW,COL...]'")
-        cells = _parse_cells(spec)
+        cells = parse_cells(spec)
     else:
         arr = np.asarray(spec)
         if arr.ndim == 1 and arr.size == 2:

@@ -538,19 +538,15 @@ def load_user_grid(path: str) -> Grid:
 
 def parse_cells(spec: str) -> list[tuple[int, int]] | None:
     """Explicit start cells ``R,C[;R,C...]`` or None for a named configuration; ExperimentError if malformed."""
+    from ..core.team import TeamError
+    from ..core.team import parse_cells as parse_team_cells
+
     if spec in START_CONFIGS:
         return None
-    cells = []
-    for part in spec.split(";"):
-        bits = part.strip().split(",")
-        if len(bits) != 2:
-            raise ExperimentError(f"--start: {spec!r} is neither same|random|corners nor R,C[;R,C...] "
-                                  f"(bad cell {part!r})")
-        try:
-            cells.append((int(bits[0]), int(bits[1])))
-        except ValueError:
-            raise ExperimentError(f"--start: cell {part!r} in {spec!r} is not two integers R,C") from None
-    return cells
+    try:
+        return parse_team_cells(spec)
+    except TeamError as exc:
+        raise ExperimentError(f"--start: {spec!r} is neither same|random|corners nor R,C[;R,C...]: {exc}") from None
 
 
 def check_start(grid: Grid, spec: str, n_boats: int) -> None:

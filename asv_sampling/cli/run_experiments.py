@@ -101,7 +101,7 @@ def _start(text: str) -> str:
     try:
         parse_cells(key)
     except ExperimentError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--start: ")) from None
     return key
 
 

@@ -19,7 +19,8 @@ def test_create_then_resume_restores_samples_heard_and_rng(tmp_path):
     assert state.samples == [] and state.heard == []
     j.record_sample((0, 0), t=100.0, mission_time=0.0, decisions=0, heading=0, rng=rng.bit_generator.state)
     rng.random()
-    j.record_sample((1, 0), t=101.5, mission_time=1.5, decisions=1, heading=2, rng=rng.bit_generator.state)
+    j.record_sample((1, 0), t=101.5, mission_time=1.5, decisions=1, heading=2, rng=rng.bit_generator.state,
+                    gained=0.75)
     j.record_heard(0, 3, [(4, 4), (4, 5)])
     j.record_heard(2, 1, [(4, 5), (3, 3)])
     j.close()
@@ -29,6 +30,7 @@ def test_create_then_resume_restores_samples_heard_and_rng(tmp_path):
     assert st.visited == [(0, 0), (1, 0)]
     assert [s.mission_time for s in st.samples] == [0.0, 1.5]
     assert st.samples[-1].decisions == 1 and st.samples[-1].heading == 2
+    assert [s.gained for s in st.samples] == [None, 0.75]  # what a sample collected survives the restart
     assert st.heard == [(4, 4), (4, 5), (3, 3)]
     assert st.heard_msgs == {(0, 3), (2, 1)}
     restored = np.random.default_rng()

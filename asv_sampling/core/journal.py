@@ -9,7 +9,7 @@ Format (JSON lines, append-only):
 - line 1, header: ``{"kind": "header", "format": 1, "boat": 0, "seed": 7, "grid_shape": [H, W],
   "theta_hash": "...", ...extra}``
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
-  "heading": h, "rng": <bit_generator.state after the draws so far>}``
+  "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected}``
 - heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
 """
 
@@ -39,6 +39,7 @@ class SampleRecord:
     decisions: int  # policy decisions (act() calls) made before this record
     heading: int
     rng: dict[str, Any] | None  # numpy bit_generator.state at this point (None: not recorded)
+    gained: float | None = None  # belief score collected (0 if heard or visited before); None: not recorded
 
 
 @dataclass
@@ -103,6 +104,7 @@ class Journal:
         decisions: int,
         heading: int = 0,
         rng: dict[str, Any] | None = None,
+        gained: float | None = None,
     ) -> None:
         self._write(
             {
@@ -113,6 +115,7 @@ class Journal:
                 "decisions": int(decisions),
                 "heading": int(heading),
                 "rng": _jsonable(rng),
+                "gained": None if gained is None else float(gained),
             }
         )
 
@@ -189,6 +192,7 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                         decisions=int(rec["decisions"]),
                         heading=int(rec.get("heading", 0)),
                         rng=rec.get("rng"),
+                        gained=None if rec.get("gained") is None else float(rec["gained"]),
                     )
                 )
             elif kind == "heard":

@@ -241,8 +241,10 @@ class Planner(Node):
         self.stamps = [s.t for s in state.samples]
         self.t_start = self.stamps[0]
         self.belief.zero_many(self.visited)
-        self.collected = [float(self.grid.scores[c]) if c not in self.visited[:i] else 0.0
-                          for i, c in enumerate(self.visited)]
+        # what each sample collected from the belief (heard cells paid 0); older journals lack it
+        self.collected = [s.gained if s.gained is not None
+                          else (float(self.grid.scores[s.cell]) if s.cell not in self.visited[:i] else 0.0)
+                          for i, s in enumerate(state.samples)]
         self._restore_heard(state)
         last = state.samples[-1]
         self.decisions, self.heading = last.decisions, last.heading
@@ -354,7 +356,7 @@ class Planner(Node):
         self.outbox.append(cell)
         self._journal(
             "record_sample", cell, stamp, stamp - (self.t_start or stamp), self.decisions, self.heading,
-            self.rng.bit_generator.state,
+            self.rng.bit_generator.state, gained,
         )
         self._publish_path()
 

@@ -8,6 +8,7 @@ node, an executor, spin-until-condition with a bounded timeout, service calls) a
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -60,6 +61,48 @@ class Probe:
         self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+
+
+class ThreadedProbe:
+    """A node in this process on ``domain_id`` spun on its own thread, for harnesses whose callbacks must keep
+    running (publishing a boat's pose, answering waypoints) while the test thread waits.
+
+    A subclass creates its publishers and subscriptions after ``super().__init__`` and then calls
+    :meth:`start_spinning`; callbacks take ``self.lock`` around shared state, as :meth:`wait` does.
+    """
+
+    def __init__(self, domain_id: int, name: str) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.lock = threading.Lock()
+
+    def start_spinning(self) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def timeout_detail(self) -> str:
+        """Extra text for a timeout message (a subclass may add the state it has seen)."""
+        return ""
+
+    def wait(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self.lock:
+                if pred():
+                    return
+            time.sleep(0.01)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}{self.timeout_detail()}")
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+        self.thread.join(timeout=2.0)
 
 
 def map_pose(x: float, y: float) -> Any:

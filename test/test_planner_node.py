@@ -12,9 +12,6 @@ import json
 import os
 import signal
 import subprocess
-import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +21,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rosharness import check_shipped_params  # noqa: E402
+from rosharness import ThreadedProbe, check_shipped_params  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String, UInt8MultiArray  # noqa: E402
 
 from asv_sampling.core.comms import decode_visits, encode_visits  # noqa: E402
@@ -92,15 +88,12 @@ def core_team_path(grid, policy, start, horizon, seed) -> list[tuple[int, int]]:
     return [tuple(int(v) for v in c) for c in res.paths[0]]
 
 
-class Harness:
+class Harness(ThreadedProbe):
     """This process's side of the graph: scoremap publisher, a boat, listeners; spun on its own thread."""
 
     def __init__(self, domain_id: int, grid: Grid, start: tuple[int, int]) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = rclpy.create_node("test_harness", context=self.ctx)
+        super().__init__(domain_id, "test_harness")
         self.grid = grid
-        self.lock = threading.Lock()
         self.map_pub = self.node.create_publisher(Float64MultiArray, "/scoremap", LATCHED)
         self.pose_pub = self.node.create_publisher(PoseStamped, f"{NS}/pose", 10)
         self.visits_pub = self.node.create_publisher(UInt8MultiArray, f"{NS}/visits_in", RELIABLE)
@@ -122,10 +115,7 @@ class Harness:
         self.limit: int | None = None
         self.pending: tuple[float, float] | None = None
         self.node.create_timer(0.02, self._tick)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start_spinning()
 
     # callbacks (executor thread)
     def _on_status(self, msg: String) -> None:
@@ -160,14 +150,8 @@ class Harness:
         self.pose_pub.publish(pose_stamped(pos[0], pos[1], sec_to_stamp(t)))
 
     # test-thread helpers
-    def wait(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            with self.lock:
-                if pred():
-                    return
-            time.sleep(0.01)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}; last status {self.status}")
+    def timeout_detail(self) -> str:
+        return f"; last status {self.status}"
 
     def wait_matched(self, timeout: float = 20.0) -> None:
         """The planner is up when it subscribes to our pose and scoremap and publishes status."""
@@ -196,13 +180,6 @@ class Harness:
         """Run the boat until the planner has ``n`` samples and has made its next decision; the boat holds."""
         self.go(until=n)
         self.wait(lambda: self.samples() == n and self.status["decisions"] >= n, timeout, f"{n} samples")
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-        self.thread.join(timeout=2.0)
-
 
 @pytest.fixture
 def env_harness(ros_env, ros_domain_id, monkeypatch):

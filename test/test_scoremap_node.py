@@ -5,9 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +14,10 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from nav_msgs.msg import OccupancyGrid  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rosharness import check_shipped_params  # noqa: E402
+from rosharness import ThreadedProbe, check_shipped_params  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from asv_sampling.core.grid import GridError  # noqa: E402
@@ -128,23 +125,17 @@ def write_npz(path: Path, scores: np.ndarray, **extra) -> None:
     os.replace(tmp, path)  # atomic, as an editor or a survey pipeline would
 
 
-class Listener:
+class Listener(ThreadedProbe):
     """A late-joining subscriber to /scoremap and /scoremap/occupancy, spun on its own thread."""
 
     def __init__(self, domain_id: int) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = rclpy.create_node("scoremap_listener", context=self.ctx)
-        self.lock = threading.Lock()
+        super().__init__(domain_id, "scoremap_listener")
         self.maps: list = []
         self.occ: list[OccupancyGrid] = []
         self.node.create_subscription(Float64MultiArray, "/scoremap", self._on_map, LATCHED)
         self.node.create_subscription(OccupancyGrid, "/scoremap/occupancy", self._on_occ, LATCHED)
         self.params = AsyncParameterClient(self.node, "/scoremap_publisher")
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.start_spinning()
 
     def _on_map(self, msg) -> None:
         with self.lock:
@@ -154,27 +145,14 @@ class Listener:
         with self.lock:
             self.occ.append(msg)
 
-    def wait(self, pred: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            with self.lock:
-                if pred():
-                    return
-            time.sleep(0.01)
-        raise AssertionError(f"timed out waiting for {what}; versions {[v for _, v in self.maps]}")
+    def timeout_detail(self) -> str:
+        return f"; versions {[v for _, v in self.maps]}"
 
     def set(self, name: str, value) -> object:
         assert self.params.wait_for_services(timeout_sec=20.0)
         fut = self.params.set_parameters([Parameter(name, value=value)])
         self.wait(fut.done, 10, f"set {name}")
         return fut.result().results[0]
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-        self.thread.join(timeout=2.0)
-
 
 @pytest.fixture
 def listener(ros_env, ros_domain_id, monkeypatch):

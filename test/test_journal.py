@@ -23,6 +23,7 @@ def test_create_then_resume_restores_samples_heard_and_rng(tmp_path):
                     gained=0.75)
     j.record_heard(0, 3, [(4, 4), (4, 5)])
     j.record_heard(2, 1, [(4, 5), (3, 3)])
+    j.record_broadcast(0)
     j.close()
 
     j2, st = Journal.open(path, HEADER)
@@ -31,6 +32,7 @@ def test_create_then_resume_restores_samples_heard_and_rng(tmp_path):
     assert [s.mission_time for s in st.samples] == [0.0, 1.5]
     assert st.samples[-1].decisions == 1 and st.samples[-1].heading == 2
     assert [s.gained for s in st.samples] == [None, 0.75]  # what a sample collected survives the restart
+    assert st.broadcasts == 1  # own visit messages published: seq 0
     assert st.heard == [(4, 4), (4, 5), (3, 3)]
     assert st.heard_msgs == {(0, 3), (2, 1)}
     restored = np.random.default_rng()

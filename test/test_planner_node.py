@@ -474,6 +474,42 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     assert "different mission: seed" in planner_log(tmp_path, "planner3")
 
 
+@pytest.mark.timeout(120)
+def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env, env_harness):
+    """Killed between journaling sample t (t % k == 0) and journaling its broadcast: the restart re-sends."""
+    make, procs = env_harness
+    grid, start, horizon, k = make_grid(), (6, 1), 12, 4
+    make_theta(tmp_path / "theta.yaml")
+    journal = tmp_path / "boat0.jsonl"
+    params = dict(horizon=horizon, comm_period=k, arrival_radius=0.5, journal_path=str(journal))
+    h = make(grid, start)
+    h.publish_map(grid, 1)
+    p1 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner1", **params)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.run_until(9)  # samples t = 0..8: broadcasts seq 0 (t = 0..4) and seq 1 (t = 5..8)
+    h.wait(lambda: len(h.visits_out) == 2, 10, "two broadcasts")
+    os.kill(p1.pid, signal.SIGKILL)
+    p1.wait(10)
+    lines = journal.read_text().splitlines(keepends=True)
+    last = max(i for i, line in enumerate(lines) if '"kind":"broadcast"' in line)
+    journal.write_text("".join(lines[:last] + lines[last + 1:]))  # as if it died before journaling seq 1
+    with h.lock:
+        h.status = None
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
+    h.wait(lambda: h.status is not None and h.status["samples"] == 9, 30, "the restarted planner to resume")
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    visited = [tuple(c) for c in h.status["visited"]]
+    h.wait(lambda: len(h.visits_out) == 4, 10, "the re-sent and the last broadcast")
+    msgs = [decode_visits(b) for b in h.visits_out]
+    assert [m.seq for m in msgs] == [0, 1, 1, 2]
+    assert msgs[0].cells == visited[:5] and msgs[1].cells == visited[5:9]
+    assert msgs[2].cells == visited[5:10] and msgs[3].cells == visited[10:13]  # nothing the others never got
+    state, _ = read_journal(journal)
+    assert state.broadcasts == 3 and state.visited == visited
+
+
 @pytest.mark.timeout(90)
 def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_path, ros_env, env_harness):
     """A planner killed after journaling heard cells but before its first sample forgets none of them."""

@@ -11,6 +11,8 @@ Format (JSON lines, append-only):
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected}``
 - heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
+- broadcast: ``{"kind": "broadcast", "seq": s}``  (written after own visits message ``s`` was published, so a
+  restart knows which visits its teammates may not have had yet)
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class JournalState:
     samples: list[SampleRecord] = field(default_factory=list)
     heard: list[Cell] = field(default_factory=list)  # in the order first heard
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
+    broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
 
     @property
     def visited(self) -> list[Cell]:
@@ -124,6 +127,9 @@ class Journal:
             {"kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
         )
 
+    def record_broadcast(self, seq: int) -> None:
+        self._write({"kind": "broadcast", "seq": int(seq)})
+
     def close(self) -> None:
         if self._fh is not None and not self._fh.closed:
             self._fh.close()
@@ -195,6 +201,8 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                         gained=None if rec.get("gained") is None else float(rec["gained"]),
                     )
                 )
+            elif kind == "broadcast":
+                state.broadcasts = max(state.broadcasts, int(rec["seq"]) + 1)
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
                 for r, c in rec["cells"]:

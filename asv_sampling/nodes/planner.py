@@ -252,10 +252,11 @@ class Planner(Node):
             self._fatal(f"{path}: last sample record has no RNG state")
             return
         self.rng.bit_generator.state = last.rng
-        t, k = len(self.visited) - 1, int(self.p["comm_period"])
-        b = (t // k) * k if k > 0 else 0
-        self.seq = t // k if k > 0 else 0
-        self.outbox = list(self.visited[b + 1 if b > 0 else 0:])
+        # visits not yet published go out with the next broadcast (message seq covers samples seq*k+1 .. (seq+1)*k,
+        # the first one from the start cell); receivers drop a (sender, seq) they already have
+        k, sent = int(self.p["comm_period"]), state.broadcasts
+        self.seq = sent
+        self.outbox = list(self.visited[sent * k + 1 if sent > 0 and k > 0 else 0:])
         self.get_logger().info(
             f"resumed journal {path}: {len(self.visited)} samples, {len(self.heard)} heard cells, "
             f"{self.decisions} decisions"
@@ -365,9 +366,11 @@ class Planner(Node):
         from asv_sampling.nodes.conversions import bytes_msg
 
         k, t = int(self.p["comm_period"]), len(self.visited) - 1
-        if k <= 0 or t <= 0 or t % k or not self.outbox:
+        # due every k samples; after a restart also when the crash fell between a sample and its broadcast
+        if k <= 0 or t <= 0 or t // k <= self.seq or not self.outbox:
             return
         self.visits_pub.publish(bytes_msg(encode_visits(self.boat, self.seq, self.outbox)))
+        self._journal("record_broadcast", self.seq)
         self.seq += 1
         self.outbox = []
 

@@ -67,13 +67,15 @@ def test_real_error_while_context_alive_still_raises(ros_env, tmp_path: Path) ->
 
 
 @pytest.mark.timeout(60)
-def test_sigint_while_a_node_module_imports_exits_quietly(ros_env) -> None:
-    """``python -m asv_sampling.nodes.X`` sets sys.argv[0] to '-m' while it imports the package: SIGINT then
-    exits 0 without a traceback (the real start spends ~1 s in imports before node_main)."""
+@pytest.mark.parametrize("argv0", ["-m", "/opt/ws/install/asv_sampling/lib/asv_sampling/planner"])
+def test_sigint_while_a_node_module_imports_exits_quietly(ros_env, argv0: str) -> None:
+    """``python -m asv_sampling.nodes.X`` sets sys.argv[0] to '-m' while it imports the package, a console script
+    (``ros2 run``) to its own path: SIGINT then exits 0 without a traceback (the real start spends ~1 s in imports
+    before node_main)."""
     code = textwrap.dedent(
-        """
+        f"""
         import os, signal, sys, time
-        sys.argv[0] = "-m"  # what the interpreter shows while `-m` locates the module
+        sys.argv[0] = {argv0!r}  # what the interpreter shows while the node's module is being imported
         import asv_sampling.nodes
         assert signal.getsignal(signal.SIGINT) is asv_sampling.nodes.quiet_sigint
         os.kill(os.getpid(), signal.SIGINT)

@@ -98,7 +98,7 @@ def ros_figures(n_waypoints: int, speedup: float, domain: int) -> dict:
 
     from asv_sampling.core.grid import Grid
     from asv_sampling.nodes.conversions import grid_to_msg
-    from asv_sampling.nodes.params import latched_qos
+    from asv_sampling.nodes.topics import latched_qos
 
     rclpy.init(args=[])
     node = Node("bench_mavlink")

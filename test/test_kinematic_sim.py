@@ -46,7 +46,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rosharness import Probe, map_pose  # noqa: E402
 
-from asv_sampling.nodes.params import latched_qos  # noqa: E402
+from asv_sampling.nodes.topics import latched_qos  # noqa: E402
 
 
 class SimProbe(Probe):

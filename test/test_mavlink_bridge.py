@@ -20,7 +20,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rosharness import Probe, map_pose  # noqa: E402
 
-from asv_sampling.nodes.params import latched_qos  # noqa: E402
+from asv_sampling.nodes.topics import latched_qos  # noqa: E402
 
 LAT0, LON0 = 43.7, 7.42
 RES = 5.0  # metres per cell; a 12 x 12 grid, 60 m square, origin at (0, 0)

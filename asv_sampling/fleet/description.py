@@ -30,7 +30,6 @@ YAML schema (every key optional; defaults in ``config/fleet_default.yaml``)::
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -38,11 +37,11 @@ from typing import Any
 
 import yaml
 
+from ..nodes.topics import boat_name_error
 from ..paths import share_path
 
 AUTOPILOTS = ("sim", "mavlink-sim", "mavlink")
 START_KINDS = ("same", "random", "corners")
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 PKG = "asv_sampling"
 
 
@@ -421,7 +420,7 @@ def fleet_from_dict(
             raise _err(src, where, f"must be a mapping, got {b!r}")
         _check_keys(src, where, b, _BOAT_KEYS)
         name = b.get("name", f"boat{i}")
-        if not isinstance(name, str) or not _NAME.match(name):
+        if boat_name_error(name):
             raise _err(src, f"{where}.name", f"must be a ROS name (letter, then letters/digits/_), got {name!r}")
         ap = b.get("autopilot", default_ap)
         if "autopilot" in ov:

@@ -129,7 +129,7 @@ class Monitor:
         from rclpy.serialization import deserialize_message
         from rclpy.signals import SignalHandlerOptions
 
-        from ..nodes.params import latched_qos
+        from ..nodes.topics import latched_qos
 
         self._deser = deserialize_message
         self.context = Context()

@@ -33,7 +33,6 @@ from __future__ import annotations
 import heapq
 import json
 import math
-import re
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,17 +44,16 @@ from .params import (
     ParamSpec,
     declare_specs,
     in_range,
-    latched_qos,
     node_main,
     non_negative,
     positive,
     positive_int,
     publish_safely,
 )
+from .topics import boat_name_error, latched_qos, visits_qos
 
 NAME = "comms_emulator"
 SUMMARY = "Range-gated relay of /<boat>/visits_out to other boats' visits_in, with loss, latency and bandwidth."
-_BOAT_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 COUNTERS = (
     "sent_messages",
     "sent_bytes",
@@ -74,8 +72,8 @@ def _roster(value: Any) -> str | None:
     if not names:
         return "must name at least one boat"
     for n in names:
-        if not isinstance(n, str) or not _BOAT_NAME.match(n):
-            return f"boat name {n!r} is not a valid ROS name (letter, then letters/digits/_)"
+        if reason := boat_name_error(n):
+            return reason
     if len(set(names)) != len(names):
         return "boat names must be unique"
     return None
@@ -121,14 +119,12 @@ def _node_class() -> type:
     from geometry_msgs.msg import Point, PoseStamped
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
     from visualization_msgs.msg import Marker, MarkerArray
 
     from . import conversions
 
     latched = latched_qos()
-    visits_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
     class CommsEmulator(Node):
         """Subscribes every rostered boat, gates each broadcast by range at transmission time."""
@@ -182,13 +178,13 @@ def _node_class() -> type:
                 if n in self._boats:
                     continue
                 link = BoatLink(n)
-                link.pub = self.create_publisher(UInt8MultiArray, f"/{n}/visits_in", visits_qos)
+                link.pub = self.create_publisher(UInt8MultiArray, f"/{n}/visits_in", visits_qos())
                 link.subs = [
                     self.create_subscription(
                         PoseStamped, f"/{n}/pose", lambda m, n=n: self._on_pose(n, m), 10
                     ),
                     self.create_subscription(
-                        UInt8MultiArray, f"/{n}/visits_out", lambda m, n=n: self._on_visits(n, m), visits_qos
+                        UInt8MultiArray, f"/{n}/visits_out", lambda m, n=n: self._on_visits(n, m), visits_qos()
                     ),
                 ]
                 self._boats[n] = link

@@ -23,7 +23,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from .params import ParamSpec, declare_specs, latched_qos, node_main, non_negative, positive, publish_safely
+from .params import ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
+from .topics import latched_qos
 
 NAME = "kinematic_sim"
 SUMMARY = "Unicycle boat kinematics toward the current waypoint; publishes pose; sim time and failure injection."

@@ -27,7 +27,8 @@ import threading
 import time
 from typing import Any
 
-from .params import ParamError, ParamSpec, declare_specs, latched_qos, node_main, non_negative, positive
+from .params import ParamError, ParamSpec, declare_specs, node_main, non_negative, positive
+from .topics import latched_qos
 
 NAME = "mavlink_bridge"
 SUMMARY = ("Planner waypoints (map frame) -> ArduPilot Rover GUIDED targets over MAVLink; telemetry -> pose, "

@@ -327,17 +327,6 @@ def _close(node: Any, rclpy: Any) -> None:
             raise
 
 
-def latched_qos(depth: int = 1) -> Any:
-    """Reliable, TRANSIENT_LOCAL QoS (docs/ARCHITECTURE.md "latched" topics): a late subscriber gets the last value.
-
-    Why one function: every latched publisher and its subscribers must agree on this profile, or DDS silently
-    refuses to match them.
-    """
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
     """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
     try:

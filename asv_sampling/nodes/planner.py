@@ -24,24 +24,21 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from asv_sampling.core.grid import Cell, Grid
 from asv_sampling.nodes.params import (
     ParamSpec,
     declare_specs,
     in_range,
-    latched_qos,
     node_main,
     non_negative,
     non_negative_int,
     positive,
     positive_int,
 )
+from asv_sampling.nodes.topics import latched_qos, pose_qos, visits_qos
 
 LATCHED = latched_qos()
-POSE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-VISITS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 PATH_PERIOD = 0.5  # s, wall time between Path messages (always sent at the end)
 WAITING, RUNNING, DONE, FAILED = "waiting_scoremap", "running", "done", "failed"
@@ -137,10 +134,10 @@ class Planner(Node):
         self.wp_pub = self.create_publisher(PoseStamped, "waypoint", LATCHED)
         self.path_pub = self.create_publisher(PathMsg, "path", LATCHED)
         self.status_pub = self.create_publisher(String, "planner/status", LATCHED)
-        self.visits_pub = self.create_publisher(UInt8MultiArray, "visits_out", VISITS_QOS)
+        self.visits_pub = self.create_publisher(UInt8MultiArray, "visits_out", visits_qos())
         self.create_subscription(Float64MultiArray, "/scoremap", self._on_scoremap, LATCHED)
-        self.create_subscription(PoseStamped, "pose", self._on_pose, POSE_QOS)
-        self.create_subscription(UInt8MultiArray, "visits_in", self._on_visits, VISITS_QOS)
+        self.create_subscription(PoseStamped, "pose", self._on_pose, pose_qos())
+        self.create_subscription(UInt8MultiArray, "visits_in", self._on_visits, visits_qos())
         self._String = String
         self.create_timer(PATH_PERIOD, self._flush_path)
         self.get_logger().info(

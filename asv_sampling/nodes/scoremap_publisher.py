@@ -23,12 +23,12 @@ from asv_sampling.core.grid import Grid, GridError
 from asv_sampling.nodes.params import (
     ParamSpec,
     declare_specs,
-    latched_qos,
     node_main,
     non_negative,
     positive,
     set_validator,
 )
+from asv_sampling.nodes.topics import latched_qos
 
 SCOREMAP_TOPIC = "/scoremap"
 OCCUPANCY_TOPIC = "/scoremap/occupancy"

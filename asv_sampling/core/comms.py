@@ -19,27 +19,28 @@ one or two bytes per cell). Anything truncated, over-long, with unknown flags or
 :class:`CommsError`. ``encode_visits(sender, seq, cells)`` without the optional fields is what the ROS
 planner sends; position and target are used by the simulator's shaping and maxima-search boats.
 
-Range: the disk model of the paper. Boats *i* and *j* hear each other iff the Euclidean distance between
-their cell centres, in cells, is ``<= range`` (inclusive, with a 1e-9-cell tolerance that absorbs the
-rounding of "fraction of D_max" conversions). A range ``<= 0`` (the paper's 0 %) means no communication at
-all, even between boats on the same cell.
+Range: the disk model of the paper, :func:`core.radio.within_range`. Boats *i* and *j* hear each other iff
+the Euclidean distance between their cell centres, in cells, is ``<= range`` (inclusive, with a relative 1e-9
+tolerance that absorbs the rounding of "fraction of D_max" conversions). A range ``<= 0`` (the paper's 0 %)
+means no communication at all, even between boats on the same cell. Range, liveness and loss are
+:class:`core.radio.RadioModel`'s, the same model the ROS comms emulator runs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from .grid import Cell, Grid
+from .radio import RadioError, RadioModel, RadioSettings, within_range
 
 WIRE_VERSION = 1
 FLAG_POSITION = 0x01
 FLAG_TARGET = 0x02
 _KNOWN_FLAGS = FLAG_POSITION | FLAG_TARGET
-RANGE_TOLERANCE = 1e-9
 _MAX_VARINT_BYTES = 10  # 64-bit values
 
 
@@ -241,20 +242,15 @@ def comm_range_cells(grid: Grid, comm_range: float | None = None, comm_range_m: 
 def in_range_matrix(positions: np.ndarray, range_cells: float) -> np.ndarray:
     """(K, K) bool: who hears whom under the disk model (diagonal False). Range <= 0 disables everything."""
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-    k = len(pos)
-    if range_cells <= 0:
-        return np.zeros((k, k), dtype=bool)
     d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
-    out = d <= range_cells + RANGE_TOLERANCE
+    out = within_range(d, range_cells)
     np.fill_diagonal(out, False)
     return out
 
 
 def in_range(a: Cell, b: Cell, range_cells: float) -> bool:
     """Disk model for one pair (inclusive boundary); range <= 0 means no communication."""
-    if range_cells <= 0:
-        return False
-    return float(np.hypot(a[0] - b[0], a[1] - b[1])) <= range_cells + RANGE_TOLERANCE
+    return bool(within_range(float(np.hypot(a[0] - b[0], a[1] - b[1])), range_cells))
 
 
 # --- the simulator's channel ------------------------------------------------------------------------------
@@ -287,6 +283,10 @@ class Channel:
     sent before; without it (the paper's rule) it only ever sends its own visits. Messages heard at instant
     ``t`` are forwarded at the next instant, never within the same one, so the outcome is order-free.
     ``period <= 0`` or ``range_cells <= 0`` disables communication: nothing is sent or counted.
+
+    Range, liveness, loss and the counters are a synchronous :class:`~.radio.RadioModel` (no latency, unlimited
+    bandwidth, silence timeout 0): each broadcast instant is one tick of its clock, at which the live boats report
+    their positions, so a boat is alive exactly at the instants it is given alive.
     """
 
     n_boats: int
@@ -295,7 +295,6 @@ class Channel:
     loss: float = 0.0
     gossip: bool = False
     rng: np.random.Generator | None = None
-    stats: CommStats = field(init=False)
 
     def __post_init__(self) -> None:
         if int(self.n_boats) < 1:
@@ -304,14 +303,15 @@ class Channel:
             self.period = int(self.period)
         except (TypeError, ValueError):
             raise CommsError(f"comm_period must be an integer number of samples, got {self.period!r}") from None
-        if not 0.0 <= float(self.loss) <= 1.0:
-            raise CommsError(f"loss must be a probability in [0, 1], got {self.loss!r}")
         if float(self.range_cells) != float(self.range_cells):  # NaN
             raise CommsError(f"range_cells must be a number, got {self.range_cells!r}")
-        if self.loss > 0 and self.rng is None:
-            raise CommsError("a loss probability > 0 needs a seeded rng")
         n = int(self.n_boats)
-        self.stats = CommStats.zeros(n)
+        try:
+            settings = RadioSettings(range=float(self.range_cells), loss=float(self.loss), silence_timeout=0.0)
+            self._radio = RadioModel(range(n), settings, self.rng)
+        except RadioError as exc:
+            raise CommsError(str(exc)) from None
+        self._instant = 0.0  # the radio's clock: one tick per broadcast instant
         self._outbox: list[list[Cell]] = [[] for _ in range(n)]
         self._forward: list[list[Cell]] = [[] for _ in range(n)]
         self._sent: list[set[Cell]] = [set() for _ in range(n)]  # gossip de-duplication only
@@ -320,6 +320,16 @@ class Channel:
     @property
     def enabled(self) -> bool:
         return self.period > 0 and self.range_cells > 0
+
+    @property
+    def stats(self) -> CommStats:
+        """The radio's counters so far, as per-boat arrays."""
+        c = self._radio.counters
+        boats = range(int(self.n_boats))
+        return CommStats(
+            *(np.array([c[i][k] for i in boats], dtype=np.int64)
+              for k in ("sent_messages", "sent_bytes", "received_messages", "lost"))
+        )
 
     def record(self, boat: int, cell: Cell) -> None:
         """A boat sampled ``cell``: it goes into the boat's next broadcast."""
@@ -352,7 +362,13 @@ class Channel:
                 self._outbox[i].clear()
             return inbox
         alive_arr = np.asarray(alive, dtype=bool)
-        reach = in_range_matrix(np.asarray(positions), self.range_cells)
+        pos = np.asarray(positions).reshape(-1, 2)
+        radio = self._radio
+        self._instant += 1.0
+        now = self._instant
+        for i in range(n):
+            if alive_arr[i]:
+                radio.update_position(i, (pos[i, 0], pos[i, 1]), now)
         for i in range(n):
             if not alive_arr[i]:
                 continue
@@ -368,18 +384,12 @@ class Channel:
                 continue
             data = encode_visits(i, self._seq[i], cells, **extra)
             self._seq[i] += 1
-            self.stats.messages_sent[i] += 1
-            self.stats.bytes_sent[i] += len(data)
-            receivers = np.flatnonzero(reach[i] & alive_arr)
-            if not len(receivers):
-                continue
-            msg = decode_visits(data)  # every delivery goes through the real wire format
-            for j in receivers:
-                if self.loss > 0 and self.rng.random() < self.loss:  # type: ignore[union-attr]
-                    self.stats.messages_lost[j] += 1
-                    continue
-                inbox[j].append(msg)
-                self.stats.messages_received[j] += 1
+            radio.submit(i, data, now)
+            deliveries = radio.due(now)  # synchronous: this message's deliveries, receivers in boat order
+            if deliveries:
+                msg = decode_visits(data)  # every delivery goes through the real wire format, decoded once
+                for d in deliveries:
+                    inbox[d.receiver].append(msg)  # type: ignore[index]
         if self.gossip:
             for j in range(n):
                 for msg in inbox[j]:

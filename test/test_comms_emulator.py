@@ -1,14 +1,16 @@
-"""comms_emulator over real DDS: range gating, exactly-once delivery, loss, latency, bandwidth, forgetting, params.
+"""comms_emulator over real DDS: relaying between processes, range gating end to end, junk rejection, parameters,
+stats and markers.
 
-The emulator runs as its own process (procs.spawn_module); this test process plays the boats with its own rclpy
-node on the test's ROS domain. Every wait is on a condition (a message, a match, a counter), never a bare sleep.
+The radio's behaviour itself (range boundary, liveness, loss order, latency, bandwidth, queue) is unit-tested on a
+simulated clock in test_radio.py; here only what needs the node: the emulator runs as its own process
+(procs.spawn_module) and this test process plays the boats with its own rclpy node on the test's ROS domain. Every
+wait is on a condition (a message, a match, a counter, the emulator's clock), never on wall-clock spacing.
 """
 
 from __future__ import annotations
 
 import json
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -39,17 +41,19 @@ class Harness(Probe):
         self.UInt8MultiArray = UInt8MultiArray
         self.pose_pub = {b: self.node.create_publisher(PoseStamped, f"/{b}/pose", 10) for b in boats}
         self.out_pub = {b: self.node.create_publisher(UInt8MultiArray, f"/{b}/visits_out", vq) for b in boats}
-        self.inbox: dict[str, list[tuple[float, bytes]]] = {b: [] for b in boats}
+        self.inbox: dict[str, list[bytes]] = {b: [] for b in boats}
         for b in boats:
             self.node.create_subscription(
-                UInt8MultiArray, f"/{b}/visits_in",
-                lambda m, b=b: self.inbox[b].append((time.monotonic(), bytes(m.data))), vq,
+                UInt8MultiArray, f"/{b}/visits_in", lambda m, b=b: self.inbox[b].append(bytes(m.data)), vq
             )
         self.stats: dict = {}
         self.node.create_subscription(String, "/comms/stats", self._on_stats, latched)
 
     def _on_stats(self, msg) -> None:
         self.stats = json.loads(msg.data)
+
+    def counter(self, boat: str, name: str) -> int:
+        return self.stats.get("boats", {}).get(boat, {}).get(name, 0)
 
     def wait_matched(self, boats=BOATS, timeout: float = 20.0) -> None:
         n = self.node
@@ -114,21 +118,22 @@ def test_gating_in_range_once_out_of_range_nothing(harness, ros_env, tmp_path):
             h.send("boat0", data)
         h.send("boat0", b"\x07junk")  # undecodable: dropped and counted
         h.spin_until(lambda: h.stats.get("boats", {}).get("boat0", {}).get("rejected") == 1, 10, "junk rejected")
-        h.spin_until(lambda: len(h.inbox["boat1"]) >= 5, 10, "boat1 to receive 5 messages")
-        h.spin_for(0.5)  # a duplicate would have arrived by now
-        assert [d for _, d in h.inbox["boat1"]] == sent
+        sentinel = encode_visits(0, 5, [(9, 9)])  # reliable DDS keeps order: a duplicate would arrive before it
+        h.send("boat0", sentinel)
+        h.spin_until(lambda: h.inbox["boat1"][-1:] == [sentinel], 10, "boat1 to receive the 6 messages")
+        assert h.inbox["boat1"] == [*sent, sentinel]
         assert h.inbox["boat2"] == [] and h.inbox["boat0"] == []
+        h.spin_until(lambda: h.counter("boat1", "received_messages") == 6, 10, "the stats to count 6 deliveries")
         st = h.stats["boats"]
-        assert st["boat0"]["sent_messages"] == 5 and st["boat0"]["sent_bytes"] == sum(map(len, sent))
-        assert st["boat1"]["received_messages"] == 5
-        assert st["boat2"]["out_of_range"] == 5 and st["boat2"]["received_messages"] == 0
-        assert h.stats["totals"]["sent_messages"] == 5
+        assert st["boat0"]["sent_messages"] == 6 and st["boat0"]["sent_bytes"] == sum(map(len, [*sent, sentinel]))
+        assert st["boat2"]["out_of_range"] == 6 and st["boat2"]["received_messages"] == 0
+        assert h.stats["totals"]["sent_messages"] == 6 and h.stats["totals"]["rejected"] == 1
         # move boat2 into range: now it hears boat1's broadcast (gate evaluated at that moment)
         h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (14.0, 0.0)})
         msg = encode_visits(1, 0, [(3, 3)])
         h.send("boat1", msg)
         h.spin_until(lambda: h.inbox["boat2"] and h.inbox["boat0"], 10, "boat0 and boat2 to hear boat1")
-        assert [d for _, d in h.inbox["boat2"]] == [msg] and decode_visits(h.inbox["boat0"][-1][1]).sender == 1
+        assert h.inbox["boat2"] == [msg] and decode_visits(h.inbox["boat0"][-1]).sender == 1
     finally:
         assert stop_process(proc) == 0
 
@@ -155,6 +160,7 @@ def test_fraction_of_dmax_needs_scoremap_and_silent_boats_are_forgotten(harness,
         assert h.stats["range_m"] == pytest.approx(0.2 * np.hypot(20, 20))
         h.send("boat0", encode_visits(0, 1, [(1, 2)]))
         h.spin_until(lambda: len(h.inbox["boat1"]) == 1, 10, "boat1 (5 m < 5.66 m) to hear boat0")
+        assert h.stats["boats"]["boat0"]["no_map"] == 1  # only the message sent before /scoremap
         h.spin_until(lambda: h.stats["boats"]["boat2"]["out_of_range"] == 1, 10, "boat2 (6 m) out of range")
         # boat1 falls silent: after 1 s it is forgotten and no longer relayed to
 
@@ -165,61 +171,79 @@ def test_fraction_of_dmax_needs_scoremap_and_silent_boats_are_forgotten(harness,
 
         h.spin_until(only_0_2, 10, "boat1 to be forgotten")
         h.send("boat0", encode_visits(0, 2, [(1, 3)]))
-        h.spin_until(lambda: len(h.inbox["boat2"]) == 1, 10, "boat2 to hear boat0")
-        h.spin_for(0.3)
-        assert len(h.inbox["boat1"]) == 1  # nothing more for the forgotten boat
+        h.spin_until(lambda: h.counter("boat2", "received_messages") == 1, 10, "boat2 to hear boat0")
+        # the same transmission decided boat1's fate: a forgotten boat is neither relayed to nor counted
+        assert h.counter("boat1", "received_messages") == 1 and h.counter("boat1", "out_of_range") == 0
     finally:
         assert stop_process(proc) == 0
 
 
 @pytest.mark.timeout(60)
-def test_loss_is_seeded_and_latency_delays(harness, ros_env, tmp_path):
-    """With loss 0.5 / seed 7 the deliveries are exactly those the seeded generator keeps; latency 0.3 s."""
-    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0", "loss_probability:=0.5", "seed:=7",
-                          "latency:=0.3")
+def test_loss_follows_the_seed_parameter(harness, ros_env, tmp_path):
+    """With loss 0.5 / seed 7 the deliveries are exactly those the seeded generator keeps."""
+    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0", "loss_probability:=0.5", "seed:=7")
     h = harness
     try:
         h.wait_matched()
         h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0), "boat2": (500.0, 0.0)})
         n = 40
         keep = np.random.default_rng(7).random(n) >= 0.5  # one draw per in-range receiver (boat1 only)
-        sent_at = {}
         for seq in range(n):
-            data = encode_visits(0, seq, [(seq, 0)])
-            sent_at[data] = time.monotonic()
-            h.send("boat0", data)
-        h.spin_until(lambda: h.stats["boats"]["boat1"]["lost"] + h.stats["boats"]["boat1"]["received_messages"]
-                     == n, 15, "all 40 deliveries decided")
+            h.send("boat0", encode_visits(0, seq, [(seq, 0)]))
+        h.spin_until(lambda: h.counter("boat1", "lost") + h.counter("boat1", "received_messages") == n, 15,
+                     "all 40 deliveries decided")
         h.spin_until(lambda: len(h.inbox["boat1"]) == int(keep.sum()), 10, "the kept deliveries to arrive")
-        got = [decode_visits(d).seq for _, d in h.inbox["boat1"]]
-        assert got == [i for i in range(n) if keep[i]]
-        assert h.stats["boats"]["boat1"]["lost"] == n - int(keep.sum())
-        delays = [t - sent_at[d] for t, d in h.inbox["boat1"]]
-        assert min(delays) >= 0.29
+        assert [decode_visits(d).seq for d in h.inbox["boat1"]] == [i for i in range(n) if keep[i]]
+        assert h.counter("boat1", "lost") == n - int(keep.sum())
     finally:
         assert stop_process(proc) == 0
 
 
 @pytest.mark.timeout(60)
-def test_bandwidth_serialises_and_drops_oldest(harness, ros_env, tmp_path):
-    """100 B/s: messages are spaced by their air time; with queue_limit 2 the oldest waiting ones are dropped."""
-    proc = start_emulator(ros_env, tmp_path, "comm_range_m:=10.0", "bandwidth:=100.0", "queue_limit:=2")
+def test_node_clock_drives_latency_bandwidth_and_queue(harness, ros_env, tmp_path):
+    """Under use_sim_time the test owns the emulator's clock: with it frozen nothing is due; each step delivers
+    exactly the messages the radio schedules by then (64 B/s, 16 B: 0.25 s air time each, latency 0.5 s,
+    queue_limit 2: seq 0 on air at once, 1..3 dropped, 4 and 5 queued)."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from visualization_msgs.msg import MarkerArray
+
+    proc = start_emulator(ros_env, tmp_path, "use_sim_time:=true", "comm_range_m:=10.0", "bandwidth:=64.0",
+                          "queue_limit:=2", "latency:=0.5", "silence_timeout:=1000000.0")
     h = harness
+    clock = h.node.create_publisher(Clock, "/clock", 10)
+    stamps: list = []
+    h.node.create_subscription(MarkerArray, "/fleet/markers", lambda m: stamps.append(m.markers[0].header.stamp), 10)
+
+    def set_clock(sec: int, nanosec: int = 0) -> None:
+        def seen() -> bool:
+            clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            return bool(stamps) and (stamps[-1].sec, stamps[-1].nanosec) == (sec, nanosec)
+
+        h.spin_until(seen, 10, f"the emulator's clock at {sec}.{nanosec:09d}")
+
+    def delivered(k: int) -> int:
+        h.spin_until(lambda: h.counter("boat1", "received_messages") >= k, 10, f"{k} deliveries")
+        return h.counter("boat1", "received_messages")  # one snapshot: everything due by now was delivered
+
     try:
         h.wait_matched()
         h.place({"boat0": (0.0, 0.0), "boat1": (5.0, 0.0)})
-        msgs = [encode_visits(0, seq, [(r, r) for r in range(10)]) for seq in range(6)]  # ~25 B each
+        set_clock(100)
+        msgs = [encode_visits(0, seq, [(r, r) for r in range(10)]) for seq in range(6)]
+        assert {len(m) for m in msgs} == {16}
         for m in msgs:
             h.send("boat0", m)
-        h.spin_until(lambda: h.stats["boats"]["boat0"]["sent_messages"] == 6, 10, "6 messages accepted")
-        h.spin_until(lambda: len(h.inbox["boat1"]) == 3, 10, "3 deliveries (1 on air + 2 queued)")
-        h.spin_for(0.6)
-        seqs = [decode_visits(d).seq for _, d in h.inbox["boat1"]]
-        assert seqs == [0, 4, 5]  # seq 0 went straight on air; 1..3 were the oldest waiting, dropped
-        assert h.stats["boats"]["boat0"]["dropped_queue"] == 3
-        times = [t for t, _ in h.inbox["boat1"]]
-        airtime = len(msgs[0]) / 100.0
-        assert times[2] - times[1] >= 0.8 * airtime and times[1] - times[0] >= 0.8 * airtime
+        h.spin_until(lambda: h.counter("boat0", "sent_messages") == 6, 10, "6 messages accepted")
+        assert h.counter("boat0", "dropped_queue") == 3 and h.counter("boat1", "received_messages") == 0
+        set_clock(100, 800_000_000)  # seq 0 due at 100 + 0.25 + 0.5
+        assert delivered(1) == 1
+        set_clock(101, 50_000_000)  # seq 4: on air 100.25..100.5, due 101.0
+        assert delivered(2) == 2
+        set_clock(101, 300_000_000)  # seq 5: due 101.25
+        assert delivered(3) == 3
+        h.spin_until(lambda: len(h.inbox["boat1"]) == 3, 10, "the 3 deliveries to arrive")
+        assert [decode_visits(d).seq for d in h.inbox["boat1"]] == [0, 4, 5]
     finally:
         assert stop_process(proc) == 0
 

@@ -23,7 +23,7 @@ def test_create_then_resume_restores_samples_heard_and_rng(tmp_path):
                     gained=0.75)
     j.record_heard(0, 3, [(4, 4), (4, 5)])
     j.record_heard(2, 1, [(4, 5), (3, 3)])
-    j.record_broadcast(0)
+    j.record_broadcast(0, 10)
     j.close()
 
     j2, st = Journal.open(path, HEADER)

@@ -281,7 +281,9 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     h.wait(lambda: len(h.visits_out) == horizon // k, 10, "visits_out messages")
     msgs = [decode_visits(b) for b in h.visits_out]
     assert [m.sender for m in msgs] == [0] * (horizon // k) and [m.seq for m in msgs] == list(range(horizon // k))
-    assert [c for m in msgs for c in m.cells] == visited
+    # each message lists a cell once (as the core's messages do), in first-visit order
+    spans = [visited[0:k + 1]] + [visited[lo + 1:lo + k + 1] for lo in range(k, horizon, k)]
+    assert [m.cells for m in msgs] == [list(dict.fromkeys(span)) for span in spans]
     # waypoints are the cell centres of path[1:], the Path message the visited cells
     assert h.waypoints == [grid.cell_center(c) for c in visited[1:]]
     h.wait(lambda: h.path_msg is not None and len(h.path_msg.poses) == horizon + 1, 10, "the path")
@@ -466,7 +468,9 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     h.wait(lambda: len(h.visits_out) == horizon // k, 10, "all broadcasts")
     msgs = [decode_visits(b) for b in h.visits_out]
     assert [m.seq for m in msgs] == list(range(horizon // k)) and n_msgs == 11 // k
-    assert [c for m in msgs for c in m.cells] == visited
+    # each message lists a cell once (as the core's messages do), in first-visit order
+    spans = [visited[0:k + 1]] + [visited[lo + 1:lo + k + 1] for lo in range(k, horizon, k)]
+    assert [m.cells for m in msgs] == [list(dict.fromkeys(span)) for span in spans]
     # a journal from another mission is refused with the reason
     p3 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner3",
                        **{**params, "seed": SEED + 1})
@@ -514,7 +518,7 @@ def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env
 def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_path, ros_env, env_harness):
     """A planner killed after journaling heard cells but before its first sample forgets none of them."""
     from asv_sampling.core.journal import Journal
-    from asv_sampling.nodes.planner import theta_hash
+    from asv_sampling.core.mission import policy_hash
 
     make, procs = env_harness
     grid, start = make_grid(), (6, 1)
@@ -522,7 +526,7 @@ def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_pat
     journal = tmp_path / "boat0.jsonl"
     heard = [(11, 11), (10, 11)]
     j, _ = Journal.open(journal, {"boat": 0, "seed": SEED, "grid_shape": list(grid.shape),
-                                  "theta_hash": theta_hash(policy), "greedy": False, "name": "boat0"})
+                                  "theta_hash": policy_hash(policy), "greedy": False, "name": "boat0"})
     j.record_heard(1, 0, heard)
     j.close()
     h = make(grid, start)

@@ -387,6 +387,42 @@ class Channel:
         return inbox
 
 
+    def deliver(
+        self,
+        messages: Sequence[bytes | None],
+        positions: Sequence[Cell] | np.ndarray,
+        alive: Sequence[bool] | np.ndarray,
+    ) -> list[list[VisitMessage]]:
+        """One broadcast instant of messages the boats built themselves (``BoatMission.broadcast``).
+
+        ``messages[i]`` is boat i's encoded message or None; it reaches every *other live* boat within range
+        unless the loss model drops that delivery (drawn in sender-then-receiver order). Returns each boat's
+        inbox (decoded messages, sender order). Counts as :meth:`broadcast` does.
+        """
+        n = int(self.n_boats)
+        inbox: list[list[VisitMessage]] = [[] for _ in range(n)]
+        if not self.enabled:
+            return inbox
+        alive_arr = np.asarray(alive, dtype=bool)
+        reach = in_range_matrix(np.asarray(positions), self.range_cells)
+        for i, data in enumerate(messages):
+            if data is None or not alive_arr[i]:
+                continue
+            self.stats.messages_sent[i] += 1
+            self.stats.bytes_sent[i] += len(data)
+            receivers = np.flatnonzero(reach[i] & alive_arr)
+            if not len(receivers):
+                continue
+            msg = decode_visits(data)  # every delivery goes through the real wire format
+            for j in receivers:
+                if self.loss > 0 and self.rng.random() < self.loss:  # type: ignore[union-attr]
+                    self.stats.messages_lost[j] += 1
+                    continue
+                inbox[j].append(msg)
+                self.stats.messages_received[j] += 1
+        return inbox
+
+
 def _dedupe(cells: Iterable[Cell]) -> list[Cell]:
     """First occurrence of each cell, order kept (a message lists each cell once)."""
     return list(dict.fromkeys(cells))

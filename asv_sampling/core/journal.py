@@ -11,8 +11,9 @@ Format (JSON lines, append-only):
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected}``
 - heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
-- broadcast: ``{"kind": "broadcast", "seq": s}``  (written after own visits message ``s`` was published, so a
-  restart knows which visits its teammates may not have had yet)
+- broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
+  the broadcast instant of path index ``i``, so a restart knows which visits its teammates may not have had yet;
+  records without ``t``, from older journals, mean the instant ``(s + 1) * k``)
 """
 
 from __future__ import annotations
@@ -53,6 +54,15 @@ class JournalState:
     heard: list[Cell] = field(default_factory=list)  # in the order first heard
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
     broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
+    broadcast_t: int | None = None  # path index of the last broadcast instant (None: not recorded)
+
+    def last_broadcast_t(self, comm_period: int) -> int:
+        """Path index of the last broadcast instant used (0 when none)."""
+        if self.broadcasts == 0:
+            return 0
+        if self.broadcast_t is not None:
+            return self.broadcast_t
+        return self.broadcasts * max(int(comm_period), 0)  # older journals: message s went out at (s + 1) * k
 
     @property
     def visited(self) -> list[Cell]:
@@ -127,8 +137,8 @@ class Journal:
             {"kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
         )
 
-    def record_broadcast(self, seq: int) -> None:
-        self._write({"kind": "broadcast", "seq": int(seq)})
+    def record_broadcast(self, seq: int, t: int) -> None:
+        self._write({"kind": "broadcast", "seq": int(seq), "t": int(t)})
 
     def close(self) -> None:
         if self._fh is not None and not self._fh.closed:
@@ -202,7 +212,9 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                     )
                 )
             elif kind == "broadcast":
-                state.broadcasts = max(state.broadcasts, int(rec["seq"]) + 1)
+                if int(rec["seq"]) + 1 >= state.broadcasts:
+                    state.broadcasts = int(rec["seq"]) + 1
+                    state.broadcast_t = int(rec["t"]) if rec.get("t") is not None else None
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
                 for r, c in rec["cells"]:

@@ -1,14 +1,19 @@
-"""Online "boat brains" for the team simulator: each decides from its own belief only.
+"""Online "boat brains": each decides a boat's next move from its own belief only.
 
-A brain owns one boat's belief and position. The simulator drives it with a tiny interface:
+A brain owns one boat's belief and position; :class:`asv_sampling.core.mission.BoatMission` drives it (in the
+team simulator and in the ROS planner alike) through a small interface, split so that a real boat can take
+its time between choosing a move and arriving:
 
-- ``begin()`` — sample the start cell (t = 0);
-- ``decide() -> bool`` — choose and make one move, sample the new cell; False when the boat stayed (no valid
-  move or nothing to do), in which case it sampled nothing new;
-- ``hear_all(msgs)`` — teammates' broadcasts arrived (one broadcast instant, sender order): zero their
-  cells in one batch (and note positions/claims);
+- ``propose() -> (cell, heading) | None`` — choose the next move (the policy's one random draw happens here);
+  None when the boat stays (no valid move or nothing to do);
+- ``sample(cell, heading) -> float`` — the boat is now in ``cell``: zero it in the belief, return the value
+  removed (0 when it was already zero);
+- ``hear_all(cells, msgs)`` — teammates' broadcasts arrived (one instant, sender order): zero ``cells`` (the
+  mission has already dropped duplicates and invalid cells) in one batch, and note positions/claims;
 - ``extras() -> dict`` — optional fields of this boat's next broadcast (``position`` / ``target``);
-- ``at_broadcast_instant()`` — hook called at every broadcast instant after messages are delivered.
+- ``at_broadcast_instant()`` — hook called at every broadcast instant after messages are delivered;
+- ``rebase(grid, cleared)`` — a new prior scoremap of the same geometry: start from it, with ``cleared``
+  (sampled or heard) zeroed.
 
 Methods: ``policy`` (the paper's learnt policy), ``random`` (uniform random walk over the valid 4-connected
 moves), ``maxima`` (multi-robot maxima search with A*), ``shaping`` (the policy on an Eq.-6 reweighted belief).
@@ -54,19 +59,17 @@ class PolicyBrain:
         self.belief = belief
         self.greedy = greedy
 
-    def begin(self) -> None:
-        self.belief.zero(self.cell)
-
-    def decide(self) -> bool:
+    def propose(self) -> tuple[Cell, int] | None:
         a = self.policy.act(self.belief, self.cell, self.heading, self.rng, self.greedy)
         if a is None:
-            return False
-        self.cell, self.heading = self.policy.step(self.cell, self.heading, a)
-        self.belief.zero(self.cell)
-        return True
+            return None
+        return self.policy.step(self.cell, self.heading, a)
 
-    def hear_all(self, msgs: list[VisitMessage]) -> None:
-        cells = _cells_of(msgs)
+    def sample(self, cell: Cell, heading: int) -> float:
+        self.cell, self.heading = cell, heading
+        return self.belief.zero(cell)
+
+    def hear_all(self, cells: np.ndarray, msgs: list[VisitMessage]) -> None:
         if len(cells):
             self.belief.zero_many(cells)
 
@@ -75,6 +78,11 @@ class PolicyBrain:
 
     def at_broadcast_instant(self) -> None:
         return None
+
+    def rebase(self, grid: Grid, cleared: np.ndarray) -> None:
+        self.grid = grid
+        self.belief = Belief(grid, self.belief.layout)
+        self.belief.zero_many(cleared)
 
 
 class ShapingBrain(PolicyBrain):
@@ -135,21 +143,26 @@ class ShapingBrain(PolicyBrain):
             shaped *= b.sum() / tot
         return Belief(self.grid, self.base.layout, values=shaped)
 
-    def begin(self) -> None:
-        self.base.zero(self.cell)
-        self.belief.zero(self.cell)
-
-    def decide(self) -> bool:
-        moved = super().decide()  # zeroes the shaped belief
-        if moved:
-            self.base.zero(self.cell)
+    def propose(self) -> tuple[Cell, int] | None:
         self._steps += 1
+        move = super().propose()
+        if move is None:
+            self._maybe_refresh()  # no sample follows this decision
+        return move
+
+    def sample(self, cell: Cell, heading: int) -> float:
+        self.cell, self.heading = cell, heading
+        gained = self.base.zero(cell)
+        self.belief.zero(cell)
+        if self._steps:  # not the start cell
+            self._maybe_refresh()
+        return gained
+
+    def _maybe_refresh(self) -> None:
         if self.refresh > 0 and self._steps % self.refresh == 0:
             self.belief = self._shaped()
-        return moved
 
-    def hear_all(self, msgs: list[VisitMessage]) -> None:
-        cells = _cells_of(msgs)
+    def hear_all(self, cells: np.ndarray, msgs: list[VisitMessage]) -> None:
         if len(cells):
             self.base.zero_many(cells)
             self.belief.zero_many(cells)
@@ -161,6 +174,12 @@ class ShapingBrain(PolicyBrain):
         return {"position": self.cell}
 
     def at_broadcast_instant(self) -> None:
+        self.belief = self._shaped()
+
+    def rebase(self, grid: Grid, cleared: np.ndarray) -> None:
+        self.grid = grid
+        self.base = Belief(grid, self.base.layout)
+        self.base.zero_many(cleared)
         self.belief = self._shaped()
 
 
@@ -190,8 +209,15 @@ class MaximaBrain:
         self.target: Cell | None = None
         self.plan: list[Cell] = []
 
-    def begin(self) -> None:
-        self.values[self.cell] = 0.0
+    rng = None  # deterministic: no random draws to journal
+
+    def sample(self, cell: Cell, heading: int = 0) -> float:
+        self.cell = cell
+        if self.plan and self.plan[0] == cell:
+            self.plan.pop(0)
+        gained = float(self.values[cell])
+        self.values[cell] = 0.0
+        return gained
 
     def _choose(self) -> None:
         cand = np.where(self.reachable, self.values, -1.0)
@@ -217,17 +243,14 @@ class MaximaBrain:
             return True
         return any(j < self.index and c == t for j, c in self.claims.items())
 
-    def decide(self) -> bool:
+    def propose(self) -> tuple[Cell, int] | None:
         if self._needs_target():
             self._choose()
         if not self.plan:
-            return False
-        self.cell = self.plan.pop(0)
-        self.values[self.cell] = 0.0
-        return True
+            return None
+        return self.plan[0], 0
 
-    def hear_all(self, msgs: list[VisitMessage]) -> None:
-        cells = _cells_of(msgs)
+    def hear_all(self, cells: np.ndarray, msgs: list[VisitMessage]) -> None:
         if len(cells):
             self.values[cells[:, 0], cells[:, 1]] = 0.0
         for msg in msgs:
@@ -240,14 +263,14 @@ class MaximaBrain:
     def at_broadcast_instant(self) -> None:
         self.claims, self._incoming = self._incoming, {}
 
-
-def _cells_of(msgs: list[VisitMessage]) -> np.ndarray:
-    """All cells of one instant's messages as one (N, 2) array: one belief update per receiver, not per message."""
-    if not msgs:
-        return np.empty((0, 2), dtype=np.int64)
-    if len(msgs) == 1:
-        return msgs[0].cells_array
-    return np.concatenate([m.cells_array for m in msgs])
+    def rebase(self, grid: Grid, cleared: np.ndarray) -> None:
+        self.grid = grid
+        self.values = np.array(grid.scores, dtype=np.float64, copy=True)
+        if len(cleared):
+            self.values[cleared[:, 0], cleared[:, 1]] = 0.0
+        labels = components(grid)
+        self.reachable = labels == labels[self.cell]
+        self.target, self.plan = None, []
 
 
 def components(grid: Grid) -> np.ndarray:

@@ -5,8 +5,11 @@ One run (``simulate_team``)::
     t = 0      every boat samples its start cell (zeroes it in its own belief; the cell enters its outbox)
     t = 1..H   every live boat, in index order, decides from its own belief and moves (samples the new cell);
                boats whose failure step is t fail now, *before* broadcasting: their unsent visits are lost;
-               if t % comm_period == 0 every live boat broadcasts (comms.Channel); receivers zero the cells
-               before anybody's next decision.
+               if t % comm_period == 0 every live boat broadcasts; the channel (comms.Channel) gates each
+               message by range and loss; receivers zero the cells before anybody's next decision.
+
+Each boat is a ``mission.BoatMission`` around an ``online`` brain: the very object the ROS planner drives, so
+sampling, hearing and the broadcast schedule have one implementation.
 
 Boats never see each other's decisions within a step (synchronous). Randomness: boat i's decisions use only
 ``np.random.default_rng([seed, i])`` (the ROS planner reproduces this); message loss uses
@@ -26,6 +29,7 @@ from .comms import Channel, CommsError, comm_range_cells
 from .features import Belief
 from .grid import Cell, Grid
 from .metrics import evaluate_paths
+from .mission import BoatMission
 from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
 from .policy import Policy, RandomWalkPolicy, load_theta
 
@@ -242,35 +246,38 @@ def simulate_team(
     if len(heads) != n:
         raise TeamError(f"headings: {len(heads)} given for {n} boats")
     brains = _make_brains(grid, method, start_cells, seed_i, policy, greedy, heads, channel.enabled, shaping_refresh)
+    missions = [
+        BoatMission(grid, b, comm_period=comm_period, gossip=gossip, keep_heard=False) for b in brains
+    ]
 
     paths = np.empty((n, h_steps + 1, 2), dtype=np.int64)
     alive = np.ones(n, dtype=bool)
     lost: dict[int, int] = {}
-    for i, b in enumerate(brains):
-        b.begin()
-        paths[i, 0] = b.cell
-        channel.record(i, b.cell)
+    for i, m in enumerate(missions):
+        m.start(start_cells[i], 0)
+        paths[i, 0] = m.cell
     for i, tf in fail.items():
         if tf == 0:
             alive[i] = False
-            lost[i] = channel.drop_outbox(i)
+            lost[i] = missions[i].drop_outbox()
     for t in range(1, h_steps + 1):
-        for i, b in enumerate(brains):
-            if alive[i] and b.decide():
-                channel.record(i, b.cell)
-            paths[i, t] = b.cell
+        for i, m in enumerate(missions):
+            if alive[i] and m.decide() is not None:
+                m.sample(None, t)
+            paths[i, t] = m.cell
         for i, tf in fail.items():
             if tf == t:
                 alive[i] = False
-                lost[i] = channel.drop_outbox(i)
+                lost[i] = missions[i].drop_outbox()
         if channel.enabled and channel.due(t):
-            inbox = channel.broadcast(paths[:, t], alive, [b.extras() for b in brains])
+            sent = [m.broadcast(t) if alive[i] else None for i, m in enumerate(missions)]
+            inbox = channel.deliver(sent, paths[:, t], alive)
             for j, msgs in enumerate(inbox):
                 if msgs:
-                    brains[j].hear_all(msgs)
-            for j, b in enumerate(brains):
+                    missions[j].hear_all(msgs)
+            for j, m in enumerate(missions):
                 if alive[j]:
-                    b.at_broadcast_instant()
+                    m.at_broadcast_instant()
     path_list = [paths[i].copy() for i in range(n)]
     st = channel.stats
     return TeamResult(

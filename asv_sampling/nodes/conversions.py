@@ -192,6 +192,19 @@ def path_msg(
     return msg
 
 
+def extend_path(grid: Grid, msg: Path | None, cells: Sequence[Cell], stamps: Sequence[float]) -> Path:
+    """``msg`` grown to the visited ``cells`` (a new Path if it is None or longer): O(new cells), not O(path)."""
+    if msg is None or len(msg.poses) > len(cells):
+        msg = Path()
+        msg.header.frame_id = FRAME_ID
+    while len(msg.poses) < len(cells):
+        i = len(msg.poses)
+        msg.poses.append(cell_pose(grid, cells[i], sec_to_stamp(stamps[i]), cells[i - 1] if i else None))
+    if stamps:
+        msg.header.stamp = sec_to_stamp(stamps[-1])
+    return msg
+
+
 # --- time and bytes -------------------------------------------------------------------------------------------
 def stamp_to_sec(stamp: Time) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)

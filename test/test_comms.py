@@ -142,53 +142,46 @@ def test_disk_boundary_is_inclusive():
     assert m.tolist() == [[False, True, False], [True, False, True], [False, True, False]]
 
 
-def _channel_with(positions, range_cells, **kw):
-    ch = Channel(len(positions), range_cells, 1, **kw)
-    for i, p in enumerate(positions):
-        ch.record(i, p)
-    return ch
+def _own(positions):
+    """Each boat's first message: its own cell."""
+    return [encode_visits(i, 0, [p]) for i, p in enumerate(positions)]
 
 
 def test_channel_gating_exactly_at_range():
     pos = [(0, 0), (3, 4)]
-    inbox = _channel_with(pos, 5.0).broadcast(pos, [True, True])
+    inbox = Channel(2, 5.0, 1).deliver(_own(pos), pos, [True, True])
     assert [m.cells for m in inbox[1]] == [[(0, 0)]] and [m.cells for m in inbox[0]] == [[(3, 4)]]
-    inbox = _channel_with(pos, 5.0 - 1e-6).broadcast(pos, [True, True])
+    inbox = Channel(2, 5.0 - 1e-6, 1).deliver(_own(pos), pos, [True, True])
     assert inbox == [[], []]
 
 
-def test_channel_sends_what_was_visited_since_the_last_broadcast_every_k():
+def test_channel_counts_messages_bytes_and_deliveries_every_k():
     ch = Channel(2, 100.0, 3)
     assert [t for t in range(1, 10) if ch.due(t)] == [3, 6, 9]
-    ch.record(0, (0, 0))
-    for t in range(1, 7):
-        ch.record(0, (0, t))
-        ch.record(1, (5, t))
-        if ch.due(t):
-            inbox = ch.broadcast([(0, t), (5, t)], [True, True])
-            got = inbox[1][0]
-            assert got.sender == 0 and got.seq == t // 3 - 1
-            assert got.cells == ([(0, 0), (0, 1), (0, 2), (0, 3)] if t == 3 else [(0, 4), (0, 5), (0, 6)])
-    assert ch.stats.messages_sent.tolist() == [2, 2]
-    assert ch.stats.messages_received.tolist() == [2, 2]
-    assert ch.stats.bytes_sent[0] == len(encode_visits(0, 0, [(0, 0), (0, 1), (0, 2), (0, 3)])) + len(
-        encode_visits(0, 1, [(0, 4), (0, 5), (0, 6)])
-    )
+    sent = []
+    for seq in range(2):
+        msgs = [encode_visits(0, seq, [(0, seq), (0, seq + 1)]), None if seq else encode_visits(1, 0, [(5, 5)])]
+        sent.append(msgs)
+        inbox = ch.deliver(msgs, [(0, 0), (5, 0)], [True, True])
+        assert [m.seq for m in inbox[1]] == [seq] and len(inbox[0]) == (0 if seq else 1)
+    assert ch.stats.messages_sent.tolist() == [2, 1]
+    assert ch.stats.messages_received.tolist() == [1, 2]
+    assert ch.stats.bytes_sent[0] == sum(len(m[0]) for m in sent)
     assert not Channel(2, 100.0, 0).due(10)
 
 
 def test_channel_disabled_sends_nothing():
     pos = [(0, 0), (0, 0)]
-    ch = _channel_with(pos, 0.0)
+    ch = Channel(2, 0.0, 1)
     assert not ch.enabled
-    assert ch.broadcast(pos, [True, True]) == [[], []]
+    assert ch.deliver(_own(pos), pos, [True, True]) == [[], []]
     assert ch.stats.messages_sent.sum() == 0
 
 
 def test_dead_boats_neither_send_nor_receive():
     pos = [(0, 0), (0, 1), (0, 2)]
-    ch = _channel_with(pos, 10.0)
-    inbox = ch.broadcast(pos, [True, False, True])
+    ch = Channel(3, 10.0, 1)
+    inbox = ch.deliver(_own(pos), pos, [True, False, True])
     assert [m.sender for m in inbox[0]] == [2] and inbox[1] == [] and [m.sender for m in inbox[2]] == [0]
     assert ch.stats.messages_sent.tolist() == [1, 0, 1]
 
@@ -197,9 +190,7 @@ def test_loss_is_seeded_and_per_delivery():
     def run(seed, loss):
         ch = Channel(4, 100.0, 1, loss=loss, rng=np.random.default_rng(seed))
         for t in range(200):
-            for i in range(4):
-                ch.record(i, (i, t))
-            ch.broadcast([(i, 0) for i in range(4)], [True] * 4)
+            ch.deliver([encode_visits(i, t, [(i, t)]) for i in range(4)], [(i, 0) for i in range(4)], [True] * 4)
         return ch.stats
 
     a, b = run(1, 0.3), run(1, 0.3)
@@ -219,15 +210,27 @@ def test_loss_is_seeded_and_per_delivery():
 
 @pytest.mark.parametrize("gossip", [False, True])
 def test_gossip_relays_beyond_range_own_only_does_not(gossip):
+    from asv_sampling.core.mission import BoatMission
+    from asv_sampling.core.online import MaximaBrain
+
+    grid = Grid(np.zeros((1, 11)))  # nothing to collect: the boats stay where they start
     pos = [(0, 0), (0, 5), (0, 10)]  # 0 <-> 1 <-> 2, but 0 and 2 are 10 apart
-    ch = Channel(3, 5.0, 1, gossip=gossip)
-    ch.record(0, (0, 0))
-    first = ch.broadcast(pos, [True] * 3)
+    boats = [BoatMission(grid, MaximaBrain(grid, i, p, grid.navigable), comm_period=1, gossip=gossip)
+             for i, p in enumerate(pos)]
+    boats[0].start(pos[0])
+    ch = Channel(3, 5.0, 1)
+
+    def instant(t):
+        inbox = ch.deliver([b.broadcast(t) for b in boats], pos, [True] * 3)
+        for b, msgs in zip(boats, inbox, strict=True):
+            b.hear_all(msgs)
+        return inbox
+
+    first = instant(1)
     assert [m.sender for m in first[1]] == [0] and first[2] == []  # out of 0's range
-    second = ch.broadcast(pos, [True] * 3)
-    relayed = [c for m in second[2] for c in m.cells]
+    relayed = [c for m in instant(2)[2] for c in m.cells]
     assert relayed == ([(0, 0)] if gossip else [])
-    for _ in range(4):
-        ch.broadcast(pos, [True] * 3)
+    for t in range(3, 7):
+        instant(t)
     # each boat forwards a cell at most once: the relay dies out instead of echoing forever
     assert ch.stats.messages_sent.tolist() == ([1, 1, 1] if gossip else [1, 0, 0])

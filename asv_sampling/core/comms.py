@@ -28,7 +28,7 @@ means no communication at all, even between boats on the same cell. Range, liven
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -272,17 +272,14 @@ class CommStats:
 
 @dataclass
 class Channel:
-    """Broadcast every ``period`` samples to all live boats within ``range_cells`` (disk model).
+    """The team simulator's radio at broadcast instants (every ``period`` steps): range and loss gating.
 
-    Each boat's outbox holds the cells it sampled since its last broadcast (its start cell included in the
-    first). At a broadcast instant ``t`` (``t > 0`` and ``t % period == 0``) every live boat that has
-    something to say sends one message, encoded with :func:`encode_visits`; every *other live* boat within
-    range at that instant receives it unless the loss model drops that delivery (each (message, receiver)
-    pair is dropped independently with probability ``loss``, drawn from ``rng`` in sender-then-receiver
-    order). With ``gossip`` a boat also forwards, at its next broadcast, the cells it heard that it has not
-    sent before; without it (the paper's rule) it only ever sends its own visits. Messages heard at instant
-    ``t`` are forwarded at the next instant, never within the same one, so the outcome is order-free.
-    ``period <= 0`` or ``range_cells <= 0`` disables communication: nothing is sent or counted.
+    The boats build their own messages (``mission.BoatMission.broadcast``: the cells sampled since the last
+    broadcast, the start cell in the first, optional extras); :meth:`deliver` hands each live boat's message to
+    every *other live* boat within ``range_cells`` at that instant, unless the loss model drops that delivery
+    (each (message, receiver) pair independently with probability ``loss``, drawn from ``rng`` in
+    sender-then-receiver order). ``period <= 0`` or ``range_cells <= 0`` disables communication: nothing is
+    sent or counted.
 
     Range, liveness, loss and the counters are a synchronous :class:`~.radio.RadioModel` (no latency, unlimited
     bandwidth, silence timeout 0): each broadcast instant is one tick of its clock, at which the live boats report
@@ -293,7 +290,6 @@ class Channel:
     range_cells: float
     period: int
     loss: float = 0.0
-    gossip: bool = False
     rng: np.random.Generator | None = None
 
     def __post_init__(self) -> None:
@@ -305,17 +301,12 @@ class Channel:
             raise CommsError(f"comm_period must be an integer number of samples, got {self.period!r}") from None
         if float(self.range_cells) != float(self.range_cells):  # NaN
             raise CommsError(f"range_cells must be a number, got {self.range_cells!r}")
-        n = int(self.n_boats)
         try:
             settings = RadioSettings(range=float(self.range_cells), loss=float(self.loss), silence_timeout=0.0)
-            self._radio = RadioModel(range(n), settings, self.rng)
+            self._radio = RadioModel(range(int(self.n_boats)), settings, self.rng)
         except RadioError as exc:
             raise CommsError(str(exc)) from None
         self._instant = 0.0  # the radio's clock: one tick per broadcast instant
-        self._outbox: list[list[Cell]] = [[] for _ in range(n)]
-        self._forward: list[list[Cell]] = [[] for _ in range(n)]
-        self._sent: list[set[Cell]] = [set() for _ in range(n)]  # gossip de-duplication only
-        self._seq = [0] * n
 
     @property
     def enabled(self) -> bool:
@@ -331,35 +322,22 @@ class Channel:
               for k in ("sent_messages", "sent_bytes", "received_messages", "lost"))
         )
 
-    def record(self, boat: int, cell: Cell) -> None:
-        """A boat sampled ``cell``: it goes into the boat's next broadcast."""
-        self._outbox[boat].append((int(cell[0]), int(cell[1])))
-
     def due(self, t: int) -> bool:
         return self.period > 0 and t > 0 and t % self.period == 0
 
-    def drop_outbox(self, boat: int) -> int:
-        """A failed boat's unsent visits are lost; returns how many distinct cells were dropped."""
-        n = len(_dedupe(self._outbox[boat] + self._forward[boat]))
-        self._outbox[boat].clear()
-        self._forward[boat].clear()
-        return n
-
-    def broadcast(
+    def deliver(
         self,
+        messages: Sequence[bytes | None],
         positions: Sequence[Cell] | np.ndarray,
         alive: Sequence[bool] | np.ndarray,
-        extras: Sequence[dict] | None = None,
     ) -> list[list[VisitMessage]]:
         """Run one broadcast instant; returns each boat's inbox (decoded messages, sender order).
 
-        ``extras[i]`` may hold ``position`` / ``target`` for boat i's message (shaping and maxima boats).
+        ``messages[i]`` is boat i's encoded message, or None when it has nothing to say.
         """
         n = int(self.n_boats)
         inbox: list[list[VisitMessage]] = [[] for _ in range(n)]
         if not self.enabled:  # the paper's 0 %: radios off, nothing sent, nothing counted
-            for i in range(n):
-                self._outbox[i].clear()
             return inbox
         alive_arr = np.asarray(alive, dtype=bool)
         pos = np.asarray(positions).reshape(-1, 2)
@@ -369,70 +347,13 @@ class Channel:
         for i in range(n):
             if alive_arr[i]:
                 radio.update_position(i, (pos[i, 0], pos[i, 1]), now)
-        for i in range(n):
-            if not alive_arr[i]:
+        for i, data in enumerate(messages):
+            if data is None or not alive_arr[i]:
                 continue
-            cells = _dedupe(self._outbox[i])
-            if self.gossip:
-                seen = self._sent[i]
-                cells = [c for c in _dedupe(cells + self._forward[i]) if c not in seen]
-                seen.update(cells)
-            self._outbox[i].clear()
-            self._forward[i].clear()
-            extra = extras[i] if extras is not None else {}
-            if not cells and not extra:
-                continue
-            data = encode_visits(i, self._seq[i], cells, **extra)
-            self._seq[i] += 1
             radio.submit(i, data, now)
             deliveries = radio.due(now)  # synchronous: this message's deliveries, receivers in boat order
             if deliveries:
                 msg = decode_visits(data)  # every delivery goes through the real wire format, decoded once
                 for d in deliveries:
                     inbox[d.receiver].append(msg)  # type: ignore[index]
-        if self.gossip:
-            for j in range(n):
-                for msg in inbox[j]:
-                    self._forward[j].extend(msg.cells)
         return inbox
-
-
-    def deliver(
-        self,
-        messages: Sequence[bytes | None],
-        positions: Sequence[Cell] | np.ndarray,
-        alive: Sequence[bool] | np.ndarray,
-    ) -> list[list[VisitMessage]]:
-        """One broadcast instant of messages the boats built themselves (``BoatMission.broadcast``).
-
-        ``messages[i]`` is boat i's encoded message or None; it reaches every *other live* boat within range
-        unless the loss model drops that delivery (drawn in sender-then-receiver order). Returns each boat's
-        inbox (decoded messages, sender order). Counts as :meth:`broadcast` does.
-        """
-        n = int(self.n_boats)
-        inbox: list[list[VisitMessage]] = [[] for _ in range(n)]
-        if not self.enabled:
-            return inbox
-        alive_arr = np.asarray(alive, dtype=bool)
-        reach = in_range_matrix(np.asarray(positions), self.range_cells)
-        for i, data in enumerate(messages):
-            if data is None or not alive_arr[i]:
-                continue
-            self.stats.messages_sent[i] += 1
-            self.stats.bytes_sent[i] += len(data)
-            receivers = np.flatnonzero(reach[i] & alive_arr)
-            if not len(receivers):
-                continue
-            msg = decode_visits(data)  # every delivery goes through the real wire format
-            for j in receivers:
-                if self.loss > 0 and self.rng.random() < self.loss:  # type: ignore[union-attr]
-                    self.stats.messages_lost[j] += 1
-                    continue
-                inbox[j].append(msg)
-                self.stats.messages_received[j] += 1
-        return inbox
-
-
-def _dedupe(cells: Iterable[Cell]) -> list[Cell]:
-    """First occurrence of each cell, order kept (a message lists each cell once)."""
-    return list(dict.fromkeys(cells))

@@ -236,10 +236,7 @@ def simulate_team(
     fail = _failures(failures, n)
     try:
         rng_cells = comm_range_cells(grid, comm_range, comm_range_m)
-        channel = Channel(
-            n, rng_cells, comm_period, loss=loss, gossip=gossip,
-            rng=np.random.default_rng([seed_i, COMM_STREAM, 0]),
-        )
+        channel = Channel(n, rng_cells, comm_period, loss=loss, rng=np.random.default_rng([seed_i, COMM_STREAM, 0]))
     except CommsError as exc:
         raise TeamError(str(exc)) from None
     heads = [int(headings)] * n if np.isscalar(headings) else [int(x) for x in headings]  # type: ignore[union-attr]

@@ -22,7 +22,7 @@ from asv_sampling.core.fields import (
     trim_window,
     write_builtin_fields,
 )
-from asv_sampling.core.loaders import load_scoremap
+from asv_sampling.core.scoremaps import load_scoremap
 
 SMALL = (48, 40)  # non-square catches row/col mix-ups
 

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from asv_sampling.core.grid import GridError
-from asv_sampling.core.loaders import (
+from asv_sampling.core.scoremaps import (
     BandExpression,
     LoaderError,
     bathymetry_scores,

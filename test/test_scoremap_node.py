@@ -21,7 +21,7 @@ from rosharness import ThreadedProbe, check_shipped_params  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from asv_sampling.core.grid import GridError  # noqa: E402
-from asv_sampling.core.loaders import load_scoremap  # noqa: E402
+from asv_sampling.core.scoremaps import load_scoremap  # noqa: E402
 from asv_sampling.nodes.conversions import msg_to_grid  # noqa: E402
 from asv_sampling.nodes.params import (  # noqa: E402
     ParamError,

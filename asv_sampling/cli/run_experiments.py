@@ -173,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--start", type=_start, default="random", help="start configuration (random)")
     s = sub.add_parser("compare", parents=[common], help="policy vs baselines: reward curves, paths (Fig. 9)")
     s.add_argument("--scoremap", default=None, metavar="FILE",
-                   help="evaluate on this field (any format core.loaders reads; scores used as loaded)")
+                   help="evaluate on this field (any format core.scoremaps reads; scores used as loaded)")
     s.add_argument("--start", type=_start, default="random", help="same|random|corners|R,C[;R,C...] (random)")
     s.add_argument("--methods", type=_methods, default=None, help="comma list (policy,darp,maxima,lawnmower,"
                    "random,shaping)")

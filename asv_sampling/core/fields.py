@@ -158,7 +158,7 @@ def reef_rgb_image(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarr
 
 def reef(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     """Fig. 5(c): reef scoremap = :data:`REEF_EXPRESSION` over :func:`reef_rgb_image` (loader path)."""
-    from .loaders import scores_from_image_array
+    from .scoremaps import scores_from_image_array
 
     return scores_from_image_array(reef_rgb_image(shape, rng), REEF_EXPRESSION, source="reef_rgb_image")
 
@@ -343,7 +343,7 @@ def write_builtin_fields(folder: str | Path) -> list[Path]:
     """Regenerate the shipped files: demo_bay.npz and reef_rgb.png (the (c) aerial image, seed 0)."""
     import cv2
 
-    from .loaders import save_npz
+    from .scoremaps import save_npz
 
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)

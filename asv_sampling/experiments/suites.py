@@ -524,11 +524,11 @@ def compare_claims(per: dict[str, dict], methods: Sequence[str]) -> dict[str, An
 
 
 def load_user_grid(path: str) -> Grid:
-    """The user's scoremap through core.loaders, scores exactly as loaded; any failure is an ExperimentError."""
+    """The user's scoremap through core.scoremaps, scores exactly as loaded; any failure is an ExperimentError."""
     try:
-        from ..core.loaders import load_scoremap
+        from ..core.scoremaps import load_scoremap
     except ImportError as exc:
-        raise ExperimentError(f"--scoremap needs asv_sampling.core.loaders, which does not import ({exc})") from None
+        raise ExperimentError(f"--scoremap needs asv_sampling.core.scoremaps, which does not import ({exc})") from None
     try:
         return load_scoremap(path)
     except (OSError, ValueError, KeyError) as exc:

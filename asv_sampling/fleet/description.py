@@ -7,7 +7,7 @@ machinery. Everything here is pure Python (no rclpy): it is tested without a ROS
 YAML schema (every key optional; defaults in ``config/fleet_default.yaml``)::
 
     field: fields/demo_bay.npz      # scoremap file; relative paths: the YAML's folder, then config/
-    field_options: {}               # keyword options of core.loaders.load_scoremap
+    field_options: {}               # keyword options of core.scoremaps.load_scoremap
     geo_origin: null                # [lat, lon] of map x=y=0 overriding the field's (MAVLink needs one)
     n_boats: 3                      # boats when the 'boats' list is shorter (extra boats get defaults)
     horizon: 80                     # samples after the start cell
@@ -482,7 +482,7 @@ def fleet_from_dict(
 def load_field(fleet: FleetConfig) -> Any:
     """The mission's Grid (core loader), with the fleet's geo_origin override; FleetConfigError on failure."""
     from ..core.grid import GridError
-    from ..core.loaders import load_scoremap
+    from ..core.scoremaps import load_scoremap
 
     try:
         grid = load_scoremap(fleet.field, **dict(fleet.field_options))

@@ -109,7 +109,7 @@ SPECS = (
 
 def load_grid(values: dict[str, Any]) -> Grid:
     """Load the scoremap named by the parameter values and apply the overrides (raises GridError)."""
-    from asv_sampling.core.loaders import load_scoremap
+    from asv_sampling.core.scoremaps import load_scoremap
 
     path = str(values["scoremap_file"]) or str(default_scoremap_path())
     opts = parse_options(values["loader_options"])

@@ -1,0 +1,138 @@
+"""Bathymetry: depths (metres, positive down) -> scores where shallower water scores higher, land masked.
+
+Read from ``.npy`` (grid order), ``.npz`` (``depth`` plus the ``.npz`` geometry) or a single-band TIFF
+(north-up). The depth band rule is :func:`bathymetry_scores`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..grid import Grid
+from .arrays import grid_from_arrays
+from .readers import read_image_bands, read_npy, read_npz
+from .validation import LoaderError, number, require_file
+
+BATHYMETRY_EXTENSIONS = (".npy", ".npz", ".tif", ".tiff")
+DEEP_POLICIES = ("zero", "mask")
+
+
+def bathymetry_scores(
+    depth: np.ndarray,
+    *,
+    min_depth: float = 0.0,
+    max_depth: float | None = None,
+    deep: str = "zero",
+    source: str = "<depth>",
+) -> tuple[np.ndarray, np.ndarray]:
+    """(scores, navigable) from depths in metres, positive down; shallower water scores higher.
+
+    - land: depth <= 0, and no-data (NaN): not navigable;
+    - too shallow: 0 < depth < ``min_depth`` (the boat's draft margin): not navigable;
+    - too deep: depth > ``max_depth``: navigable with score 0 (``deep="zero"``) or not navigable
+      (``deep="mask"``);
+    - in the band: score = (d_hi - depth) / (d_hi - d_lo) in [0, 1], d_lo = shallowest in-band depth,
+      d_hi = ``max_depth`` or the deepest in-band depth; 1 everywhere if the band holds one depth.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise LoaderError(f"{source}: depth must be a 2-D array, got shape {d.shape}")
+    if np.isinf(d).any():
+        r, c = np.argwhere(np.isinf(d))[0]
+        raise LoaderError(f"{source}: depth contains inf at [row {r}, col {c}] (use NaN for no-data)")
+    min_depth = number(min_depth, source, "min_depth")
+    if min_depth < 0:
+        raise LoaderError(f"{source}: min_depth must be >= 0, got {min_depth}")
+    if max_depth is not None:
+        max_depth = number(max_depth, source, "max_depth")
+        if max_depth <= min_depth:
+            raise LoaderError(f"{source}: max_depth ({max_depth}) must exceed min_depth ({min_depth})")
+    if deep not in DEEP_POLICIES:
+        raise LoaderError(f"{source}: deep must be one of {', '.join(DEEP_POLICIES)}, got {deep!r}")
+    with np.errstate(invalid="ignore"):
+        water = np.isfinite(d) & (d > 0) & (d >= min_depth)
+        too_deep = water & (d > max_depth) if max_depth is not None else np.zeros(d.shape, bool)
+    band = water & ~too_deep
+    scores = np.zeros(d.shape)
+    if band.any():
+        d_lo = float(d[band].min())
+        d_hi = float(max_depth) if max_depth is not None else float(d[band].max())
+        scores[band] = 1.0 if d_hi <= d_lo else (d_hi - d[band]) / (d_hi - d_lo)
+    nav = band | (too_deep if deep == "zero" else np.zeros(d.shape, bool))
+    return scores, nav
+
+
+def load_bathymetry(
+    path: str | Path,
+    *,
+    min_depth: float = 0.0,
+    max_depth: float | None = None,
+    deep: str = "zero",
+    elevation: bool = False,
+    nodata: float | None = None,
+    resolution: float | None = None,
+    origin: Sequence[float] | None = None,
+    geo_origin: Sequence[float] | None = None,
+) -> Grid:
+    """Bathymetry (``.npy`` grid order, ``.npz`` with ``depth`` + geometry, single-band TIFF north-up).
+
+    Depths are metres positive down; ``elevation=True`` takes heights (negative under water) instead.
+    ``nodata`` marks a sentinel value as no-data like NaN. See :func:`bathymetry_scores` for the rule.
+    """
+    p = Path(path)
+    require_file(p, "bathymetry")
+    src = str(p)
+    suffix = p.suffix.lower()
+    data: dict[str, np.ndarray] = {}
+    if suffix == ".npy":
+        depth = read_npy(p)
+    elif suffix == ".npz":
+        data = read_npz(p)
+        if "depth" not in data:
+            raise LoaderError(f"{src}: missing array 'depth'; arrays present: {sorted(data) or 'none'}")
+        allowed = ("depth", "navigable", "resolution", "origin", "geo_origin")
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise LoaderError(f"{src}: unknown array {unknown[0]!r}; allowed: {', '.join(allowed)}")
+        depth = data["depth"]
+    elif suffix in (".tif", ".tiff"):
+        bands = read_image_bands(p)
+        if len(bands) != 1:
+            raise LoaderError(f"{src}: a bathymetry TIFF must have one band, got {len(bands)}")
+        depth = np.flipud(bands[0])
+    else:
+        raise LoaderError(
+            f"{src}: bathymetry must be .npy, .npz or .tif/.tiff, got {suffix or 'no extension'!r}"
+        )
+    if not np.issubdtype(np.asarray(depth).dtype, np.number):
+        raise LoaderError(f"{src}: depth must be numeric, got dtype {np.asarray(depth).dtype}")
+    d = np.asarray(depth, dtype=np.float64).copy()
+    if nodata is not None:
+        d[d == number(nodata, src, "nodata")] = np.nan
+    if elevation:
+        d = -d
+    scores, nav = bathymetry_scores(d, min_depth=min_depth, max_depth=max_depth, deep=deep, source=src)
+    if "navigable" in data:
+        extra = np.asarray(data["navigable"])
+        if extra.shape != nav.shape:
+            raise LoaderError(
+                f"{src}: array 'navigable' has shape {extra.shape}, 'depth' has shape {nav.shape}"
+            )
+        nav = nav & (extra != 0)
+    return grid_from_arrays({**data, "scores": scores}, "scores", src, resolution, origin, geo_origin, nav)
+
+
+def looks_like_bathymetry(path: Path) -> bool:
+    """An ``.npz`` holding ``depth`` and no ``scores``: read as bathymetry without ``kind=``."""
+    if path.suffix.lower() != ".npz":
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(getattr(data, "files", ()))
+    except Exception:  # noqa: BLE001 - the loader proper reports the unreadable file
+        return False
+    return "depth" in files and "scores" not in files
+

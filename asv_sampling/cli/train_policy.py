@@ -15,7 +15,9 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from ..core.training import DISCOUNTS, OPTIMIZERS, TrainConfig, TrainingError, plot_curve, train
+from ..core.policy import save_theta
+from ..core.training import DISCOUNTS, OPTIMIZERS, TrainConfig, TrainingError, train
+from ..experiments.plots import training_curve
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,8 +94,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.checkpoint_every < 1:
             raise TrainingError(f"option --checkpoint-every = {args.checkpoint_every}: must be >= 1")
-        from ..core.policy import save_theta
-
         art.mkdir(parents=True, exist_ok=True)
         t0 = time.time()
         res = train(
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             resume=args.resume, progress=not args.no_progress, curve_csv=art / f"{stem}.curve.csv",
         )
         if not args.no_plot and res.curve:
-            plot_curve(res.curve, art / f"{stem}.curve.png", title=f"train_policy {out.name}")
+            training_curve(art / f"{stem}.curve.png", res.curve, title=f"train_policy {out.name}")
         last = res.curve[-1] if res.curve else {}
         meta = {
             "command": "train_policy " + shlex.join(raw_argv),

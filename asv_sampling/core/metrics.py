@@ -19,6 +19,8 @@ import numpy as np
 
 from .grid import Grid
 
+DEFAULT_KAPPA = 0.02  # hyperbolic discount rate κ: the training default (train_policy --kappa)
+
 
 class MetricsError(ValueError):
     """Paths that cannot be evaluated (shape, bounds, non-navigable cells, jumps); names boat, index, cell."""
@@ -31,11 +33,11 @@ def exponential_discount(n: int, gamma: float = 0.99) -> np.ndarray:
     return float(gamma) ** np.arange(int(n), dtype=np.float64)
 
 
-def hyperbolic_discount(n: int, k: float = 0.01) -> np.ndarray:
-    """``1 / (1 + k t)`` for t = 0..n-1: a heavier-tailed alternative to the exponential (k >= 0)."""
-    if not float(k) >= 0.0:
-        raise MetricsError(f"hyperbolic discount rate k must be >= 0, got {k!r}")
-    return 1.0 / (1.0 + float(k) * np.arange(int(n), dtype=np.float64))
+def hyperbolic_discount(n: int, kappa: float = DEFAULT_KAPPA) -> np.ndarray:
+    """``1 / (1 + κ t)`` for t = 0..n-1: heavier-tailed than the exponential; the paper trains with it (κ >= 0)."""
+    if not float(kappa) >= 0.0:
+        raise MetricsError(f"hyperbolic discount rate kappa must be >= 0, got {kappa!r}")
+    return 1.0 / (1.0 + float(kappa) * np.arange(int(n), dtype=np.float64))
 
 
 def _check_paths(grid: Grid, paths: Sequence[np.ndarray], check_moves: bool) -> list[np.ndarray]:

@@ -436,8 +436,3 @@ def load_theta(path: str | Path | None = None) -> Policy:
     policy.metadata = dict(doc.get("training") or {})  # type: ignore[attr-defined]
     policy.source = src  # type: ignore[attr-defined]
     return policy
-
-
-def theta_metadata(path: str | Path | None = None) -> dict:
-    """The training metadata of a θ file (validated by :func:`load_theta`)."""
-    return dict(getattr(load_theta(path), "metadata", {}))

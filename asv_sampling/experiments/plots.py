@@ -128,3 +128,21 @@ def path_pictures(
         _draw_paths(ax, np.asarray(panel["scores"]), np.asarray(panel["navigable"]), panel["paths"],
                     panel["title"], panel.get("fail"))
     return _save(plt, fig, path, dpi)
+
+
+def training_curve(path: Path | str, curve: Sequence[dict[str, Any]], title: str = "") -> Path:
+    """train_policy's curve: validation returns (stochastic, greedy) and the training objective per iteration."""
+    plt = _plt()
+    it = [r["iteration"] for r in curve]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(it, [r["val_return"] for r in curve], label="validation, stochastic (γ=0.99)")
+    ax.plot(it, [r["val_return_greedy"] for r in curve], label="validation, greedy (γ=0.99)")
+    ax2 = ax.twinx()
+    ax2.plot(it, [r["train_return"] for r in curve], color="grey", alpha=0.6, label="training objective")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("discounted return (validation)")
+    ax2.set_ylabel("training objective (training discount)")
+    ax.legend(loc="lower right")
+    ax.set_title(title)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return _save(plt, fig, path, 100)

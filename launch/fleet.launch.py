@@ -1,7 +1,7 @@
 """Launch a fleet from a fleet YAML: ``ros2 launch asv_sampling fleet.launch.py fleet:=FILE [boats:=K]``.
 
 Thin on purpose: the processes and their parameters come from
-``asv_sampling.fleet.description.build_processes`` (the same list fleet_mission runs, tested there), and
+``asv_sampling.fleet.processes.build_processes`` (the same list fleet_mission runs, tested there), and
 ``launch_entries`` turns them into plain Node / ExecuteProcess arguments. sim_clock is included, so every node
 runs on simulated time as in fleet_mission; the launch file does not write a report (use fleet_mission).
 """
@@ -14,7 +14,8 @@ from launch import LaunchDescription
 
 
 def _actions(context, *args, **kwargs):
-    from asv_sampling.fleet.description import build_processes, launch_entries, load_fleet
+    from asv_sampling.fleet.config import load_fleet
+    from asv_sampling.fleet.processes import build_processes, launch_entries
 
     fleet_file = LaunchConfiguration("fleet").perform(context) or None
     boats = LaunchConfiguration("boats").perform(context)

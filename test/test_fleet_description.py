@@ -19,15 +19,8 @@ import yaml
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import evaluate_paths
-from asv_sampling.fleet.description import (
-    FleetConfigError,
-    build_processes,
-    fleet_from_dict,
-    launch_entries,
-    load_field,
-    load_fleet,
-    with_starts,
-)
+from asv_sampling.fleet.config import FleetConfigError, fleet_from_dict, load_field, load_fleet, with_starts
+from asv_sampling.fleet.processes import build_processes, launch_entries
 from asv_sampling.fleet.report import build_report, sample_credits
 
 ROOT = Path(__file__).resolve().parent.parent

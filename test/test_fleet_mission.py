@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 import yaml
 
-from asv_sampling.core.scoremaps import load_scoremap
 from asv_sampling.core.policy import Policy, load_theta, save_theta
+from asv_sampling.core.scoremaps import load_scoremap
 from asv_sampling.core.team import simulate_team
 from asv_sampling.paths import share_path
 from asv_sampling.procs import spawn_module, stop_process

@@ -10,7 +10,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 from asv_sampling.fleet import runner as fleet_runner
-from asv_sampling.fleet.description import load_field, load_fleet
+from asv_sampling.fleet.config import load_field, load_fleet
 from asv_sampling.fleet.runner import BoatWatch, MissionRunner
 
 SILENCE = 30.0

@@ -50,6 +50,20 @@ def test_first_entry_pays_later_entries_pay_nothing():
     assert m["n_distinct_cells"] == 5
 
 
+def test_per_sample_gains_follow_the_first_visit_rule():
+    g = _grid()
+    s = g.scores
+    # boat 1 takes (1,1) at t=1; boat 0 re-enters it at t=2 (pays 0) and then stays (pays 0); paths differ in length
+    a = P((0, 0), (0, 1), (1, 1), (1, 1))
+    b = P((2, 1), (1, 1), (1, 2))
+    m = evaluate_paths(g, [a, b], gamma=0.9)
+    gains = m["per_sample_discounted"]
+    assert [len(x) for x in gains] == [4, 3]
+    assert gains[0].tolist() == pytest.approx([s[0, 0], 0.9 * s[0, 1], 0.0, 0.0])
+    assert gains[1].tolist() == pytest.approx([s[2, 1], 0.9 * s[1, 1], 0.81 * s[1, 2]])
+    assert [x.sum() for x in gains] == pytest.approx(m["per_boat_discounted"])
+
+
 def test_same_index_tie_goes_to_the_lower_boat_index():
     g = _grid()
     s = g.scores

@@ -16,7 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..fleet.description import AUTOPILOTS, FleetConfigError, load_field, load_fleet
+from ..fleet.config import AUTOPILOTS, FleetConfigError, load_field, load_fleet
 
 PROG = "fleet_mission"
 
@@ -85,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
             raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")
         fleet = load_fleet(args.config, overrides)
         grid = load_field(fleet)
-        from ..fleet.description import build_processes, with_starts
+        from ..fleet.config import with_starts
+        from ..fleet.processes import build_processes
 
         fleet = with_starts(fleet, grid)
         build_processes(fleet, grid)  # validates the MAVLink wiring (geodetic origin, ports) before anything runs

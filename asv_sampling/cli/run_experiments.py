@@ -10,11 +10,13 @@ import argparse
 import os
 import sys
 import time
-from typing import Any, NoReturn
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from ..experiments.suites import Options
 
 SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "all")
-METHODS = ("policy", "darp", "maxima", "lawnmower", "random", "shaping")
-STARTS = ("same", "random", "corners")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -30,7 +32,7 @@ def _fail(message: str) -> NoReturn:
     raise SystemExit(2)
 
 
-def _int_at_least(low: int, name: str = "") -> Any:
+def _int_at_least(low: int, name: str = "") -> Callable[[str], int]:
     """argparse type: an integer >= ``low``; the message starts with ``name`` when given."""
     who = f"{name} " if name else ""
 
@@ -46,14 +48,14 @@ def _int_at_least(low: int, name: str = "") -> Any:
     return conv
 
 
-def _positive_int(name: str) -> Any:
+def _positive_int(name: str) -> Callable[[str], int]:
     return _int_at_least(1, name)
 
 
 _nonneg_int = _int_at_least(0)
 
 
-def _fraction(name: str) -> Any:
+def _fraction(name: str) -> Callable[[str], float]:
     def conv(text: str) -> float:
         try:
             v = float(text)
@@ -80,24 +82,24 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _methods(text: str) -> list[str]:
+    from ..experiments.methods import ALL_METHODS
+
     names = [m.strip() for m in text.split(",") if m.strip()]
     if not names:
         raise argparse.ArgumentTypeError("--methods is empty")
     for m in names:
-        if m not in METHODS:
-            raise argparse.ArgumentTypeError(f"unknown method {m!r} in --methods; choose from {','.join(METHODS)}")
+        if m not in ALL_METHODS:
+            raise argparse.ArgumentTypeError(f"unknown method {m!r} in --methods; choose from {','.join(ALL_METHODS)}")
     if len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"--methods lists a method twice: {text!r}")
     return names
 
 
 def _start(text: str) -> str:
-    key = text.strip()
-    if key in STARTS:
-        return key
     from ..experiments.runner import ExperimentError
     from ..experiments.suites import parse_cells
 
+    key = text.strip()
     try:
         parse_cells(key)
     except ExperimentError as exc:
@@ -106,10 +108,13 @@ def _start(text: str) -> str:
 
 
 def _start_names(text: str) -> list[str]:
+    from ..core.team import START_KINDS
+
     names = [x.strip() for x in text.split(",") if x.strip()]
     for n in names:
-        if n not in STARTS:
-            raise argparse.ArgumentTypeError(f"--starts: unknown start configuration {n!r}; choose from {','.join(STARTS)}")
+        if n not in START_KINDS:
+            raise argparse.ArgumentTypeError(
+                f"--starts: unknown start configuration {n!r}; choose from {','.join(START_KINDS)}")
     if not names:
         raise argparse.ArgumentTypeError("--starts is empty")
     return names
@@ -190,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _options(args: argparse.Namespace, argv: list[str]) -> Any:
+def _options(args: argparse.Namespace, argv: list[str]) -> Options:
     from ..experiments.suites import Options
 
     start = getattr(args, "start", None)

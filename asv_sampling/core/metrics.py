@@ -87,7 +87,8 @@ def evaluate_paths(
     ``discount`` (per-index weights, e.g. :func:`hyperbolic_discount`) overrides ``gamma``. Paths may have
     different lengths. ``check_moves`` rejects jumps longer than one cell (8-neighbourhood; stays allowed).
     Returns discounted_reward, total_reward, per_boat_discounted, per_boat_total, overlap, repeat_visits,
-    reward_curve (cumulative discounted team reward at each index), n_distinct_cells.
+    reward_curve (cumulative discounted team reward at each index), n_distinct_cells, and
+    per_sample_discounted: per boat, what each path index collected (discounted; 0 where the cell was taken).
     """
     arrs = _check_paths(grid, paths, check_moves)
     k = len(arrs)
@@ -115,6 +116,9 @@ def evaluate_paths(
     per_boat_total = np.bincount(b_o, weights=gain, minlength=k)
     per_boat_disc = np.bincount(b_o, weights=disc_gain, minlength=k)
     curve = np.cumsum(np.bincount(t_o, weights=disc_gain, minlength=n_t))
+    per_sample = np.empty_like(disc_gain)
+    per_sample[order] = disc_gain  # back to boat-major path order
+    per_sample_disc = np.split(per_sample, np.cumsum([len(a) for a in arrs])[:-1])
     # overlap: distinct cells with two or more distinct boats
     pairs = np.unique(np.stack([idx_all, b_all], axis=1), axis=0)
     cells, boats_per_cell = np.unique(pairs[:, 0], return_counts=True)
@@ -129,4 +133,5 @@ def evaluate_paths(
         "repeat_visits": repeat_visits,
         "reward_curve": curve,
         "n_distinct_cells": int(len(cells)),
+        "per_sample_discounted": per_sample_disc,
     }

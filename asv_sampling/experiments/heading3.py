@@ -9,24 +9,26 @@ written to ``OUT/theta_heading3.yaml`` and reused by later runs into the same fo
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from ..core.policy import default_theta_path, load_theta, save_theta
+from ..core.training import TrainConfig, train
+from ..paths import share_path
 from .runner import ExperimentError, derive_seed
+from .suites import Options
 
 TRAIN_ITERATIONS = 200
 QUICK_TRAIN_ITERATIONS = 8
 
 
-def heading3_theta(explicit: str | None, outdir: Path, opts: Any) -> str:
+def heading3_theta(explicit: str | None, outdir: Path, opts: Options) -> str:
     """Path of a heading3 θ file (see the module docstring)."""
     if explicit is not None:
         if not Path(explicit).is_file():
             raise ExperimentError(f"--theta-heading3: {explicit}: no such file")
         return str(explicit)
-    from ..paths import share_path
-
     shipped = share_path("config", "theta_heading3.yaml")
     if shipped.is_file():
         return str(shipped)
@@ -36,29 +38,23 @@ def heading3_theta(explicit: str | None, outdir: Path, opts: Any) -> str:
     return str(train_heading3(target, opts))
 
 
-def train_heading3(target: Path, opts: Any) -> Path:
+def train_heading3(target: Path, opts: Options) -> Path:
     """Train a heading3 θ with the shipped θ's feature layout and parametrisation; save it to ``target``."""
-    try:
-        from ..core import policy as pol
-        from ..core import training
-    except ImportError as exc:
-        raise ExperimentError(f"constrained: no heading3 θ and core.training does not import ({exc})") from None
     copied: dict[str, Any] = {}
     try:
-        base = pol.load_theta(opts.theta if opts.theta else pol.default_theta_path())
+        base = load_theta(opts.theta if opts.theta else default_theta_path())
         copied = {"layout_kind": base.layout.kind, "levels": base.layout.levels,
-                  "contrast": getattr(base.layout, "contrast", False), "parametrization": base.parametrization}
+                  "contrast": base.layout.contrast, "parametrization": base.parametrization}
     except (OSError, ValueError):
         pass  # no 4-connected θ to copy from: the training defaults
-    accepted = {f.name for f in fields(training.TrainConfig)}
     iters = QUICK_TRAIN_ITERATIONS if opts.quick else TRAIN_ITERATIONS
-    cfg = training.TrainConfig(
+    cfg = TrainConfig(
         iterations=iters, seed=derive_seed(opts.seed, "train-heading3"), action_set="heading3",
         horizon=min(400, max(opts.n_horizon, 20)), eval_every=max(1, iters // 4),
         val_fields=4 if opts.quick else 16, val_size=32 if opts.quick else 64,
-        **{k: v for k, v in copied.items() if k in accepted},
+        **copied,
     )
-    res = training.train(cfg, progress=opts.progress)
+    res = train(cfg, progress=opts.progress)
     target.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "command": " ".join(["run_experiments", *map(str, opts.argv.get("argv", []))]) or "run_experiments",
@@ -67,5 +63,5 @@ def train_heading3(target: Path, opts: Any) -> Path:
         "curve": res.curve,
         "python": sys.version.split()[0],
     }
-    pol.save_theta(res.policy, target, meta)
+    save_theta(res.policy, target, meta)
     return target

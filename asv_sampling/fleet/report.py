@@ -19,25 +19,25 @@ from ..core.grid import Grid
 from ..core.metrics import evaluate_paths
 
 
-def _paths(visited: Sequence[Sequence[Sequence[int]]]) -> list[np.ndarray]:
-    return [np.asarray(v, dtype=np.int64).reshape(-1, 2) for v in visited]
+def _evaluate(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> tuple[dict[str, Any] | None, list[int]]:
+    """``evaluate_paths`` of the boats that sampled anything, and their indices (a boat may have no sample yet)."""
+    nonempty = [i for i, v in enumerate(visited) if len(v)]
+    if not nonempty:
+        return None, nonempty
+    paths = [np.asarray(visited[i], dtype=np.int64).reshape(-1, 2) for i in nonempty]
+    return evaluate_paths(grid, paths, gamma), nonempty
 
 
 def sample_credits(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> list[np.ndarray]:
-    """Discounted score each sample earned (first-visit rule of core.metrics), per boat, per sample index.
+    """Discounted score each sample earned (``evaluate_paths``' per-sample gains), per boat, per sample index.
 
-    Used only to draw reward against mission time; totals equal ``evaluate_paths``' (checked by the tests).
+    Used only to draw reward against mission time.
     """
-    paths = _paths(visited)
-    entries = sorted((t, b) for b, p in enumerate(paths) for t in range(len(p)))
-    taken: set[tuple[int, int]] = set()
-    credits = [np.zeros(len(p)) for p in paths]
-    for t, b in entries:
-        cell = (int(paths[b][t, 0]), int(paths[b][t, 1]))
-        if cell in taken:
-            continue
-        taken.add(cell)
-        credits[b][t] = gamma**t * float(grid.scores[cell])
+    credits = [np.zeros(len(v)) for v in visited]
+    m, nonempty = _evaluate(grid, visited, gamma)
+    if m is not None:
+        for k, i in enumerate(nonempty):
+            credits[i] = m["per_sample_discounted"][k]
     return credits
 
 
@@ -50,12 +50,11 @@ def build_report(
 ) -> dict[str, Any]:
     """report.json content. ``boats``: per boat (index order) name, visited, sampled_at and any status fields."""
     visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
-    nonempty = [i for i, v in enumerate(visited) if v]
     per_disc = [0.0] * len(boats)
     per_total = [0.0] * len(boats)
     team = {"discounted_reward": 0.0, "total_reward": 0.0, "overlap": 0.0, "repeat_visits": 0, "reward_curve": []}
-    if nonempty:
-        m = evaluate_paths(grid, [np.asarray(visited[i]) for i in nonempty], gamma)
+    m, nonempty = _evaluate(grid, visited, gamma)
+    if m is not None:
         for k, i in enumerate(nonempty):
             per_disc[i] = m["per_boat_discounted"][k]
             per_total[i] = m["per_boat_total"][k]

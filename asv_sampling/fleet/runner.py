@@ -37,7 +37,8 @@ from typing import Any
 
 from ..procs import ros_env, spawn_module, stop_process
 from .bag import BagWriter
-from .description import FleetConfig, ProcessSpec, build_processes, with_starts
+from .config import FleetConfig, with_starts
+from .processes import ProcessSpec, build_processes
 from .report import build_report, plot_report, write_report
 
 READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 shared cores, numba warm-up)

@@ -1,0 +1,500 @@
+"""Fleet configuration: one YAML (+ command-line overrides) -> a validated :class:`FleetConfig`.
+
+Pure Python (no rclpy), tested without a ROS graph; ``fleet/processes.py`` turns a FleetConfig into the
+processes of a mission. Every key is optional; a key left out takes the default shown here.
+``config/fleet_default.yaml``, read when no fleet file is given, is a complete example (it sets
+``time_limit: 300``, ``sim.time_scale: 10`` and ``sim.max_turn_rate: 1.0``)::
+
+    field: fields/demo_bay.npz      # scoremap file; relative paths: the YAML's folder, then config/
+    field_options: {}               # keyword options of core.scoremaps.load_scoremap
+    geo_origin: null                # [lat, lon] of map x=y=0 overriding the field's (MAVLink needs one)
+    n_boats: 3                      # without a 'boats' list; never fewer than the boats listed
+    horizon: 80                     # samples after the start cell
+    seed: 0
+    gamma: 0.99
+    start: corners                  # same | random | corners | "R,C;R,C" (used for boats without 'start')
+    theta: null                     # θ file for every boat (null: the shipped config/theta_default.yaml)
+    autopilot: sim                  # sim | mavlink-sim | mavlink (default of boats without one)
+    time_limit: 600                 # wall seconds before fleet_mission stops waiting
+    comms: {comm_range: 0.2, comm_range_m: null, comm_period: 10, loss_probability: 0.0, latency: 0.0,
+            bandwidth: 0.0, queue_limit: 50, silence_timeout: 30.0, seed: null}
+    sim: {time_scale: 20.0, max_speed: 2.0, max_turn_rate: 1.5, pose_rate: 2.0, clock_rate: 50.0,
+          arrival_radius: 1.0, fail_at: {}}   # fail_at: {boat_name: mission seconds}
+    mavlink: {base_port: 5760, port_step: 10}
+    planner: {}                     # extra planner parameters, passed through verbatim
+    boats:
+      - {name: boat0, start: [r, c], theta: FILE, autopilot: sim, connection: "tcp:127.0.0.1:5760"}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import yaml
+
+from ..nodes.topics import boat_name_error
+from ..paths import share_path
+
+if TYPE_CHECKING:
+    from ..core.grid import Cell, Grid
+
+AUTOPILOTS = ("sim", "mavlink-sim", "mavlink")
+OVERRIDES = "command line"  # the source named in errors about command-line overrides
+
+
+class FleetConfigError(ValueError):
+    """An invalid fleet description or override; the message names file, field and value."""
+
+
+@dataclass(frozen=True)
+class BoatConfig:
+    """One boat: its name (namespace), index (RNG stream, tie-break), start cell, θ, autopilot link."""
+
+    name: str
+    index: int
+    start: Cell | None = None
+    theta: str | None = None
+    autopilot: str = "sim"
+    connection: str | None = None
+
+
+@dataclass(frozen=True)
+class CommsConfig:
+    """The emulated radio: range (fraction of D_max or metres; None: unlimited), period, loss, latency, bandwidth."""
+
+    comm_range: float | None = 0.2
+    comm_range_m: float | None = None
+    comm_period: int = 10
+    loss_probability: float = 0.0
+    latency: float = 0.0
+    bandwidth: float = 0.0
+    queue_limit: int = 50
+    silence_timeout: float = 30.0
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The simulated boats and clock: time scale, kinematic limits, rates, arrival radius, injected failures."""
+
+    time_scale: float = 20.0
+    max_speed: float = 2.0
+    max_turn_rate: float = 1.5
+    pose_rate: float = 2.0
+    clock_rate: float = 50.0
+    arrival_radius: float = 1.0
+    fail_at: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """A whole mission's description; ``boats`` have starts filled in by :func:`with_starts`."""
+
+    field: str
+    field_options: Mapping[str, Any]
+    boats: tuple[BoatConfig, ...]
+    horizon: int = 80
+    seed: int = 0
+    gamma: float = 0.99
+    start: str | list[Cell] = "corners"
+    theta: str | None = None
+    time_limit: float = 600.0
+    geo_origin: tuple[float, float] | None = None
+    comms: CommsConfig = CommsConfig()
+    sim: SimConfig = SimConfig()
+    mavlink_base_port: int = 5760
+    mavlink_port_step: int = 10
+    planner: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<defaults>"
+
+    @property
+    def n_boats(self) -> int:
+        return len(self.boats)
+
+    def to_dict(self) -> dict:
+        """A plain, YAML/JSON-friendly copy (written beside the report)."""
+        return {
+            "field": self.field,
+            "field_options": dict(self.field_options),
+            "geo_origin": list(self.geo_origin) if self.geo_origin else None,
+            "horizon": self.horizon,
+            "seed": self.seed,
+            "gamma": self.gamma,
+            "start": self.start if isinstance(self.start, str) else [list(c) for c in self.start],
+            "theta": self.theta,
+            "time_limit": self.time_limit,
+            "comms": dict(self.comms.__dict__),
+            "sim": {**self.sim.__dict__, "fail_at": dict(self.sim.fail_at)},
+            "mavlink": {"base_port": self.mavlink_base_port, "port_step": self.mavlink_port_step},
+            "planner": dict(self.planner),
+            "boats": [
+                {"name": b.name, "index": b.index, "start": list(b.start) if b.start else None, "theta": b.theta,
+                 "autopilot": b.autopilot, "connection": b.connection}
+                for b in self.boats
+            ],
+        }
+
+
+def radios_off(fleet: FleetConfig) -> bool:
+    """A range of 0 (fraction or metres) means no communication at all, as in the core simulator."""
+    c = fleet.comms
+    return (c.comm_range is not None and c.comm_range <= 0) or (c.comm_range_m is not None and c.comm_range_m <= 0)
+
+
+def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
+    """The TCP port of a boat's simulated autopilot (mavlink-sim): base_port + port_step * index."""
+    return fleet.mavlink_base_port + fleet.mavlink_port_step * boat.index
+
+
+# --- field checks ------------------------------------------------------------------------------------------------
+_TOP_KEYS = {
+    "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats",
+}
+_BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
+
+
+def default_config_path() -> Path:
+    return share_path("config", "fleet_default.yaml")
+
+
+def field_error(src: str, key: str, msg: str) -> FleetConfigError:
+    """The one error format: ``SRC: field KEY: MSG``."""
+    return FleetConfigError(f"{src}: field {key!r}: {msg}")
+
+
+def _num(src: str, key: str, v: Any, *, lo: float | None = None, lo_open: bool = False, hi: float | None = None,
+         integer: bool = False) -> Any:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise field_error(src, key, f"must be a number, got {v!r}")
+    if integer and (not isinstance(v, int) and not float(v).is_integer()):
+        raise field_error(src, key, f"must be an integer, got {v!r}")
+    if not math.isfinite(float(v)):
+        raise field_error(src, key, f"must be finite, got {v!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise field_error(src, key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise field_error(src, key, f"must be <= {hi}, got {v!r}")
+    return int(v) if integer else float(v)
+
+
+def _cell(src: str, key: str, v: Any) -> Cell:
+    if isinstance(v, str):
+        parts = v.replace(" ", "").split(",")
+    elif isinstance(v, Sequence):
+        parts = list(v)
+    else:
+        raise field_error(src, key, f"must be [row, col], got {v!r}")
+    if len(parts) != 2:
+        raise field_error(src, key, f"must be [row, col], got {v!r}")
+    try:
+        r, c = (int(p) for p in parts)
+    except (TypeError, ValueError):
+        raise field_error(src, key, f"must be two integers [row, col], got {v!r}") from None
+    if r < 0 or c < 0:
+        raise field_error(src, key, f"row and col must be >= 0, got {v!r}")
+    return (r, c)
+
+
+def parse_start(value: Any, src: str = "--start", key: str = "start") -> str | list[Cell]:
+    """'same' | 'random' | 'corners' | 'R,C;R,C' | [[r,c], ...] -> kind or list of cells.
+
+    Kinds and the "R,C;R,C" syntax are the team simulator's (``core.team.START_KINDS``, ``parse_cells``); a
+    TeamError becomes a FleetConfigError naming the field.
+    """
+    from ..core.team import START_KINDS, TeamError, parse_cells  # core.team pulls numba: not at --help time
+
+    if isinstance(value, str):
+        v = value.strip()
+        if v in START_KINDS:
+            return v
+        if not any(ch.isdigit() for ch in v):
+            raise field_error(src, key, f"must be one of {', '.join(START_KINDS)} or 'R,C[;R,C...]', got {value!r}")
+        try:
+            cells = parse_cells(v)
+        except TeamError as exc:
+            raise field_error(src, key, str(exc)) from None
+        return [_cell(src, f"{key}[{i}]", c) for i, c in enumerate(cells)]
+    if isinstance(value, Sequence) and value:
+        return [_cell(src, f"{key}[{i}]", c) for i, c in enumerate(value)]
+    raise field_error(src, key, f"must be one of {', '.join(START_KINDS)} or a list of [row, col], got {value!r}")
+
+
+def _resolve_file(src_dir: Path | None, value: Any, src: str, key: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise field_error(src, key, f"must be a file path, got {value!r}")
+    p = Path(value).expanduser()
+    if p.is_absolute():
+        return str(p)
+    candidates = ([src_dir / p] if src_dir else []) + [share_path("config", value), Path.cwd() / p]
+    for cand in candidates:
+        if cand.exists():
+            return str(cand.resolve())
+    return str((src_dir / p) if src_dir else p)
+
+
+def _mapping(src: str, key: str, v: Any) -> dict:
+    if v is None:
+        return {}
+    if not isinstance(v, Mapping):
+        raise field_error(src, key, f"must be a mapping, got {type(v).__name__} {v!r}")
+    return dict(v)
+
+
+def _check_keys(src: str, where: str, d: Mapping, allowed: set[str]) -> None:
+    unknown = sorted(set(map(str, d)) - allowed)
+    if unknown:
+        raise FleetConfigError(f"{src}: unknown field(s) {unknown} in {where}; known: {sorted(allowed)}")
+
+
+def _overridable(raw: Mapping[str, Any], ov: Mapping[str, Any], src: str, key: str, flag: str, default: Any,
+                 **limits: Any) -> Any:
+    """A number from the file (checked even when overridden), then the command line's value if given."""
+    value = _num(src, key, raw.get(key, default), **limits)
+    if key in ov:
+        value = _num(OVERRIDES, flag, ov[key], **limits)
+    return value
+
+
+# --- loading -----------------------------------------------------------------------------------------------------
+def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> FleetConfig:
+    """Read a fleet YAML (default ``config/fleet_default.yaml``) and apply CLI ``overrides``.
+
+    Override keys (all optional, ``None`` = not given): ``scoremap``, ``boats`` (count), ``comm_range``
+    (fraction of D_max), ``comm_range_m``, ``comm_period``, ``horizon``, ``seed``, ``start``, ``autopilot``,
+    ``connections`` (list or 'C0;C1'), ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}).
+    Raises FleetConfigError naming the file, field and value.
+    """
+    p = Path(path) if path is not None else default_config_path()
+    src = str(p)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise FleetConfigError(f"{src}: cannot read fleet file: {exc.strerror or exc}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise FleetConfigError(f"{src}: invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, Mapping):
+        raise FleetConfigError(f"{src}: top level must be a mapping of fields, got {type(raw).__name__}")
+    return fleet_from_dict(raw, src=src, src_dir=p.parent, overrides=overrides)
+
+
+def fleet_from_dict(
+    raw: Mapping[str, Any],
+    src: str = "<dict>",
+    src_dir: Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> FleetConfig:
+    """Validate a fleet mapping (the YAML's content) plus overrides; see :func:`load_fleet`."""
+    ov = {k: v for k, v in (overrides or {}).items() if v is not None}
+    _check_keys(src, "the fleet file", raw, _TOP_KEYS)
+    field_path = _resolve_file(src_dir, raw.get("field", "fields/demo_bay.npz"), src, "field")
+    if "scoremap" in ov:
+        field_path = _resolve_file(None, str(ov["scoremap"]), OVERRIDES, "--scoremap")
+    field_options = _mapping(src, "field_options", raw.get("field_options"))
+    geo_origin = _geo_origin(src, raw.get("geo_origin"))
+    horizon = _overridable(raw, ov, src, "horizon", "--horizon", 80, lo=1, integer=True)
+    seed = _overridable(raw, ov, src, "seed", "--seed", 0, lo=0, integer=True)
+    gamma = _num(src, "gamma", raw.get("gamma", 0.99), lo=0, hi=1)
+    time_limit = _overridable(raw, ov, src, "time_limit", "--time-limit", 600.0, lo=0, lo_open=True)
+    start = parse_start(raw.get("start", "corners"), src, "start")
+    if "start" in ov:
+        start = parse_start(ov["start"], OVERRIDES, "--start")
+    theta = raw.get("theta")
+    if theta is not None:
+        theta = _resolve_file(src_dir, theta, src, "theta")
+    default_ap = raw.get("autopilot", "sim")
+    if default_ap not in AUTOPILOTS:
+        raise field_error(src, "autopilot", f"must be one of {', '.join(AUTOPILOTS)}, got {default_ap!r}")
+    comms = _comms(src, _mapping(src, "comms", raw.get("comms")), ov)
+    sim = _sim(src, _mapping(src, "sim", raw.get("sim")), ov)
+    base_port, port_step = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
+    planner = _mapping(src, "planner", raw.get("planner"))
+    boats = _boats(src, src_dir, raw, ov, default_ap)
+    unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
+    if unknown_fail:
+        raise field_error(src, "sim.fail_at", f"names boats not in the fleet: {unknown_fail}")
+    if "start" in ov:  # an explicit --start beats per-boat starts in the file
+        boats = tuple(replace(b, start=None) for b in boats)
+    return FleetConfig(
+        field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
+        start=start, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
+        mavlink_base_port=base_port, mavlink_port_step=port_step, planner=planner, source=src,
+    )
+
+
+def _geo_origin(src: str, geo: Any) -> tuple[float, float] | None:
+    if geo is None:
+        return None
+    if not isinstance(geo, Sequence) or isinstance(geo, str) or len(geo) != 2:
+        raise field_error(src, "geo_origin", f"must be [lat, lon], got {geo!r}")
+    return (_num(src, "geo_origin[0]", geo[0], lo=-90, hi=90), _num(src, "geo_origin[1]", geo[1], lo=-180, hi=180))
+
+
+def _comms(src: str, c: Mapping[str, Any], ov: Mapping[str, Any]) -> CommsConfig:
+    """The ``comms`` block; --comm-range / --comm-range-m replace both range keys (only one may be set)."""
+    _check_keys(src, "comms", c, set(CommsConfig.__dataclass_fields__))
+    cr = c.get("comm_range", 0.2)
+    crm = c.get("comm_range_m")
+    if "comm_range" in ov:
+        cr, crm = ov["comm_range"], None
+    if "comm_range_m" in ov:
+        cr, crm = None, ov["comm_range_m"]
+    if cr is not None and crm is not None:
+        raise field_error(src, "comms.comm_range_m", f"give comm_range or comm_range_m, not both ({cr!r}, {crm!r})")
+    csrc = OVERRIDES if ("comm_range" in ov or "comm_range_m" in ov) else src
+    comms = CommsConfig(
+        comm_range=None if cr is None else _num(csrc, "comms.comm_range", cr, lo=0, hi=1),
+        comm_range_m=None if crm is None else _num(csrc, "comms.comm_range_m", crm, lo=0),
+        comm_period=_num(src, "comms.comm_period", c.get("comm_period", 10), lo=1, integer=True),
+        loss_probability=_num(src, "comms.loss_probability", c.get("loss_probability", 0.0), lo=0, hi=1),
+        latency=_num(src, "comms.latency", c.get("latency", 0.0), lo=0),
+        bandwidth=_num(src, "comms.bandwidth", c.get("bandwidth", 0.0), lo=0),
+        queue_limit=_num(src, "comms.queue_limit", c.get("queue_limit", 50), lo=1, integer=True),
+        silence_timeout=_num(src, "comms.silence_timeout", c.get("silence_timeout", 30.0), lo=0, lo_open=True),
+        seed=None if c.get("seed") is None else _num(src, "comms.seed", c["seed"], lo=0, integer=True),
+    )
+    if "comm_period" in ov:
+        comms = replace(comms, comm_period=_num(OVERRIDES, "--comm-period", ov["comm_period"], lo=1, integer=True))
+    if "loss" in ov:
+        comms = replace(comms, loss_probability=_num(OVERRIDES, "--loss", ov["loss"], lo=0, hi=1))
+    return comms
+
+
+def _sim(src: str, s: Mapping[str, Any], ov: Mapping[str, Any]) -> SimConfig:
+    """The ``sim`` block; --fail-at adds to (or replaces entries of) ``sim.fail_at``."""
+    _check_keys(src, "sim", s, set(SimConfig.__dataclass_fields__))
+    fail_at = {str(k): _num(src, f"sim.fail_at.{k}", v, lo=0)
+               for k, v in _mapping(src, "sim.fail_at", s.get("fail_at")).items()}
+    if "fail_at" in ov:
+        fail_at.update({str(k): _num(OVERRIDES, f"--fail-at {k}", v, lo=0) for k, v in dict(ov["fail_at"]).items()})
+    d = SimConfig()
+
+    def positive(key: str) -> float:
+        return _num(src, f"sim.{key}", s.get(key, getattr(d, key)), lo=0, lo_open=True)
+
+    sim = SimConfig(
+        time_scale=positive("time_scale"), max_speed=positive("max_speed"), max_turn_rate=positive("max_turn_rate"),
+        pose_rate=positive("pose_rate"), clock_rate=positive("clock_rate"), arrival_radius=positive("arrival_radius"),
+        fail_at=fail_at,
+    )
+    if "time_scale" in ov:
+        sim = replace(sim, time_scale=_num(OVERRIDES, "--time-scale", ov["time_scale"], lo=0, lo_open=True))
+    return sim
+
+
+def _mavlink(src: str, m: Mapping[str, Any]) -> tuple[int, int]:
+    """(base_port, port_step) of the simulated autopilots."""
+    _check_keys(src, "mavlink", m, {"base_port", "port_step"})
+    base_port = _num(src, "mavlink.base_port", m.get("base_port", 5760), lo=1, hi=65535, integer=True)
+    port_step = _num(src, "mavlink.port_step", m.get("port_step", 10), lo=1, integer=True)
+    return base_port, port_step
+
+
+def _boats(src: str, src_dir: Path | None, raw: Mapping[str, Any], ov: Mapping[str, Any],
+           default_ap: str) -> tuple[BoatConfig, ...]:
+    """The listed boats, then default ones up to ``n_boats`` (or --boats); names unique, connections checked."""
+    listed = raw.get("boats") or []
+    if not isinstance(listed, Sequence) or isinstance(listed, str):
+        raise field_error(src, "boats", f"must be a list of boat mappings, got {listed!r}")
+    n = _num(src, "n_boats", raw.get("n_boats", max(len(listed), 1) if listed else 3), lo=1, integer=True)
+    if "boats" in ov:
+        n = _num(OVERRIDES, "--boats", ov["boats"], lo=1, integer=True)
+    else:
+        n = max(n, len(listed))
+    boats = [_boat(src, src_dir, i, listed[i] if i < len(listed) else {}, default_ap, ov.get("autopilot"))
+             for i in range(n)]
+    if len({b.name for b in boats}) != len(boats):
+        raise field_error(src, "boats", f"boat names must be unique, got {[b.name for b in boats]}")
+    if "connections" in ov:
+        boats = _with_connections(boats, ov["connections"])
+    for b in boats:
+        if b.autopilot == "mavlink" and not b.connection:
+            raise field_error(src, f"boats[{b.index}].connection",
+                       f"boat {b.name} uses autopilot 'mavlink' and needs a connection string (or --connections)")
+    return tuple(boats)
+
+
+def _boat(src: str, src_dir: Path | None, i: int, b: Any, default_ap: str, override_ap: str | None) -> BoatConfig:
+    """Boat ``i`` from its mapping in the file ({} for a default boat); --autopilot (``override_ap``) beats the
+    boat's own autopilot, which beats the fleet's default."""
+    where = f"boats[{i}]"
+    if not isinstance(b, Mapping):
+        raise field_error(src, where, f"must be a mapping, got {b!r}")
+    _check_keys(src, where, b, _BOAT_KEYS)
+    name = b.get("name", f"boat{i}")
+    if boat_name_error(name):
+        raise field_error(src, f"{where}.name", f"must be a ROS name (letter, then letters/digits/_), got {name!r}")
+    ap = b.get("autopilot", default_ap) if override_ap is None else override_ap
+    if ap not in AUTOPILOTS:
+        raise field_error(src, f"{where}.autopilot", f"must be one of {', '.join(AUTOPILOTS)}, got {ap!r}")
+    conn = b.get("connection")
+    if conn is not None and (not isinstance(conn, str) or not conn.strip()):
+        raise field_error(src, f"{where}.connection", f"must be a connection string, got {conn!r}")
+    bt = b.get("theta")
+    return BoatConfig(
+        name=name,
+        index=i,
+        start=None if b.get("start") is None else _cell(src, f"{where}.start", b["start"]),
+        theta=None if bt is None else _resolve_file(src_dir, bt, src, f"{where}.theta"),
+        autopilot=ap,
+        connection=conn,
+    )
+
+
+def _with_connections(boats: list[BoatConfig], conns: Any) -> list[BoatConfig]:
+    """--connections: one MAVLink connection string per boat, in boat order (list or 'C0;C1')."""
+    conns = [x.strip() for x in conns.split(";") if x.strip()] if isinstance(conns, str) else list(conns)
+    if len(conns) != len(boats):
+        raise field_error(OVERRIDES, "--connections", f"{len(conns)} connection(s) given for {len(boats)} boats: {conns}")
+    return [replace(b, connection=cs) for b, cs in zip(boats, conns, strict=True)]
+
+
+# --- grid-dependent resolution ------------------------------------------------------------------------------
+def load_field(fleet: FleetConfig) -> Grid:
+    """The mission's Grid (core loader), with the fleet's geo_origin override; FleetConfigError on failure."""
+    from ..core.grid import GridError
+    from ..core.scoremaps import load_scoremap
+
+    try:
+        grid = load_scoremap(fleet.field, **dict(fleet.field_options))
+    except (GridError, ValueError, TypeError) as exc:
+        raise FleetConfigError(f"{fleet.source}: field {fleet.field!r}: {exc}") from None
+    except OSError as exc:
+        raise FleetConfigError(f"{fleet.source}: field {fleet.field!r}: {exc.strerror or exc}") from None
+    if fleet.geo_origin is not None:
+        grid = replace(grid, geo_origin=fleet.geo_origin)
+    return grid
+
+
+def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
+    """Fill every boat's start cell: per-boat starts win, the rest follow ``fleet.start`` as the core does.
+
+    Random starts use the team simulator's start stream (``default_rng([seed, STARTS_STREAM, 0])``) so a
+    mission and ``simulate_team`` with the same seed start from the same cells.
+    """
+    import numpy as np
+
+    from ..core.team import STARTS_STREAM, TeamError, resolve_starts
+
+    spec = fleet.start if isinstance(fleet.start, str) else [list(c) for c in fleet.start]
+    try:
+        cells = resolve_starts(grid, spec, fleet.n_boats, np.random.default_rng([fleet.seed, STARTS_STREAM, 0]))
+    except TeamError as exc:
+        raise FleetConfigError(f"{fleet.source}: field 'start': {exc}") from None
+    boats = []
+    for b, cell in zip(fleet.boats, cells, strict=True):
+        start = b.start if b.start is not None else cell
+        if not grid.is_navigable(start):
+            raise field_error(fleet.source, f"boats[{b.index}].start", f"{start} is outside the grid or not navigable")
+        boats.append(replace(b, start=(int(start[0]), int(start[1]))))
+    return replace(fleet, boats=tuple(boats))

@@ -11,7 +11,16 @@ import numpy as np
 from ...core.team import START_KINDS
 from .. import plots
 from ..runner import aggregate, write_csv, write_json
-from .common import common_summary, first, make_grids, panel, run, scenario_trial, series, start_policy_suite
+from .common import (
+    band_series,
+    common_summary,
+    first_row,
+    make_grids,
+    path_panel,
+    run,
+    scenario_trial,
+    start_policy_suite,
+)
 from .options import Options
 
 SWEEP_RANGES = (0.0, 0.05, 0.10, 0.15, 0.20, 0.30, 0.40, 0.60, 0.80, 1.00)
@@ -52,9 +61,9 @@ def comm_sweep(opts: Options) -> dict[str, Any]:
     ):
         panels = []
         for dist in opts.dists:
-            series = [series([a for a in per_ds if a["distribution"] == dist and a["start_config"] == s],
+            series = [band_series([a for a in per_ds if a["distribution"] == dist and a["start_config"] == s],
                               "comm_range", metric, f"start {s}", pct) for s in starts]
-            series.append(series([a for a in per_d if a["distribution"] == dist], "comm_range", metric, "all starts",
+            series.append(band_series([a for a in per_d if a["distribution"] == dist], "comm_range", metric, "all starts",
                                   pct))
             series[-1]["color"] = "black"
             panels.append({"title": dist, "series": series})
@@ -63,21 +72,21 @@ def comm_sweep(opts: Options) -> dict[str, Any]:
     # total mass weigh alike.
     figs["average"] = str(plots.grid_of_band_plots(out / "comm_sweep_average.png", [
         {"title": "discounted reward / bound (all distributions)",
-         "series": [series(avg, "comm_range", "fraction_of_bound", "fraction of bound", pct)]},
+         "series": [band_series(avg, "comm_range", "fraction_of_bound", "fraction of bound", pct)]},
         {"title": "discounted reward (all distributions)",
-         "series": [series(avg, "comm_range", "discounted_reward", "discounted reward", pct)]},
+         "series": [band_series(avg, "comm_range", "discounted_reward", "discounted reward", pct)]},
         {"title": "path overlap (all distributions)",
-         "series": [series(avg, "comm_range", "overlap", "overlap", pct)]},
+         "series": [band_series(avg, "comm_range", "overlap", "overlap", pct)]},
         {"title": "messages per run (all distributions)",
-         "series": [series(avg, "comm_range", "messages", "sent", pct),
-                    series(avg, "comm_range", "messages_received", "received", pct)]},
+         "series": [band_series(avg, "comm_range", "messages", "sent", pct),
+                    band_series(avg, "comm_range", "messages_received", "received", pct)]},
     ], "communication range (% of D_max)", "", ncols=4))
     panels = []
     for dist in opts.dists:
         for rr in (ranges[0], ranges[-1]):
-            r = first(rows, distribution=dist, comm_range=float(rr), trial=0, start_config=starts[0])
+            r = first_row(rows, distribution=dist, comm_range=float(rr), trial=0, start_config=starts[0])
             if r is not None and "_paths" in r:
-                panels.append(panel(grids[dist], r["_paths"], f"{dist}, range {rr * 100:.0f}%"))
+                panels.append(path_panel(grids[dist], r["_paths"], f"{dist}, range {rr * 100:.0f}%"))
     if panels:
         figs["paths"] = str(plots.path_pictures(out / "comm_sweep_paths.png", panels, ncols=4))
 

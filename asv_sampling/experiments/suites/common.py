@@ -98,7 +98,7 @@ def common_summary(opts: Options, name: str, wall: float, n_trials_run: int) -> 
     }
 
 
-def series(aggs: list[dict], xkey: str, metric: str, label: str, scale: float = 1.0) -> dict[str, Any]:
+def band_series(aggs: list[dict], xkey: str, metric: str, label: str, scale: float = 1.0) -> dict[str, Any]:
     """One mean ± SEM line of a band plot from aggregate rows, sorted by ``xkey``."""
     aggs = sorted(aggs, key=lambda a: a[xkey])
     return {
@@ -109,12 +109,12 @@ def series(aggs: list[dict], xkey: str, metric: str, label: str, scale: float = 
     }
 
 
-def panel(grid: Grid, paths: Sequence[Any], title: str, fail: tuple[int, int] | None = None) -> dict[str, Any]:
+def path_panel(grid: Grid, paths: Sequence[Any], title: str, fail: tuple[int, int] | None = None) -> dict[str, Any]:
     """One path picture: the field, the paths, a title and the failure mark (boat, step) if any."""
     return {"scores": grid.scores, "navigable": grid.navigable, "paths": paths, "title": title, "fail": fail}
 
 
-def first(rows: Sequence[dict], **match: Any) -> dict | None:
+def first_row(rows: Sequence[dict], **match: Any) -> dict | None:
     """The first row whose fields equal ``match``."""
     for r in rows:
         if all(r.get(k) == v for k, v in match.items()):

@@ -19,7 +19,7 @@ from .common import (
     common_summary,
     make_grids,
     make_out,
-    panel,
+    path_panel,
     run,
     scenario_trial,
 )
@@ -82,7 +82,7 @@ def compare(opts: Options) -> dict[str, Any]:
             for t_, (mu, se) in enumerate(zip(mean, sem, strict=True)):
                 curves.append({"distribution": key, "method": m, "t": t_, "mean": float(mu), "sem": float(se)})
             series.append({"label": m, "x": np.arange(len(mean)), "mean": mean, "sem": sem})
-            panels.append(panel(grid, entries[m]["first_trial_paths"], f"{key}: {m}"))
+            panels.append(path_panel(grid, entries[m]["first_trial_paths"], f"{key}: {m}"))
         bounds = [r["bound"] for r in rows if r["distribution"] == key and r["method"] == methods[0]]
         per[key] = {
             "methods": entries,

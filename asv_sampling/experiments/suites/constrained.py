@@ -13,9 +13,9 @@ from ..runner import ExperimentError, aggregate, curve_stats, write_csv, write_j
 from .common import (
     check_policy,
     common_summary,
-    first,
+    first_row,
     make_grids,
-    panel,
+    path_panel,
     run,
     scenario_trial,
     start_policy_suite,
@@ -53,7 +53,7 @@ def constrained(opts: Options, theta_heading3: str) -> dict[str, Any]:
             sub = [r for r in rows if r["distribution"] == dist and r["action_set"] == name]
             mean, sem = curve_stats(sub)
             ser.append({"label": name, "x": np.arange(len(mean)), "mean": mean, "sem": sem})
-            panels.append(panel(grids[dist], first(sub, trial=0)["_paths"], f"{dist}: {name}"))
+            panels.append(path_panel(grids[dist], first_row(sub, trial=0)["_paths"], f"{dist}: {name}"))
         curve_panels.append({"title": dist, "series": ser})
     figs = {
         "paths": str(plots.path_pictures(out / "constrained_paths.png", panels, ncols=4)),

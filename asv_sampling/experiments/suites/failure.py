@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import plots
 from ..runner import ExperimentError, aggregate, curve_stats, write_csv, write_json
-from .common import common_summary, first, make_grids, panel, run, scenario_trial, start_policy_suite
+from .common import common_summary, first_row, make_grids, path_panel, run, scenario_trial, start_policy_suite
 from .options import Options
 
 
@@ -45,8 +45,8 @@ def failure(opts: Options) -> dict[str, Any]:
             mean, sem = curve_stats(sub)
             ser.append({"label": f"boat {fb} fails at t={step}" if failed else "no failure",
                         "x": np.arange(len(mean)), "mean": mean, "sem": sem})
-            r0 = first(sub, trial=0)
-            panels.append(panel(grids[dist], r0["_paths"], f"{dist}: " + ("failure" if failed else "no failure"),
+            r0 = first_row(sub, trial=0)
+            panels.append(path_panel(grids[dist], r0["_paths"], f"{dist}: " + ("failure" if failed else "no failure"),
                                  (fb, step) if failed else None))
         curve_panels.append({"title": dist, "series": ser})
     figs = {

@@ -7,7 +7,16 @@ from typing import Any
 
 from .. import plots
 from ..runner import aggregate, write_csv, write_json
-from .common import common_summary, first, make_grids, panel, run, scenario_trial, series, start_policy_suite
+from .common import (
+    band_series,
+    common_summary,
+    first_row,
+    make_grids,
+    path_panel,
+    run,
+    scenario_trial,
+    start_policy_suite,
+)
 from .options import Options
 
 TEAM_SIZES = (2, 4, 5, 10, 15, 20)
@@ -42,20 +51,20 @@ def team_size(opts: Options) -> dict[str, Any]:
     figs = {
         "total_reward": str(plots.band_plot(
             out / "team_size_total_reward.png",
-            [series([a for a in per_d if a["distribution"] == d], "n_boats", "total_reward", d) for d in opts.dists],
+            [band_series([a for a in per_d if a["distribution"] == d], "n_boats", "total_reward", d) for d in opts.dists],
             "number of boats", "total reward", f"total reward vs team size (H={opts.n_horizon})")),
         "fraction_of_field": str(plots.band_plot(
             out / "team_size_fraction.png",
-            [series(avg, "n_boats", "total_reward_fraction_of_field", "all distributions")],
+            [band_series(avg, "n_boats", "total_reward_fraction_of_field", "all distributions")],
             "number of boats", "total reward / field mass")),
     }
     ex = opts.dists[0]
     panels = []
     for k in sizes:
         if k in (2, 4, 5, 10) or len(sizes) <= 4:
-            r = first(rows, distribution=ex, n_boats=int(k), trial=0)
+            r = first_row(rows, distribution=ex, n_boats=int(k), trial=0)
             if r is not None:
-                panels.append(panel(grids[ex], r["_paths"], f"{k} boats"))
+                panels.append(path_panel(grids[ex], r["_paths"], f"{k} boats"))
     if panels:  # none when no listed size is pictured (e.g. --team-sizes 3,6,7,8,9)
         figs["paths"] = str(plots.path_pictures(out / "team_size_paths.png", panels, ncols=4))
     fr = sorted(avg, key=lambda a: a["n_boats"])

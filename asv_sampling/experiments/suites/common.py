@@ -11,6 +11,7 @@ from ...core.fields import PAPER_DISTRIBUTIONS, make_field
 from ...core.grid import Grid
 from ...core.policy import default_theta_path
 from .. import methods as M
+from .. import plots
 from ..runner import ExperimentError, Trial, derive_seed, run_trials
 from .options import Options
 
@@ -121,3 +122,12 @@ def first_row(rows: Sequence[dict], **match: Any) -> dict | None:
             return r
     return None
 
+
+
+def paths_and_curves(out: Path, name: str, panels: list[dict], curve_panels: list[dict]) -> dict[str, str]:
+    """The two figures of the failure and constrained suites: path pictures, and reward curves per distribution."""
+    return {
+        "paths": str(plots.path_pictures(out / f"{name}_paths.png", panels, ncols=4)),
+        "curves": str(plots.grid_of_band_plots(out / f"{name}_curves.png", curve_panels, "time step",
+                                               "cumulative discounted reward")),
+    }

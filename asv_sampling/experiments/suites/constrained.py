@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from .. import methods as M
-from .. import plots
 from ..runner import ExperimentError, aggregate, curve_stats, write_csv, write_json
 from .common import (
     check_policy,
@@ -16,6 +15,7 @@ from .common import (
     first_row,
     make_grids,
     path_panel,
+    paths_and_curves,
     run,
     scenario_trial,
     start_policy_suite,
@@ -55,11 +55,7 @@ def constrained(opts: Options, theta_heading3: str) -> dict[str, Any]:
             ser.append({"label": name, "x": np.arange(len(mean)), "mean": mean, "sem": sem})
             panels.append(path_panel(grids[dist], first_row(sub, trial=0)["_paths"], f"{dist}: {name}"))
         curve_panels.append({"title": dist, "series": ser})
-    figs = {
-        "paths": str(plots.path_pictures(out / "constrained_paths.png", panels, ncols=4)),
-        "curves": str(plots.grid_of_band_plots(out / "constrained_curves.png", curve_panels, "time step",
-                                               "cumulative discounted reward")),
-    }
+    figs = paths_and_curves(out, "constrained", panels, curve_panels)
     claims = {}
     for dist in opts.dists:
         a = next(x for x in per_d if x["distribution"] == dist and x["action_set"] == "four")

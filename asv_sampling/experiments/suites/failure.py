@@ -7,9 +7,17 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
 from ..runner import ExperimentError, aggregate, curve_stats, write_csv, write_json
-from .common import common_summary, first_row, make_grids, path_panel, run, scenario_trial, start_policy_suite
+from .common import (
+    common_summary,
+    first_row,
+    make_grids,
+    path_panel,
+    paths_and_curves,
+    run,
+    scenario_trial,
+    start_policy_suite,
+)
 from .options import Options
 
 
@@ -49,11 +57,7 @@ def failure(opts: Options) -> dict[str, Any]:
             panels.append(path_panel(grids[dist], r0["_paths"], f"{dist}: " + ("failure" if failed else "no failure"),
                                  (fb, step) if failed else None))
         curve_panels.append({"title": dist, "series": ser})
-    figs = {
-        "paths": str(plots.path_pictures(out / "failure_paths.png", panels, ncols=4)),
-        "curves": str(plots.grid_of_band_plots(out / "failure_curves.png", curve_panels, "time step",
-                                               "cumulative discounted reward")),
-    }
+    figs = paths_and_curves(out, "failure", panels, curve_panels)
     claims = {}
     for dist in opts.dists:
         a = next(x for x in per_d if x["distribution"] == dist and not x["failed"])

@@ -1,8 +1,14 @@
-"""MAVLink client against the Rover-like simulator over real loopback sockets (no ROS)."""
+"""MAVLink client against the Rover-like simulator over real loopback sockets (no ROS).
+
+Timing: the tests meet the vehicle's boot phases by holding them (``BoatSim.boot_until``) instead of racing
+them in wall time, and give the GCS failsafe seconds of wall-clock slack, so a loaded machine slows them down
+without failing them. Timeouts below are bounds on waiting for an event, never windows.
+"""
 
 from __future__ import annotations
 
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -29,9 +35,11 @@ LAT0, LON0 = 43.7, 7.42
 
 
 def fast_cfg(**kw) -> BoatSimConfig:
+    """Fast boot at speedup 10; FS_GCS_TIMEOUT 5 s of *wall* time, so a starved test thread cannot trip it."""
     base = dict(lat=LAT0, lon=LON0, speedup=10.0, init_s=1.0, mode_change_s=2.0, gps_fix_s=4.0, ready_s=6.0,
                 cruise_speed=3.0)
     base.update(kw)
+    base.setdefault("fs_gcs_timeout", 5.0 * base["speedup"])
     return BoatSimConfig(**base)
 
 
@@ -48,9 +56,11 @@ def wait_until(pred, timeout: float, what: str) -> None:
 def server():
     servers: list[BoatSimServer] = []
 
-    def make(cfg: BoatSimConfig | None = None, port: int = 0) -> BoatSimServer:
-        srv = BoatSimServer(cfg or fast_cfg(), tcp_port=port).start()
-        servers.append(srv)
+    def make(cfg: BoatSimConfig | None = None, port: int = 0, boot_until: float | None = None,
+             on_receive=None) -> BoatSimServer:
+        srv = BoatSimServer(cfg or fast_cfg(), tcp_port=port, on_receive=on_receive)
+        srv.sim.boot_until = boot_until  # before start: the boot is held from its first step
+        servers.append(srv.start())
         return srv
 
     yield make
@@ -60,11 +70,14 @@ def server():
 
 @pytest.mark.timeout(30)
 def test_junk_ready_guided_arm_three_targets(server) -> None:
-    srv = server()
+    srv = server(boot_until=0.6)  # held INITIALISING (init_s 1.0), after the flickering MANUAL heartbeat (0.5)
     c = MavlinkClient(srv.connection_string, arrival_radius=3.0)
     try:
         st = c.connect(5.0)
         assert st.mode is None  # INITIALISING heartbeats are not taken as state
+        wait_until(lambda: c.state().junk_bytes > 0, 5.0, "SITL-style text on the wire")
+        assert c.state().mode is None  # ... nor the flicker
+        srv.sim.boot_until = None
         st = c.wait_ready(10.0)
         assert st.fix_type == 3 and st.home is not None and st.ekf_ok
         assert st.junk_bytes > 0  # SITL-style text was on the wire and was skipped
@@ -92,26 +105,32 @@ def test_junk_ready_guided_arm_three_targets(server) -> None:
 
 @pytest.mark.timeout(30)
 def test_refusals_give_clear_errors(server) -> None:
-    srv = server(fast_cfg(speedup=1.0, init_s=0.5, mode_change_s=2.0, gps_fix_s=2.5, ready_s=3.5))
+    # Each refusal is met with the boot held in its phase: mode changes refused before 2.0, home unset before 3.5.
+    srv = server(fast_cfg(speedup=1.0, init_s=0.5, mode_change_s=2.0, gps_fix_s=2.5, ready_s=3.5), boot_until=1.0)
     c = MavlinkClient(srv.connection_string)
     try:
         c.connect(5.0)
         with pytest.raises(ModeChangeRefused, match="Flight mode change failed"):
-            c.set_mode("GUIDED", timeout_s=0.5, retries=1)
-        wait_until(lambda: srv.sim.t > 2.1, 5.0, "mode changes allowed")
+            c.set_mode("GUIDED", timeout_s=5.0, retries=1)  # refused at once: the timeout only bounds the wait
+        srv.sim.boot_until = 2.6  # mode changes allowed, 3D fix, EKF not ready, no home
+        wait_until(lambda: srv.sim.boot_t >= 2.6, 10.0, "mode changes allowed")
         c.set_mode("GUIDED", timeout_s=2.0)  # GUIDED allowed disarmed on a predicted position, as Rover
         with pytest.raises(ArmingRefused, match="PreArm: AHRS: waiting for home"):
-            c.arm(timeout_s=0.5, retries=1)
+            c.arm(timeout_s=5.0, retries=1)
         with pytest.raises(TargetRejected, match="disarmed"):
             c.set_target(LAT0, LON0)
+        srv.sim.boot_until = None
         c.wait_ready(5.0)
         c.set_mode("HOLD", timeout_s=2.0)
         with pytest.raises(TargetRejected, match="not GUIDED"):
             c.set_target(LAT0 + 1e-4, LON0)
         # Sent anyway in HOLD: Rover ignores it silently and nothing is echoed.
+        n = len(srv.sim.received)
         c._send("set_position_target_global_int_send", 0, 1, 1, 6, POSITION_TYPE_MASK, int(LAT0 * 1e7) + 1000,
                 int(LON0 * 1e7), 0, 0, 0, 0, 0, 0, 0, 0, 0)
-        time.sleep(0.3)
+        wait_until(lambda: len(srv.sim.received) > n, 5.0, "the target at the vehicle")
+        t_seen = srv.sim.t
+        wait_until(lambda: srv.sim.t > t_seen, 5.0, "the vehicle's next step")  # it has handled the message
         assert srv.sim.target is None
         # In GUIDED a target that does not ignore acceleration is dropped with Rover's STATUSTEXT.
         c.set_mode("GUIDED", timeout_s=2.0)
@@ -153,21 +172,33 @@ def test_link_loss_and_recovery(server) -> None:
         c.close()
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(40)
 def test_gcs_failsafe_only_without_heartbeat(server) -> None:
-    srv = server(fast_cfg(fs_gcs_timeout=5.0, fs_timeout=1.5))
+    """GCS heartbeats at 1 Hz of autopilot time keep the failsafe away; without them it fires, not earlier.
+
+    FS_GCS_TIMEOUT is 20 autopilot s = 2 s wall at x10: slack for a starved machine. That heartbeats follow
+    autopilot time (a client at 1 Hz wall would miss 9 of 10 autopilot seconds) is asserted on their spacing.
+    """
+    speedup, fs_gcs_timeout, fs_timeout = 10.0, 20.0, 1.5
+    gcs_beats: list[float] = []
+    srv = server(fast_cfg(speedup=speedup, fs_gcs_timeout=fs_gcs_timeout, fs_timeout=fs_timeout),
+                 on_receive=lambda t, m: gcs_beats.append(t) if m.get_type() == "HEARTBEAT" else None)
     c = MavlinkClient(srv.connection_string)
     c.connect(5.0)
     c.engage(ready_timeout_s=10.0)
     t_engaged = srv.sim.t
-    wait_until(lambda: srv.sim.t > t_engaged + 15.0, 5.0, "15 s of autopilot time")  # 2x FS_GCS_TIMEOUT+FS_TIMEOUT
+    window = 2.0 * (fs_gcs_timeout + fs_timeout)
+    wait_until(lambda: srv.sim.t > t_engaged + window, 30.0, f"{window:g} s of autopilot time")
     assert srv.sim.mode == MODE_GUIDED and not srv.sim.fs_triggered
     assert "GCS Failsafe" not in c.statustexts()
+    spacing = [(b - a) * speedup for a, b in zip(gcs_beats, gcs_beats[1:], strict=False)]
+    assert len(spacing) > 20 and 0.5 < statistics.median(spacing) < 2.0, spacing  # ~1 autopilot second
     c.close(hold=False)  # heartbeats stop, the boat is left in GUIDED
-    t_closed = srv.sim.t
-    wait_until(lambda: srv.sim.fs_triggered, 5.0, "GCS failsafe")
+    wait_until(lambda: srv.sim.fs_triggered, 30.0, "GCS failsafe")
+    t_failsafe = srv.sim.t  # read after the trigger: never earlier than it
     assert srv.sim.mode == MODE_HOLD
-    assert srv.sim.t - t_closed >= 5.0 + 1.5 - 1.0  # not before FS_GCS_TIMEOUT + FS_TIMEOUT (one heartbeat slack)
+    # not before FS_GCS_TIMEOUT + FS_TIMEOUT after the last heartbeat the vehicle heard (its own clock)
+    assert t_failsafe - srv.sim.last_gcs_heartbeat >= fs_gcs_timeout + fs_timeout
 
 
 @pytest.mark.timeout(30)

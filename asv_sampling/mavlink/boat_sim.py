@@ -24,6 +24,9 @@ failsafe.cpp and AP_Arming behaviour:
 * GCS failsafe: only once a heartbeat from SYSID_MYGCS was seen; silent for FS_GCS_TIMEOUT, then after
   FS_TIMEOUT "GCS Failsafe" and FS_ACTION (Hold), not while in HOLD or RTL; "GCS Failsafe Cleared" after.
 * All times are autopilot (simulated) time; ``speedup`` runs it faster than the wall clock, like SITL.
+* ``boot_until``: a test can hold the boot phases (initialising, mode changes refused, no fix, EKF not ready) at
+  a boot time of its choosing while everything else (heartbeats, streams, failsafe) runs on, so it meets each
+  phase by event rather than inside a wall-clock window.
 * Optional MAVLink 2 signing: outgoing messages signed, unsigned or wrongly signed input ignored.
 
 The motion is integrated on the WGS-84 ellipsoid (local radii); navigation distance and bearing use ArduPilot's
@@ -39,7 +42,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -161,6 +164,8 @@ class BoatSim:
         self._send_fn = send
         self.mav = mavlink2.MAVLink(None, srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self.t = 0.0
+        self.boot_t = 0.0  # boot progress (autopilot s): the boot phases' clock; runs with t unless held
+        self.boot_until: float | None = None  # hold boot_t here (None: it runs freely); set from any thread
         self.mode = MODE_INITIALISING
         self.armed = False
         self.lat, self.lon = cfg.lat, cfg.lon
@@ -206,11 +211,11 @@ class BoatSim:
 
     def ekf_flags(self) -> int:
         c = self.cfg
-        if self.t < c.init_s:
+        if self.boot_t < c.init_s:
             return EKF_UNINITIALIZED
-        if self.t < c.mode_change_s:
+        if self.boot_t < c.mode_change_s:
             return EKF_ATTITUDE | EKF_CONST_POS_MODE
-        if self.t < c.ready_s:
+        if self.boot_t < c.ready_s:
             return EKF_ATTITUDE | EKF_VEL_HORIZ | EKF_VEL_VERT | EKF_CONST_POS_MODE | EKF_PRED_POS_HORIZ_REL
         return EKF_FLAGS_GOOD
 
@@ -222,20 +227,20 @@ class BoatSim:
         return bool(f & (EKF_POS_HORIZ_ABS | EKF_POS_HORIZ_REL)) and not f & EKF_CONST_POS_MODE
 
     def fix_type(self) -> int:
-        if self.t < self.cfg.init_s:
+        if self.boot_t < self.cfg.init_s:
             return 0
-        return 3 if self.t >= self.cfg.gps_fix_s else 1
+        return 3 if self.boot_t >= self.cfg.gps_fix_s else 1
 
     def prearm_failure(self) -> str | None:
         """The first PreArm failure, in the words ArduPilot uses, or None when arming is allowed."""
         c = self.cfg
-        if self.mode == MODE_INITIALISING or self.t < c.init_s:
+        if self.mode == MODE_INITIALISING or self.boot_t < c.init_s:
             return "PreArm: System not initialised"
-        if self.t < c.mode_change_s:
+        if self.boot_t < c.mode_change_s:
             return "PreArm: Gyros inconsistent"
-        if self.t < c.gps_fix_s:
+        if self.boot_t < c.gps_fix_s:
             return "PreArm: AHRS: not using configured AHRS type"
-        if self.t < c.ready_s or self.home is None:
+        if self.boot_t < c.ready_s or self.home is None:
             return "PreArm: AHRS: waiting for home"
         return None
 
@@ -245,7 +250,7 @@ class BoatSim:
             return True
         if mode not in SUPPORTED_MODES:
             return False
-        if self.t < self.cfg.mode_change_s or self.mode == MODE_INITIALISING or (
+        if self.boot_t < self.cfg.mode_change_s or self.mode == MODE_INITIALISING or (
             mode in POSITION_MODES and not self.position_ok()
         ):
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, "Flight mode change failed")
@@ -430,7 +435,7 @@ class BoatSim:
         elif mid == 74:
             m_ = m.vfr_hud_encode(self.speed, self.speed, int(self.heading) % 360, 0, self.cfg.alt, 0.0)
         elif mid == 193:
-            good = self.t >= self.cfg.ready_s
+            good = self.boot_t >= self.cfg.ready_s
             v = 0.05 if good else 0.9
             m_ = m.ekf_status_report_encode(self.ekf_flags(), v, v, v, v, 0.0, 0.0)
         elif mid == 242:
@@ -464,15 +469,17 @@ class BoatSim:
             dt = min(0.05, t_new - self.t)
             self._physics(dt)
             self.t += dt
+            hold = self.boot_until
+            self.boot_t += dt if hold is None else max(0.0, min(dt, hold - self.boot_t))
             self._housekeeping()
 
     def _housekeeping(self) -> None:
         c = self.cfg
-        if self.mode == MODE_INITIALISING and self.t >= c.init_s:
+        if self.mode == MODE_INITIALISING and self.boot_t >= c.init_s:
             self.mode = MODE_MANUAL
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "ArduRover V4.5.7 (sim)")
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "Frame: BOAT/motorboat")
-        if not self.ready_announced and self.t >= c.ready_s:
+        if not self.ready_announced and self.boot_t >= c.ready_s:
             self.ready_announced = True
             self.home = (self.lat, self.lon, c.alt)
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
@@ -484,7 +491,7 @@ class BoatSim:
             if self.next_heartbeat <= self.t:
                 self.next_heartbeat = self.t + 1.0
             self.heartbeat()
-        if c.flicker and not self.flickered and self.mode == MODE_INITIALISING and self.t >= c.init_s * 0.5:
+        if c.flicker and not self.flickered and self.mode == MODE_INITIALISING and self.boot_t >= c.init_s * 0.5:
             self.flickered = True
             self.heartbeat(mode=MODE_MANUAL)  # SITL's early heartbeats may flicker; clients must not trust them
         if self.t >= self.next_failsafe_check:
@@ -748,6 +755,3 @@ class BoatSimServer:
                 self.on_receive(wall, msg)
             self.sim.handle(msg, wall)
 
-
-def config_field_names() -> list[str]:
-    return [f.name for f in fields(BoatSimConfig)]

@@ -1,0 +1,326 @@
+"""What one vehicle has told the ground station: telemetry, the boot rule, link liveness, acks and texts.
+
+Why apart from the client: this is the part a ground station must *believe* correctly, and each rule is
+ArduPilot behaviour to live with. Incoming messages go through one handler table (message type -> method); each
+handler updates the snapshot under ``cond`` and wakes the threads waiting on it. Rules kept here:
+
+* the mode is only believed once two consecutive non-INITIALISING heartbeats agree after boot (SITL's first
+  heartbeats say INITIALISING and sometimes flicker);
+* the link is up from the first vehicle heartbeat and lost after ``link_timeout_s`` without one;
+* one autopilot second, in wall seconds, is the median of the vehicle's 1 Hz heartbeat intervals (a SITL
+  speedup makes it shorter), so periodic work can follow the autopilot's clock;
+* MAVLink 2 STATUSTEXT chunks are joined into one text.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import statistics
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+from .protocol import (
+    EKF_CONST_POS_MODE,
+    EKF_POS_HORIZ_ABS,
+    EKF_UNINITIALIZED,
+    MODE_INITIALISING,
+    MODE_NAMES,
+    mavlink,
+)
+
+if TYPE_CHECKING:
+    from .client import ClientConfig
+
+LOG = logging.getLogger("asv_sampling.mavlink")
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """A snapshot of what the vehicle last reported (None: not heard yet)."""
+
+    link_up: bool = False
+    mode: int | None = None
+    armed: bool = False
+    system_status: int | None = None
+    lat: float | None = None
+    lon: float | None = None
+    alt: float | None = None
+    heading_deg: float | None = None
+    vel_north: float = 0.0
+    vel_east: float = 0.0
+    position_stamp: float | None = None  # monotonic wall time of the last GLOBAL_POSITION_INT
+    time_boot_ms: int | None = None
+    fix_type: int = 0
+    satellites: int = 0
+    ekf_flags: int | None = None
+    home: tuple[float, float, float] | None = None
+    last_statustext: str = ""
+    target: tuple[float, float] | None = None
+    target_echo: tuple[float, float] | None = None
+    reconnects: int = 0
+    bad_signatures: int = 0
+    junk_bytes: int = 0
+
+    @property
+    def mode_name(self) -> str:
+        return "UNKNOWN" if self.mode is None else MODE_NAMES.get(self.mode, str(self.mode))
+
+    @property
+    def ekf_ok(self) -> bool:
+        f = self.ekf_flags
+        return f is not None and bool(f & EKF_POS_HORIZ_ABS) and not f & (EKF_CONST_POS_MODE | EKF_UNINITIALIZED)
+
+    @property
+    def ready(self) -> bool:
+        """Fit to navigate: heard, 3D fix, home set, EKF good for absolute position."""
+        return self.link_up and self.mode is not None and self.fix_type >= 3 and self.home is not None and self.ekf_ok
+
+    def missing(self) -> list[str]:
+        """What keeps the vehicle from being :attr:`ready`, in words (for NotReady)."""
+        out = []
+        if not self.link_up:
+            out.append("link down")
+        if self.mode is None:
+            out.append("vehicle still initialising")
+        if self.fix_type < 3:
+            out.append(f"GPS fix_type {self.fix_type} < 3 (3D)")
+        if self.home is None:
+            out.append("home / EKF origin not set")
+        if not self.ekf_ok:
+            out.append(f"EKF not good for absolute position (flags {self.ekf_flags})")
+        return out
+
+
+@dataclass
+class _Ack:
+    result: int
+    stamp: float
+
+
+Handler = Callable[[Any, float], "bool | None"]
+
+
+class Vehicle:
+    """The vehicle as heard: :meth:`handle` is fed by the I/O thread, everything else is safe from any thread.
+
+    ``cfg.target_system`` 0 means "the first autopilot heard" and is set from its first heartbeat.
+    ``on_link(up)`` runs (outside the lock, on the I/O thread) when the link goes up or down.
+    """
+
+    def __init__(self, cfg: ClientConfig, on_link: Callable[[bool], None]) -> None:
+        self.cfg = cfg
+        self._on_link = on_link
+        self.cond = threading.Condition(threading.Lock())
+        self._state = VehicleState()
+        self._acks: dict[int, _Ack] = {}
+        self._texts: collections.deque[tuple[float, str]] = collections.deque(maxlen=100)
+        self._hb_intervals: collections.deque[float] = collections.deque(maxlen=6)
+        self._last_hb: float | None = None
+        self._pending_mode: int | None = None  # mode seen once after boot, awaiting confirmation
+        self._booted = False
+        self._chunks: dict[tuple[int, int], list[str]] = {}
+        # A handler returns False to keep a message from the client's listeners (a STATUSTEXT chunk not yet whole).
+        self._handlers: dict[str, Handler] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "STATUSTEXT": self._on_statustext,
+            "GLOBAL_POSITION_INT": self._on_position,
+            "GPS_RAW_INT": self._on_gps,
+            "EKF_STATUS_REPORT": self._on_ekf,
+            "HOME_POSITION": self._on_home,
+            "GPS_GLOBAL_ORIGIN": self._on_origin,
+            "COMMAND_ACK": self._on_ack,
+            "POSITION_TARGET_GLOBAL_INT": self._on_target_echo,
+        }
+
+    # ----- reading -------------------------------------------------------------------------------------
+    @property
+    def state(self) -> VehicleState:
+        with self.cond:
+            return self._state
+
+    def wait_for(self, pred: Callable[[VehicleState], bool], timeout_s: float) -> bool:
+        """Block until ``pred(state)`` holds (True) or ``timeout_s`` wall seconds pass (False)."""
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not pred(self._state):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(min(left, 0.1))
+            return True
+
+    def wait_change(self, timeout_s: float) -> None:
+        """Sleep until the next update (or ``timeout_s``), for loops that also do something between checks."""
+        with self.cond:
+            self.cond.wait(max(timeout_s, 0.0))
+
+    def forget_ack(self, command: int) -> None:
+        with self.cond:
+            self._acks.pop(command, None)
+
+    def wait_ack(self, command: int, since: float, timeout_s: float) -> int | None:
+        """The result of the first COMMAND_ACK for ``command`` stamped at or after ``since``; None on timeout."""
+        deadline = since + timeout_s
+        with self.cond:
+            while True:
+                ack = self._acks.get(command)
+                if ack is not None and ack.stamp >= since:
+                    return ack.result
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self.cond.wait(min(left, 0.1))
+
+    def statustexts(self) -> list[str]:
+        with self.cond:
+            return [t for _, t in self._texts]
+
+    def texts_since(self, t0: float) -> list[str]:
+        with self.cond:
+            return [t for s, t in self._texts if s >= t0]
+
+    def autopilot_second(self) -> float:
+        """Wall seconds per autopilot second, from the vehicle's 1 Hz heartbeat (SITL speedup aware)."""
+        with self.cond:
+            iv = list(self._hb_intervals)
+        if len(iv) < 2:
+            return 1.0
+        return max(0.02, min(1.0, statistics.median(iv)))
+
+    # ----- from the I/O thread --------------------------------------------------------------------------
+    def handle(self, msg: Any, now: float) -> bool:
+        """Take one decoded message; True when the client's listeners should see it (it is from our vehicle)."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self._count_bad_data(msg)
+            return False
+        if not self._from_our_vehicle(msg, mtype):
+            return False
+        handler = self._handlers.get(mtype)
+        return handler is None or handler(msg, now) is not False
+
+    def check_link(self, now: float) -> None:
+        """Declare the link lost after ``link_timeout_s`` without a vehicle heartbeat."""
+        with self.cond:
+            down = (self._state.link_up and self._last_hb is not None
+                    and now - self._last_hb > self.cfg.link_timeout_s)
+            if down:
+                self._state = replace(self._state, link_up=False)
+                self._booted, self._pending_mode = False, None
+                self._hb_intervals.clear()
+                self.cond.notify_all()
+        if down:
+            self._on_link(False)
+
+    def _from_our_vehicle(self, msg: Any, mtype: str) -> bool:
+        src = msg.get_srcSystem()
+        if mtype == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                return False  # another ground station or a companion, not our vehicle
+            if self.cfg.target_system == 0:
+                self.cfg.target_system = src
+                LOG.info("vehicle is system %d", src)
+            return src == self.cfg.target_system and msg.get_srcComponent() == self.cfg.target_component
+        if self.cfg.target_system and src != self.cfg.target_system:
+            return False
+        if mtype == "COMMAND_ACK" and getattr(msg, "target_system", 0) not in (0, self.cfg.source_system):
+            return False  # the answer to another ground station
+        return True
+
+    def _update(self, **changes: Any) -> None:
+        with self.cond:
+            self._state = replace(self._state, **changes)
+            self.cond.notify_all()
+
+    def _count_bad_data(self, msg: Any) -> None:
+        reason = str(getattr(msg, "reason", ""))
+        with self.cond:
+            st = self._state
+            if "signature" in reason.lower():
+                self._state = replace(st, bad_signatures=st.bad_signatures + 1)
+            else:
+                self._state = replace(st, junk_bytes=st.junk_bytes + len(getattr(msg, "data", b"")))
+
+    # ----- the handler table's methods ------------------------------------------------------------------
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        with self.cond:
+            if self._last_hb is not None:
+                self._hb_intervals.append(now - self._last_hb)
+            self._last_hb = now
+            st = self._state
+            went_up = not st.link_up
+            mode, armed = st.mode, st.armed
+            cm = int(msg.custom_mode)
+            if cm == MODE_INITIALISING or msg.system_status in (mavlink.MAV_STATE_UNINIT, mavlink.MAV_STATE_BOOT,
+                                                                 mavlink.MAV_STATE_CALIBRATING):
+                self._booted, self._pending_mode, mode = False, None, None  # booting: nothing to believe yet
+            elif not self._booted:
+                if self._pending_mode == cm:
+                    self._booted, mode = True, cm
+                    armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                else:
+                    self._pending_mode = cm
+            else:
+                mode, armed = cm, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self._state = replace(st, link_up=True, mode=mode, armed=armed, system_status=msg.system_status,
+                                  reconnects=st.reconnects + (1 if went_up and st.position_stamp is not None else 0))
+            self.cond.notify_all()
+        if went_up:
+            self._on_link(True)
+
+    def _on_statustext(self, msg: Any, now: float) -> bool:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        whole = self._reassemble(msg.get_srcSystem(), msg, text.rstrip("\x00"))
+        if whole is None:
+            return False
+        level = logging.WARNING if msg.severity <= mavlink.MAV_SEVERITY_WARNING else logging.INFO
+        LOG.log(level, "vehicle %d: %s", msg.get_srcSystem(), whole)
+        with self.cond:
+            self._texts.append((now, whole))
+            self._state = replace(self._state, last_statustext=whole)
+            self.cond.notify_all()
+        return True
+
+    def _reassemble(self, src: int, msg: Any, text: str) -> str | None:
+        """MAVLink 2 STATUSTEXT chunks (same id, chunk_seq 0..n): the text is complete on a short chunk."""
+        tid = int(getattr(msg, "id", 0) or 0)
+        if tid == 0:
+            return text
+        parts = self._chunks.setdefault((src, tid), [])
+        parts.append(text)
+        if len(text) == 50:
+            if len(self._chunks) > 20:
+                self._chunks.pop(next(iter(self._chunks)))
+            return None
+        return "".join(self._chunks.pop((src, tid)))
+
+    def _on_position(self, msg: Any, now: float) -> None:
+        self._update(lat=msg.lat * 1e-7, lon=msg.lon * 1e-7, alt=msg.alt * 1e-3,
+                     heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0, vel_north=msg.vx / 100.0,
+                     vel_east=msg.vy / 100.0, position_stamp=now, time_boot_ms=msg.time_boot_ms)
+
+    def _on_gps(self, msg: Any, now: float) -> None:
+        self._update(fix_type=msg.fix_type, satellites=msg.satellites_visible)
+
+    def _on_ekf(self, msg: Any, now: float) -> None:
+        self._update(ekf_flags=msg.flags)
+
+    def _on_home(self, msg: Any, now: float) -> None:
+        self._update(home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
+
+    def _on_origin(self, msg: Any, now: float) -> None:
+        """The EKF origin stands in for home until a HOME_POSITION arrives."""
+        if self.state.home is None:
+            self._on_home(msg, now)
+
+    def _on_ack(self, msg: Any, now: float) -> None:
+        with self.cond:
+            self._acks[msg.command] = _Ack(msg.result, now)
+            self.cond.notify_all()
+
+    def _on_target_echo(self, msg: Any, now: float) -> None:
+        self._update(target_echo=(msg.lat_int * 1e-7, msg.lon_int * 1e-7))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 
 import pytest
@@ -10,14 +9,23 @@ import pytest
 
 @pytest.fixture
 def ros_domain_id(request) -> int:
-    """A ROS_DOMAIN_ID unique per test name within [base, base + 40): 20 ids per xdist worker.
+    """This test's ROS_DOMAIN_ID: disjoint between xdist workers and between suites.
 
-    ASV_TEST_DOMAIN_BASE lets concurrent suites (developers' helpers, CI) pick disjoint ranges.
+    Layout: a suite owns the 40 ids [base, base + 40), base = ASV_TEST_DOMAIN_BASE (default 40), so concurrent
+    suites (developers' helpers, CI) pick disjoint ranges by picking bases 40 apart (base + 39 <= 232, the
+    largest id Fast DDS maps to valid ports).
+
+    - base + 0 .. base + 38: one block per xdist worker. With n workers (PYTEST_XDIST_WORKER_COUNT; 1 without
+      xdist) worker gwK owns the 39 // n ids [base + K * b, base + (K + 1) * b), b = 39 // n; the test takes the
+      id at sha1(test id) % b in its worker's block. Two tests that run at the same time are on different workers,
+      so they never share a domain; consecutive tests of one worker are spread over its block, away from
+      a previous test's stragglers.
+    - base + 39: in-process contexts that make no graph traffic (``rosharness.private_domain_id``).
     """
-    base = int(os.environ.get("ASV_TEST_DOMAIN_BASE", "40"))
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").lstrip("gw") or "0"
-    digest = hashlib.sha1(request.node.nodeid.encode()).digest()
-    return base + (int(worker) % 2) * 20 + digest[0] % 20
+    from rosharness import worker_domain_id
+
+    return worker_domain_id(request.node.nodeid, os.environ.get("PYTEST_XDIST_WORKER", "gw0"),
+                            int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
 
 
 @pytest.fixture

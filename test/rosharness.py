@@ -7,6 +7,7 @@ node, an executor, spin-until-condition with a bounded timeout, service calls) a
 
 from __future__ import annotations
 
+import hashlib
 import os
 import threading
 import time
@@ -17,6 +18,35 @@ from typing import Any
 import rclpy
 
 PROBE_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME")
+DOMAIN_SPAN = 40  # ids per suite, [base, base + 40): the layout is documented on conftest's ros_domain_id
+MAX_DOMAIN_ID = 232  # Fast DDS: larger ids give invalid UDP ports
+
+
+def domain_base() -> int:
+    """ASV_TEST_DOMAIN_BASE (default 40), checked so the whole span stays a valid domain range."""
+    raw = os.environ.get("ASV_TEST_DOMAIN_BASE", "40")
+    try:
+        base = int(raw)
+    except ValueError:
+        raise ValueError(f"ASV_TEST_DOMAIN_BASE must be an integer, got {raw!r}") from None
+    if not 0 <= base <= MAX_DOMAIN_ID - DOMAIN_SPAN + 1:
+        raise ValueError(f"ASV_TEST_DOMAIN_BASE={base}: must be 0..{MAX_DOMAIN_ID - DOMAIN_SPAN + 1} so that "
+                         f"base + {DOMAIN_SPAN - 1} is a valid ROS domain id (<= {MAX_DOMAIN_ID})")
+    return base
+
+
+def private_domain_id() -> int:
+    """The suite's id for in-process contexts that make no graph traffic (never a worker's block)."""
+    return domain_base() + DOMAIN_SPAN - 1
+
+
+def worker_domain_id(test_id: str, worker: str, n_workers: int) -> int:
+    """The test's id in the block of xdist worker ``worker`` ('gwK') out of ``n_workers``."""
+    k = int(worker.lstrip("gw") or "0")
+    block = (DOMAIN_SPAN - 1) // max(1, n_workers)
+    if block < 1 or not 0 <= k < max(1, n_workers):
+        raise ValueError(f"{n_workers} xdist workers do not fit {DOMAIN_SPAN - 1} domain ids (worker {worker})")
+    return domain_base() + k * block + hashlib.sha1(test_id.encode()).digest()[0] % block
 
 
 class Probe:
@@ -123,7 +153,8 @@ def check_shipped_params(
 ) -> None:
     """``config/<config_file>`` under ``node_key`` equals the specs' defaults, and a changed value reaches a node.
 
-    The node is made in a private context (no graph traffic: domain base + 39, ROS_LOG_DIR set by the caller).
+    The node is made in a private context (no graph traffic: :func:`private_domain_id`, ROS_LOG_DIR set by the
+    caller).
     """
     import yaml
 
@@ -137,8 +168,7 @@ def check_shipped_params(
     path = tmp_path / f"changed_{config_file}"
     path.write_text(yaml.safe_dump(doc))
     ctx = rclpy.Context()
-    domain = int(os.environ.get("ASV_TEST_DOMAIN_BASE", "40")) + 39
-    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(path)], domain_id=domain)
+    rclpy.init(context=ctx, args=["x", "--ros-args", "--params-file", str(path)], domain_id=private_domain_id())
     try:
         kwargs = {"namespace": namespace} if namespace else {}
         node = rclpy.create_node(node_name, context=ctx, **kwargs)

@@ -15,6 +15,8 @@ from asv_sampling.core.geodesy import (
     enu_to_geodetic,
     geodetic_to_ecef,
     geodetic_to_enu,
+    parse_lat_lon,
+    parse_xy,
 )
 
 ORIGINS = [(43.7000, 7.4200), (-33.86, 151.21), (0.0, 0.0), (64.1, -21.9), (37.77, -122.42)]
@@ -132,3 +134,19 @@ def test_bad_input() -> None:
         enu_to_geodetic(float("nan"), 0.0, 40.0, 0.0)
     with pytest.raises(GeodesyError, match="latitude"):
         geodetic_to_enu(91.0, 0.0, 40.0, 0.0)
+
+
+def test_points_as_text() -> None:
+    """One reader for 'lat, lon' and 'x, y' parameters: the bridge's and the scoremap publisher's forms alike."""
+    assert parse_lat_lon("43.7, 7.42") == (43.7, 7.42) == parse_lat_lon("[43.7, 7.42]") == parse_lat_lon("43.7 7.42")
+    assert parse_lat_lon("") is None and parse_lat_lon("  ") is None and parse_xy("", "origin") is None
+    assert parse_xy("-4, 8.5", "origin") == (-4.0, 8.5)
+    with pytest.raises(GeodesyError, match=r"geo_origin must be '' or two numbers 'lat, lon', got '43.7'"):
+        parse_lat_lon("43.7")
+    with pytest.raises(GeodesyError, match=r"origin must be finite"):
+        parse_xy("nan, 1", "origin")
+    for bad in ("91, 0", "90, 0", "0, 181"):
+        with pytest.raises(GeodesyError, match=rf"geo_origin = '{bad}' is not a latitude/longitude"):
+            parse_lat_lon(bad)
+    with pytest.raises(GeodesyError, match="must be a string"):
+        parse_lat_lon(43.7)  # type: ignore[arg-type]

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from asv_sampling.nodes.kinematic_sim import BoatState, step_unicycle, wrap_angle
+from asv_sampling.core.kinematics import BoatState, step_unicycle, wrap_angle
 from asv_sampling.procs import spawn_module, stop_process
 
 

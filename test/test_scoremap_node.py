@@ -17,9 +17,10 @@ from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rosharness import ThreadedProbe, check_shipped_params  # noqa: E402
+from rosharness import ThreadedProbe, check_shipped_params, private_domain_id  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from asv_sampling.core.geodesy import parse_xy  # noqa: E402
 from asv_sampling.core.grid import GridError  # noqa: E402
 from asv_sampling.core.loaders import load_scoremap  # noqa: E402
 from asv_sampling.nodes.conversions import msg_to_grid  # noqa: E402
@@ -35,7 +36,7 @@ from asv_sampling.nodes.params import (  # noqa: E402
     positive_int,
     wants_help,
 )
-from asv_sampling.nodes.scoremap_publisher import default_scoremap_path, parse_options, parse_pair  # noqa: E402
+from asv_sampling.nodes.scoremap_publisher import default_scoremap_path, parse_options  # noqa: E402
 from asv_sampling.procs import spawn_module, stop_process  # noqa: E402
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -50,7 +51,7 @@ def ctx(monkeypatch, tmp_path):
 
     def make(args=None):
         c = rclpy.Context()
-        rclpy.init(context=c, args=args, domain_id=int(os.environ.get("ASV_TEST_DOMAIN_BASE", "40")) + 39)
+        rclpy.init(context=c, args=args, domain_id=private_domain_id())
         contexts.append(c)
         return c
 
@@ -88,9 +89,9 @@ def test_validators_and_help():
     assert wants_help(["prog", "--help"]) and not wants_help(["prog", "--ros-args", "-p", "--help"])
     text = help_text("x", "does x", [ParamSpec("k", 3, "count")])
     assert "k (3): count" in text
-    assert parse_pair("1, 2.5", "o") == (1.0, 2.5) and parse_pair("", "o") is None
+    assert parse_xy("1, 2.5", "o") == (1.0, 2.5) and parse_xy("", "o") is None
     with pytest.raises(ValueError, match="two numbers"):
-        parse_pair("1", "origin")
+        parse_xy("1", "origin")
     assert parse_options("{normalize: true}") == {"normalize": True}
     with pytest.raises(ValueError, match="mapping"):
         parse_options("[1, 2]")

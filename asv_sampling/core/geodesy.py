@@ -13,7 +13,8 @@ rounding (~1e-9 m), and the only approximation is the flatness of the map itself
 * a flat-earth (equirectangular) conversion with a spherical radius, as often used, is off by ~15 m over the
   same field; that is why we don't use it.
 
-Pure numpy: scalars or arrays (broadcast) in, floats or arrays out.
+Pure numpy: scalars or arrays (broadcast) in, floats or arrays out. Points given as text (ROS parameters such as
+``geo_origin:='43.7, 7.42'``) are read by :func:`parse_lat_lon` and :func:`parse_xy`, one form for all.
 """
 
 from __future__ import annotations
@@ -32,9 +33,39 @@ class GeodesyError(ValueError):
     """A latitude/longitude or map point is invalid (the message names the value)."""
 
 
+def _valid_origin(lat0: float, lon0: float) -> bool:
+    """Finite degrees with |lat| < 90 (the tangent plane is undefined at a pole) and |lon| <= 180."""
+    return bool(np.isfinite(lat0) and np.isfinite(lon0)) and -90.0 < lat0 < 90.0 and -180.0 <= lon0 <= 180.0
+
+
 def _check_origin(lat0: float, lon0: float) -> None:
-    if not (np.isfinite(lat0) and np.isfinite(lon0)) or not (-90.0 < lat0 < 90.0 and -180.0 <= lon0 <= 180.0):
+    if not _valid_origin(lat0, lon0):
         raise GeodesyError(f"geodetic origin must be finite (lat, lon) degrees with |lat| < 90, got ({lat0}, {lon0})")
+
+
+def parse_xy(text: object, name: str, form: str = "x, y") -> tuple[float, float] | None:
+    """'' -> None (not given); 'a, b', 'a b' or '[a, b]' -> two finite floats; else GeodesyError naming ``name``."""
+    if not isinstance(text, str):
+        raise GeodesyError(f"{name} must be a string '{form}' or '', got {text!r}")
+    s = text.strip().strip("[]()").strip()
+    if not s:
+        return None
+    parts = s.replace(",", " ").split()
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise GeodesyError(f"{name} must be '' or two numbers '{form}', got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise GeodesyError(f"{name} must be finite, got {text!r}")
+    return (a, b)
+
+
+def parse_lat_lon(text: object, name: str = "geo_origin") -> tuple[float, float] | None:
+    """'' -> None; 'lat, lon' (or '[lat, lon]') in degrees -> (lat, lon), usable as a geodetic origin."""
+    point = parse_xy(text, name, "lat, lon")
+    if point is not None and not _valid_origin(*point):
+        raise GeodesyError(f"{name} = {text!r} is not a latitude/longitude in degrees (|lat| < 90, |lon| <= 180)")
+    return point
 
 
 def geodetic_to_ecef(lat, lon, h=0.0):

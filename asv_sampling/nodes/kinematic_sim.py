@@ -1,7 +1,7 @@
 """kinematic_sim: a unicycle boat that drives toward its waypoint and publishes its pose.
 
 Why: tests and rehearsals need boats that move with plausible limits (top speed, turn rate) and take time to
-reach a cell, without an autopilot. One process per boat, in namespace ``/boatN``:
+reach a cell, without an autopilot (the model: ``core/kinematics``). One process per boat, in namespace ``/boatN``:
 
 - subscribes ``waypoint`` (PoseStamped, map frame, reliable TRANSIENT_LOCAL depth 1);
 - publishes ``pose`` (PoseStamped, map frame, reliable depth 10) every ``1/rate`` seconds of the node clock, stamped
@@ -20,15 +20,19 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
-from .params import ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
-from .topics import latched_qos
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from asv_sampling.core.kinematics import BoatState, step_unicycle
+
+from . import conversions, topics
+from .params import ParamError, ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
 
 NAME = "kinematic_sim"
 SUMMARY = "Unicycle boat kinematics toward the current waypoint; publishes pose; sim time and failure injection."
-SUBSTEP = 0.05  # seconds of simulated time per integration sub-step
 
 
 def _finite(value: Any) -> str | None:
@@ -56,183 +60,107 @@ SPECS = (
 )
 
 
-@dataclass
-class BoatState:
-    """Position (map metres) and yaw (radians, ENU) of a simulated boat."""
+class KinematicSim(Node):
+    """One simulated boat: integrates toward the waypoint on a node-clock timer."""
 
-    x: float
-    y: float
-    yaw: float
+    def __init__(self) -> None:
+        super().__init__(NAME)
+        self.p = declare_specs(self, SPECS, on_change=self._on_param)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._state: BoatState | None = None
+        self._target: tuple[float, float] | None = None
+        self._failed = False
+        self._last_tick: float | None = None
+        self._wall_start = time.monotonic()
+        self._pub = self.create_publisher(PoseStamped, topics.POSE, topics.pose_qos())
+        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos())
+        if self.p["start_row"] >= 0 or self.p["start_col"] >= 0:
+            if self.p["start_row"] < 0 or self.p["start_col"] < 0:
+                raise ParamError(
+                    f"{NAME}: start_row and start_col must both be >= 0 (got {self.p['start_row']}, "
+                    f"{self.p['start_col']})"
+                )
+            self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
+        else:
+            self._state = BoatState(self.p["start_x"], self.p["start_y"], self.p["initial_heading"])
+        self._timer = self.create_timer(1.0 / self.p["rate"], self._tick)
 
+    # --- inputs ---------------------------------------------------------------------------------------
+    def _on_param(self, name: str, value: Any) -> None:
+        self.p[name] = value
+        if name == "rate":
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / value, self._tick)
 
-def wrap_angle(a: float) -> float:
-    """Angle in (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))
+    def _on_scoremap(self, msg: Float64MultiArray) -> None:
+        if self._state is not None:
+            return  # the start is fixed once; a later scoremap does not teleport the boat
+        try:
+            grid, _ = conversions.msg_to_grid(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"refused /scoremap: {exc}")
+            return
+        cell = (self.p["start_row"], self.p["start_col"])
+        if not grid.in_bounds(cell):
+            self.get_logger().error(f"start cell {cell} is outside the {grid.shape} scoremap; not starting")
+            return
+        x, y = grid.cell_center(cell)
+        self._state = BoatState(x, y, self.p["initial_heading"])
+        self.get_logger().info(f"start cell {cell} -> ({x:.2f}, {y:.2f}) m")
 
+    def _on_waypoint(self, msg: PoseStamped) -> None:
+        if self._failed:
+            return
+        frame = msg.header.frame_id
+        x, y = msg.pose.position.x, msg.pose.position.y
+        if frame not in ("map", ""):
+            self.get_logger().warning(f"refused waypoint in frame {frame!r} (expected 'map'); keeping target")
+            return
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self.get_logger().warning(f"refused non-finite waypoint ({x}, {y}); keeping target")
+            return
+        self._target = (float(x), float(y))
 
-def step_unicycle(
-    state: BoatState,
-    target: tuple[float, float] | None,
-    dt: float,
-    max_speed: float,
-    max_turn_rate: float,
-    tolerance: float,
-) -> BoatState:
-    """Advance ``state`` by ``dt`` seconds toward ``target`` (sub-stepped; pure, for tests and the node).
+    # --- integration ----------------------------------------------------------------------------------
+    def mission_time(self) -> float:
+        """Seconds since mission start: sim time itself, or scaled wall time since start-up."""
+        if self._sim_time:
+            return self.get_clock().now().nanoseconds * 1e-9
+        return (time.monotonic() - self._wall_start) * self.p["time_scale"]
 
-    The boat turns toward the target at most ``max_turn_rate`` and moves at ``max_speed * cos(heading error)``
-    (no forward speed while pointing away), so it never orbits a close target; within ``tolerance`` it stops on it.
-    """
-    if target is None or dt <= 0:
-        return state
-    x, y, yaw = state.x, state.y, state.yaw
-    n = max(1, math.ceil(dt / SUBSTEP))
-    h = dt / n
-    tx, ty = target
-    for _ in range(n):
-        dx, dy = tx - x, ty - y
-        dist = math.hypot(dx, dy)
-        if dist <= tolerance:
-            x, y = tx, ty
-            break
-        bearing = math.atan2(dy, dx)
-        err = wrap_angle(bearing - yaw)
-        turn = max(-max_turn_rate * h, min(max_turn_rate * h, err))
-        yaw = wrap_angle(yaw + turn)
-        err = wrap_angle(bearing - yaw)
-        advance = max_speed * max(0.0, math.cos(err)) * h
-        if advance >= dist and abs(err) < 0.2:
-            x, y = tx, ty
-            break
-        advance = min(advance, dist)
-        x += advance * math.cos(yaw)
-        y += advance * math.sin(yaw)
-    return BoatState(x, y, yaw)
+    def _tick(self) -> None:
+        if self._failed:
+            return
+        now = self.mission_time()
+        dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
+        self._last_tick = now
+        fail_at = self.p["fail_at"]
+        if fail_at > 0 and now >= fail_at:
+            self._failed = True
+            self._timer.cancel()
+            self.get_logger().warning(f"failure injected at mission time {now:.2f} s: stopped, silent")
+            return
+        if self._state is None:
+            return
+        self._state = step_unicycle(
+            self._state,
+            self._target,
+            dt,
+            self.p["max_speed"],
+            self.p["max_turn_rate"],
+            self.p["arrival_tolerance"],
+        )
+        self._publish()
 
-
-def _node_class() -> type:
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.node import Node
-    from std_msgs.msg import Float64MultiArray
-
-    from . import conversions
-
-    latched = latched_qos()
-
-    class KinematicSim(Node):
-        """One simulated boat: integrates toward the waypoint on a node-clock timer."""
-
-        def __init__(self) -> None:
-            super().__init__(NAME)
-            self.p = declare_specs(self, SPECS, on_change=self._on_param)
-            self._sim_time = bool(self.get_parameter("use_sim_time").value)
-            self._state: BoatState | None = None
-            self._target: tuple[float, float] | None = None
-            self._failed = False
-            self._last_tick: float | None = None
-            self._wall_start = time.monotonic()
-            self._pose_msg = PoseStamped
-            self._pub = self.create_publisher(PoseStamped, "pose", 10)
-            self.create_subscription(PoseStamped, "waypoint", self._on_waypoint, latched)
-            if self.p["start_row"] >= 0 or self.p["start_col"] >= 0:
-                if self.p["start_row"] < 0 or self.p["start_col"] < 0:
-                    from .params import ParamError
-
-                    raise ParamError(
-                        f"{NAME}: start_row and start_col must both be >= 0 (got {self.p['start_row']}, "
-                        f"{self.p['start_col']})"
-                    )
-                self._map_sub = self.create_subscription(Float64MultiArray, "/scoremap", self._on_scoremap, latched)
-            else:
-                self._state = BoatState(self.p["start_x"], self.p["start_y"], self.p["initial_heading"])
-            self._timer = self.create_timer(1.0 / self.p["rate"], self._tick)
-
-        # --- inputs ---------------------------------------------------------------------------------------
-        def _on_param(self, name: str, value: Any) -> None:
-            self.p[name] = value
-            if name == "rate":
-                self._timer.cancel()
-                self.destroy_timer(self._timer)
-                self._timer = self.create_timer(1.0 / value, self._tick)
-
-        def _on_scoremap(self, msg: Any) -> None:
-            if self._state is not None:
-                return  # the start is fixed once; a later scoremap does not teleport the boat
-            try:
-                grid, _ = conversions.msg_to_grid(msg)
-            except ValueError as exc:
-                self.get_logger().error(f"refused /scoremap: {exc}")
-                return
-            cell = (self.p["start_row"], self.p["start_col"])
-            if not grid.in_bounds(cell):
-                self.get_logger().error(f"start cell {cell} is outside the {grid.shape} scoremap; not starting")
-                return
-            x, y = grid.cell_center(cell)
-            self._state = BoatState(x, y, self.p["initial_heading"])
-            self.get_logger().info(f"start cell {cell} -> ({x:.2f}, {y:.2f}) m")
-
-        def _on_waypoint(self, msg: Any) -> None:
-            if self._failed:
-                return
-            frame = msg.header.frame_id
-            x, y = msg.pose.position.x, msg.pose.position.y
-            if frame not in ("map", ""):
-                self.get_logger().warning(f"refused waypoint in frame {frame!r} (expected 'map'); keeping target")
-                return
-            if not (math.isfinite(x) and math.isfinite(y)):
-                self.get_logger().warning(f"refused non-finite waypoint ({x}, {y}); keeping target")
-                return
-            self._target = (float(x), float(y))
-
-        # --- integration ----------------------------------------------------------------------------------
-        def mission_time(self) -> float:
-            """Seconds since mission start: sim time itself, or scaled wall time since start-up."""
-            if self._sim_time:
-                return self.get_clock().now().nanoseconds * 1e-9
-            return (time.monotonic() - self._wall_start) * self.p["time_scale"]
-
-        def _tick(self) -> None:
-            if self._failed:
-                return
-            now = self.mission_time()
-            dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
-            self._last_tick = now
-            fail_at = self.p["fail_at"]
-            if fail_at > 0 and now >= fail_at:
-                self._failed = True
-                self._timer.cancel()
-                self.get_logger().warning(f"failure injected at mission time {now:.2f} s: stopped, silent")
-                return
-            if self._state is None:
-                return
-            self._state = step_unicycle(
-                self._state,
-                self._target,
-                dt,
-                self.p["max_speed"],
-                self.p["max_turn_rate"],
-                self.p["arrival_tolerance"],
-            )
-            self._publish()
-
-        def _publish(self) -> None:
-            s = self._state
-            msg = self._pose_msg()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = "map"
-            msg.pose.position.x = s.x
-            msg.pose.position.y = s.y
-            msg.pose.orientation.z = math.sin(s.yaw / 2.0)
-            msg.pose.orientation.w = math.cos(s.yaw / 2.0)
-            publish_safely(self, self._pub, msg)
-
-    return KinematicSim
+    def _publish(self) -> None:
+        s = self._state
+        msg = conversions.pose_stamped(s.x, s.y, self.get_clock().now().to_msg(), s.yaw)
+        publish_safely(self, self._pub, msg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .params import ParamError
-
-    return node_main(argv, NAME, SUMMARY, SPECS, lambda: _node_class()(), domain_errors=(ParamError,))
+    return node_main(argv, NAME, SUMMARY, SPECS, KinematicSim)
 
 
 if __name__ == "__main__":

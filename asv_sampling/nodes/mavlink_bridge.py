@@ -25,52 +25,44 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
-from .params import ParamError, ParamSpec, declare_specs, node_main, non_negative, positive
-from .topics import latched_qos
+from geometry_msgs.msg import PoseStamped
+from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.node import Node
+from sensor_msgs.msg import NavSatFix, NavSatStatus
+from std_msgs.msg import Float64MultiArray, String
+
+from asv_sampling.core.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
+from asv_sampling.core.grid import Grid
+from asv_sampling.mavlink.client import (
+    MODE_GUIDED,
+    ClientConfig,
+    MavlinkClient,
+    MavlinkError,
+    parse_connection,
+)
+
+from . import conversions, topics
+from .params import (
+    ParamError,
+    ParamSpec,
+    Validator,
+    declare_specs,
+    node_main,
+    non_negative,
+    non_negative_int,
+    parsed_by,
+    positive,
+)
 
 NAME = "mavlink_bridge"
 SUMMARY = ("Planner waypoints (map frame) -> ArduPilot Rover GUIDED targets over MAVLink; telemetry -> pose, "
            "fix, vehicle_state. Fence-checked; HOLD on exit.")
 
 
-def parse_geo_origin(value: Any, name: str = "geo_origin") -> tuple[float, float] | None:
-    """'' -> None; 'lat, lon' or '[lat, lon]' -> (lat, lon) degrees; else ParamError naming the value."""
-    if not isinstance(value, str):
-        raise ParamError(f"{NAME}: parameter {name!r} must be a string 'lat, lon' or '', got {value!r}")
-    s = value.strip().strip("[]()").strip()
-    if not s:
-        return None
-    parts = [p for p in s.replace(",", " ").split() if p]
-    try:
-        lat, lon = (float(p) for p in parts)
-    except ValueError:
-        raise ParamError(f"{NAME}: parameter {name!r} must be 'lat, lon' in degrees, got {value!r}") from None
-    if not (math.isfinite(lat) and math.isfinite(lon) and -90 < lat < 90 and -180 <= lon <= 180):
-        raise ParamError(f"{NAME}: parameter {name!r} = {value!r} is not a latitude/longitude in degrees")
-    return (lat, lon)
-
-
-def _geo_validator(value: Any) -> str | None:
-    try:
-        parse_geo_origin(value)
-    except ParamError as exc:
-        return str(exc)
-    return None
-
-
-def _connection_validator(value: Any) -> str | None:
-    from asv_sampling.mavlink.client import ConnectionStringError, parse_connection
-
-    try:
-        parse_connection(value)
-    except ConnectionStringError as exc:
-        return str(exc)
-    return None
-
-
-def _byte_id(lo: int) -> Any:
+def _byte_id(lo: int) -> Validator:
     def check(value: Any) -> str | None:
         ok = isinstance(value, int) and not isinstance(value, bool) and lo <= value <= 255
         return None if ok else f"must be an integer {lo}..255"
@@ -78,21 +70,16 @@ def _byte_id(lo: int) -> Any:
     return check
 
 
-def _non_negative_int(value: Any) -> str | None:
-    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
-    return None if ok else "must be an integer >= 0"
-
-
 SPECS = (
-    ParamSpec("boat_index", 0, "this boat's index (logs and vehicle_state)", _non_negative_int),
+    ParamSpec("boat_index", 0, "this boat's index (logs and vehicle_state)", non_negative_int),
     ParamSpec("connection", "tcp:127.0.0.1:5760", "pymavlink connection: tcp:H:P, udpin:H:P, udpout:H:P, DEV,BAUD",
-              _connection_validator, read_only=True),
+              parsed_by(parse_connection), read_only=True),
     ParamSpec("source_system", 255, "our MAVLink system id as a GCS (the vehicle's SYSID_MYGCS)", _byte_id(1),
               read_only=True),
     ParamSpec("source_component", 190, "our MAVLink component id (190 = MISSIONPLANNER)", _byte_id(1), read_only=True),
     ParamSpec("target_system", 0, "the vehicle's system id (0: the first autopilot heard)", _byte_id(0), read_only=True),
     ParamSpec("target_component", 1, "the autopilot's component id", _byte_id(1), read_only=True),
-    ParamSpec("geo_origin", "", "'lat, lon' of map x=y=0 in degrees; '' = take it from /scoremap", _geo_validator,
+    ParamSpec("geo_origin", "", "'lat, lon' of map x=y=0 in degrees; '' = take it from /scoremap", parsed_by(parse_lat_lon),
               read_only=True),
     ParamSpec("arrival_radius", 3.0, "distance (m) counted as arrived at the target (vehicle_state)", positive),
     ParamSpec("fence_margin", 0.0, "metres the grid bounds are shrunk by for the waypoint fence (>= 0)", non_negative),
@@ -100,7 +87,7 @@ SPECS = (
     ParamSpec("connect_timeout", 60.0, "seconds to wait for the first vehicle heartbeat before retrying", positive),
     ParamSpec("ready_timeout", 120.0, "seconds to wait for fix/home/EKF before retrying", positive),
     ParamSpec("command_timeout", 5.0, "seconds to wait for a mode/arm confirmation per attempt", positive),
-    ParamSpec("command_retries", 5, "attempts for a mode change or arming", _non_negative_int),
+    ParamSpec("command_retries", 5, "attempts for a mode change or arming", non_negative_int),
     ParamSpec("link_timeout", 3.0, "seconds without a vehicle heartbeat that count as link loss", positive,
               read_only=True),
     ParamSpec("heartbeat_rate", 1.0, "GCS heartbeats per second of autopilot time", positive, read_only=True),
@@ -118,7 +105,7 @@ SPECS = (
 class _RosLogHandler(logging.Handler):
     """Forward the MAVLink client's python logs to the node's ROS logger."""
 
-    def __init__(self, logger: Any) -> None:
+    def __init__(self, logger: RcutilsLogger) -> None:
         super().__init__(logging.INFO)
         self._log = logger
 
@@ -132,292 +119,287 @@ class _RosLogHandler(logging.Handler):
             self._log.info(msg)
 
 
-def _node_class() -> type:
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.node import Node
-    from sensor_msgs.msg import NavSatFix, NavSatStatus
-    from std_msgs.msg import Float64MultiArray, String
+class MavlinkBridge(Node):
+    """One boat's bridge. State shared between threads is guarded by ``self._lock``."""
 
-    from asv_sampling.core.geodesy import enu_to_geodetic, geodetic_to_enu
-    from asv_sampling.mavlink.client import MODE_GUIDED, ClientConfig, MavlinkClient, MavlinkError
+    def __init__(self) -> None:
+        super().__init__(NAME)
+        self.p = declare_specs(self, SPECS, on_change=self._on_param)
+        self._lock = threading.Lock()
+        self._geo = parse_lat_lon(self.p["geo_origin"])
+        self._geo_from_param = self._geo is not None
+        self._grid: Grid | None = None
+        self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
+        self._sent: tuple[float, float] | None = None  # map target last handed to the client
+        self._refused = 0
+        self._engaged_session = False
+        self._stop = threading.Event()
+        self._last_state_json = ""
+        self._last_state_pub = 0.0
+        self._handler = _RosLogHandler(self.get_logger())
+        logging.getLogger("asv_sampling.mavlink").addHandler(self._handler)
+        logging.getLogger("asv_sampling.mavlink").setLevel(logging.INFO)
+        try:
+            cfg = ClientConfig(
+                connection=self.p["connection"], source_system=self.p["source_system"],
+                source_component=self.p["source_component"], target_system=self.p["target_system"],
+                target_component=self.p["target_component"], heartbeat_hz=self.p["heartbeat_rate"],
+                link_timeout_s=self.p["link_timeout"], position_rate_hz=self.p["telemetry_rate"],
+                resend_period_s=self.p["resend_period"], arrival_radius=self.p["arrival_radius"],
+                signing_key_file=self.p["signing_key_file"] or None,
+            )
+            self.client = MavlinkClient(cfg)
+        except (MavlinkError, ValueError) as exc:
+            raise ParamError(f"{NAME}: {exc}") from None
+        self._pose_pub = self.create_publisher(PoseStamped, topics.POSE, topics.pose_qos())
+        self._fix_pub = self.create_publisher(NavSatFix, topics.FIX, topics.pose_qos())  # a stream, like the pose
+        self._state_pub = self.create_publisher(String, topics.VEHICLE_STATE, topics.latched_qos())
+        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos())
+        self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
+        self._vehicle_handlers: dict[str, Callable[[Any], None]] = {
+            "GLOBAL_POSITION_INT": self._on_position,
+            "HEARTBEAT": lambda _msg: self._publish_state(),
+            "STATUSTEXT": self._on_statustext,
+        }
+        self.client.add_listener(self._on_mavlink)
+        self.client.add_link_listener(self._on_link)
+        self._thread = threading.Thread(target=self._supervise, name="mavlink_supervisor", daemon=True)
+        self._thread.start()
 
-    from . import conversions
+    def _on_param(self, name: str, value: Any) -> None:
+        with self._lock:
+            self.p[name] = value
+        if name == "arrival_radius":
+            self.client.cfg.arrival_radius = float(value)
 
-    latched = latched_qos()
-
-    class MavlinkBridge(Node):
-        """One boat's bridge. State shared between threads is guarded by ``self._lock``."""
-
-        def __init__(self) -> None:
-            super().__init__(NAME)
-            self.p = declare_specs(self, SPECS, on_change=self._on_param)
-            self._lock = threading.Lock()
-            self._geo = parse_geo_origin(self.p["geo_origin"])
-            self._geo_from_param = self._geo is not None
-            self._grid = None
-            self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
-            self._sent: tuple[float, float] | None = None  # map target last handed to the client
-            self._refused = 0
-            self._engaged_session = False
-            self._link_event = threading.Event()
-            self._stop = threading.Event()
-            self._last_state_json = ""
-            self._last_state_pub = 0.0
-            self._handler = _RosLogHandler(self.get_logger())
-            logging.getLogger("asv_sampling.mavlink").addHandler(self._handler)
-            logging.getLogger("asv_sampling.mavlink").setLevel(logging.INFO)
-            try:
-                cfg = ClientConfig(
-                    connection=self.p["connection"], source_system=self.p["source_system"],
-                    source_component=self.p["source_component"], target_system=self.p["target_system"],
-                    target_component=self.p["target_component"], heartbeat_hz=self.p["heartbeat_rate"],
-                    link_timeout_s=self.p["link_timeout"], position_rate_hz=self.p["telemetry_rate"],
-                    resend_period_s=self.p["resend_period"], arrival_radius=self.p["arrival_radius"],
-                    signing_key_file=self.p["signing_key_file"] or None,
-                )
-                self.client = MavlinkClient(cfg)
-            except (MavlinkError, ValueError) as exc:
-                raise ParamError(f"{NAME}: {exc}") from None
-            self._pose_pub = self.create_publisher(PoseStamped, "pose", 10)
-            self._fix_pub = self.create_publisher(NavSatFix, "fix", 10)
-            self._state_pub = self.create_publisher(String, "vehicle_state", latched)
-            self.create_subscription(PoseStamped, "waypoint", self._on_waypoint, latched)
-            self.create_subscription(Float64MultiArray, "/scoremap", self._on_scoremap, latched)
-            self.client.add_listener(self._on_mavlink)
-            self.client.add_link_listener(self._on_link)
-            self._thread = threading.Thread(target=self._supervise, name="mavlink_supervisor", daemon=True)
-            self._thread.start()
-
-        def _on_param(self, name: str, value: Any) -> None:
-            with self._lock:
-                self.p[name] = value
-            if name == "arrival_radius":
-                self.client.cfg.arrival_radius = float(value)
-
-        # ----- ROS inputs ---------------------------------------------------------------------------------
-        def _on_scoremap(self, msg: Any) -> None:
-            try:
-                grid, version = conversions.msg_to_grid(msg)
-            except ValueError as exc:
-                self.get_logger().error(f"refused /scoremap: {exc}; keeping the previous one")
-                return
-            with self._lock:
-                self._grid = grid
-                if not self._geo_from_param and grid.geo_origin is not None:
-                    if self._geo is not None and tuple(self._geo) != tuple(grid.geo_origin):
-                        self.get_logger().warning(f"/scoremap moved the geodetic origin {self._geo} -> {grid.geo_origin}")
-                    self._geo = tuple(grid.geo_origin)
-                pending = self._pending
-            self.get_logger().info(f"/scoremap v{version}: {grid.shape} cells, geo origin {self._geo}")
-            if self._geo is None:
-                self.get_logger().error("no geodetic origin: set geo_origin or publish a scoremap with one; "
-                                        "waypoints cannot be placed on the Earth")
-            if pending is not None:
-                self._try_send()
-
-        def _on_waypoint(self, msg: Any) -> None:
-            frame = msg.header.frame_id
-            x, y = float(msg.pose.position.x), float(msg.pose.position.y)
-            if frame not in ("map", ""):
-                self._refuse(f"waypoint in frame {frame!r} (expected 'map')")
-                return
-            if not (math.isfinite(x) and math.isfinite(y)):
-                self._refuse(f"non-finite waypoint ({x}, {y})")
-                return
-            with self._lock:
-                grid = self._grid
-            if grid is None:
-                # The fence is not known yet: remember it, check it when /scoremap arrives.
-                with self._lock:
-                    self._pending = (x, y)
-                self.get_logger().info(f"waypoint ({x:.2f}, {y:.2f}) held until /scoremap defines the fence")
-                return
-            why = self.fence_violation(grid, x, y)
-            if why is not None:
-                self._refuse(f"waypoint ({x:.2f}, {y:.2f}) outside the survey fence: {why}")
-                return
-            with self._lock:
-                self._pending = (x, y)
+    # ----- ROS inputs ---------------------------------------------------------------------------------
+    def _on_scoremap(self, msg: Float64MultiArray) -> None:
+        try:
+            grid, version = conversions.msg_to_grid(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"refused /scoremap: {exc}; keeping the previous one")
+            return
+        with self._lock:
+            self._grid = grid
+            if not self._geo_from_param and grid.geo_origin is not None:
+                if self._geo is not None and tuple(self._geo) != tuple(grid.geo_origin):
+                    self.get_logger().warning(f"/scoremap moved the geodetic origin {self._geo} -> {grid.geo_origin}")
+                self._geo = tuple(grid.geo_origin)
+            pending = self._pending
+        self.get_logger().info(f"/scoremap v{version}: {grid.shape} cells, geo origin {self._geo}")
+        if self._geo is None:
+            self.get_logger().error("no geodetic origin: set geo_origin or publish a scoremap with one; "
+                                    "waypoints cannot be placed on the Earth")
+        if pending is not None:
             self._try_send()
 
-        def fence_violation(self, grid: Any, x: float, y: float) -> str | None:
-            m = float(self.p["fence_margin"])
-            h, w = grid.shape
-            x0, y0 = grid.origin
-            x1, y1 = x0 + w * grid.resolution, y0 + h * grid.resolution
-            if not (x0 + m <= x <= x1 - m and y0 + m <= y <= y1 - m):
-                return f"bounds x [{x0 + m:.2f}, {x1 - m:.2f}], y [{y0 + m:.2f}, {y1 - m:.2f}] (margin {m:g} m)"
-            cell = grid.cell_at(x, y)
-            if cell is None or not grid.is_navigable(cell):
-                return f"cell {cell} is not navigable"
-            return None
-
-        def _refuse(self, why: str) -> None:
+    def _on_waypoint(self, msg: PoseStamped) -> None:
+        frame = msg.header.frame_id
+        x, y = float(msg.pose.position.x), float(msg.pose.position.y)
+        if frame not in ("map", ""):
+            self._refuse(f"waypoint in frame {frame!r} (expected 'map')")
+            return
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self._refuse(f"non-finite waypoint ({x}, {y})")
+            return
+        with self._lock:
+            grid = self._grid
+        if grid is None:
+            # The fence is not known yet: remember it, check it when /scoremap arrives.
             with self._lock:
-                self._refused += 1
-            self.get_logger().warning(f"refused {why}; not forwarded, keeping the last target")
-            self._publish_state(force=True)
+                self._pending = (x, y)
+            self.get_logger().info(f"waypoint ({x:.2f}, {y:.2f}) held until /scoremap defines the fence")
+            return
+        why = self.fence_violation(grid, x, y)
+        if why is not None:
+            self._refuse(f"waypoint ({x:.2f}, {y:.2f}) outside the survey fence: {why}")
+            return
+        with self._lock:
+            self._pending = (x, y)
+        self._try_send()
 
-        # ----- to the vehicle ----------------------------------------------------------------------------------
-        def _try_send(self) -> None:
-            """Forward the pending target if the vehicle will act on it (GUIDED and armed)."""
+    def fence_violation(self, grid: Grid, x: float, y: float) -> str | None:
+        """Why (x, y) is outside the survey fence (None: inside): margin-shrunk bounds, navigable cells only."""
+        m = float(self.p["fence_margin"])
+        h, w = grid.shape
+        x0, y0 = grid.origin
+        x1, y1 = x0 + w * grid.resolution, y0 + h * grid.resolution
+        if not (x0 + m <= x <= x1 - m and y0 + m <= y <= y1 - m):
+            return f"bounds x [{x0 + m:.2f}, {x1 - m:.2f}], y [{y0 + m:.2f}, {y1 - m:.2f}] (margin {m:g} m)"
+        cell = grid.cell_at(x, y)
+        if cell is None or not grid.is_navigable(cell):
+            return f"cell {cell} is not navigable"
+        return None
+
+    def _refuse(self, why: str) -> None:
+        with self._lock:
+            self._refused += 1
+        self.get_logger().warning(f"refused {why}; not forwarded, keeping the last target")
+        self._publish_state(force=True)
+
+    # ----- to the vehicle ----------------------------------------------------------------------------------
+    def _try_send(self) -> None:
+        """Forward the pending target if the vehicle will act on it (GUIDED and armed)."""
+        with self._lock:
+            pending, geo, grid = self._pending, self._geo, self._grid
+        if pending is None or geo is None or grid is None:
+            return
+        if self.fence_violation(grid, *pending) is not None:  # a held waypoint is checked once the fence exists
             with self._lock:
-                pending, geo, grid = self._pending, self._geo, self._grid
-            if pending is None or geo is None or grid is None:
-                return
-            if self.fence_violation(grid, *pending) is not None:  # a held waypoint is checked once the fence exists
-                with self._lock:
-                    self._pending = None
-                self._refuse(f"held waypoint ({pending[0]:.2f}, {pending[1]:.2f}) outside the survey fence: "
-                             f"{self.fence_violation(grid, *pending)}")
-                return
-            st = self.client.state()
-            if not (st.link_up and st.mode == MODE_GUIDED and st.armed):
-                return
-            lat, lon = enu_to_geodetic(pending[0], pending[1], geo[0], geo[1])
+                self._pending = None
+            self._refuse(f"held waypoint ({pending[0]:.2f}, {pending[1]:.2f}) outside the survey fence: "
+                         f"{self.fence_violation(grid, *pending)}")
+            return
+        st = self.client.state()
+        if not (st.link_up and st.mode == MODE_GUIDED and st.armed):
+            return
+        lat, lon = enu_to_geodetic(pending[0], pending[1], geo[0], geo[1])
+        try:
+            self.client.set_target(lat, lon)
+        except MavlinkError as exc:
+            self.get_logger().warning(f"target not sent: {exc}")
+            return
+        with self._lock:
+            if self._pending == pending:
+                self._pending = None
+            self._sent = pending
+        self.get_logger().info(f"target ({pending[0]:.2f}, {pending[1]:.2f}) m -> ({lat:.7f}, {lon:.7f})")
+
+    def _on_link(self, up: bool) -> None:
+        if not up:
+            self._new_session()  # re-engage and re-send after the link (or the vehicle) comes back
+        self._publish_state(force=True)
+
+    def _supervise(self) -> None:
+        """Connect, engage (ready -> GUIDED -> arm) once per link session, push pending targets."""
+        log = self.get_logger()
+        while not self._stop.is_set():
             try:
-                self.client.set_target(lat, lon)
+                self.client.connect(self.p["connect_timeout"])
+                break
             except MavlinkError as exc:
-                self.get_logger().warning(f"target not sent: {exc}")
-                return
-            with self._lock:
-                if self._pending == pending:
-                    self._pending = None
-                self._sent = pending
-            self.get_logger().info(f"target ({pending[0]:.2f}, {pending[1]:.2f}) m -> ({lat:.7f}, {lon:.7f})")
-
-        def _on_link(self, up: bool) -> None:
-            if up:
-                self._link_event.set()
-            else:
-                with self._lock:
-                    self._engaged_session = False
-                    if self._sent is not None and self._pending is None:
-                        self._pending = self._sent  # re-send after the link (or the vehicle) comes back
-            self._publish_state(force=True)
-
-        def _supervise(self) -> None:
-            """Connect, engage (ready -> GUIDED -> arm) once per link session, push pending targets."""
-            log = self.get_logger()
-            while not self._stop.is_set():
-                try:
-                    self.client.connect(self.p["connect_timeout"])
-                    break
-                except MavlinkError as exc:
-                    log.warning(f"{exc}; retrying")
-                    self._publish_state(force=True)
-                    self.client.close(hold=False)
-                    self._stop.wait(1.0)
-            while not self._stop.is_set():
-                st = self.client.state()
-                with self._lock:
-                    engaged = self._engaged_session
-                if st.link_up and not engaged and self.p["auto_arm"]:
-                    try:
-                        self.client.engage(ready_timeout_s=self.p["ready_timeout"],
-                                           mode_timeout_s=self.p["command_timeout"],
-                                           retries=max(1, self.p["command_retries"]))
-                        with self._lock:
-                            self._engaged_session = True
-                        log.info("vehicle ready, GUIDED and armed")
-                    except MavlinkError as exc:
-                        log.error(f"could not engage the vehicle: {exc}")
-                        self._stop.wait(1.0)
-                elif st.link_up and not engaged:
-                    with self._lock:
-                        self._engaged_session = True  # operator-driven: nothing to do but wait for GUIDED
-                self._try_send()
-                self._publish_state()
-                self._stop.wait(0.05)
-
-        # ----- from the vehicle ----------------------------------------------------------------------------
-        def _on_mavlink(self, msg: Any) -> None:
-            if self._stop.is_set():
-                return  # shutting down: the ROS context may already be gone
-            mtype = msg.get_type()
-            if mtype == "GLOBAL_POSITION_INT":
-                with self._lock:
-                    geo = self._geo
-                stamp = self.get_clock().now().to_msg()
-                lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
-                fix = NavSatFix()
-                fix.header.stamp = stamp
-                fix.header.frame_id = "gps"
-                st = self.client.state()
-                fix.status.status = NavSatStatus.STATUS_FIX if st.fix_type >= 3 else NavSatStatus.STATUS_NO_FIX
-                fix.status.service = NavSatStatus.SERVICE_GPS
-                fix.latitude, fix.longitude, fix.altitude = lat, lon, msg.alt * 1e-3
-                fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
-                self._fix_pub.publish(fix)
-                if geo is None:
-                    return
-                x, y = geodetic_to_enu(lat, lon, geo[0], geo[1])
-                yaw = 0.0 if msg.hdg == 65535 else math.pi / 2.0 - math.radians(msg.hdg / 100.0)
-                self._pose_pub.publish(conversions.pose_stamped(x, y, stamp, yaw))
-            elif mtype in ("HEARTBEAT", "STATUSTEXT"):
-                if mtype == "STATUSTEXT" and "GCS Failsafe Cleared" in str(msg.text):
-                    if self.p["auto_arm"] and self.p["resume_after_failsafe"]:
-                        # The vehicle went to HOLD because it missed our heartbeat, not because an operator
-                        # asked: once it hears us again, resume the survey.
-                        self.get_logger().warning("GCS failsafe cleared: re-engaging (resume_after_failsafe)")
-                        with self._lock:
-                            self._engaged_session = False
-                            if self._sent is not None and self._pending is None:
-                                self._pending = self._sent
-                self._publish_state()
-
-        def state_dict(self) -> dict:
+                log.warning(f"{exc}; retrying")
+                self._publish_state(force=True)
+                self.client.close(hold=False)
+                self._stop.wait(1.0)
+        while not self._stop.is_set():
             st = self.client.state()
             with self._lock:
-                sent, pending, refused = self._sent, self._pending, self._refused
-            d = self.client.distance_to_target()
-            return {
-                "boat_index": self.p["boat_index"], "mode": st.mode_name, "armed": st.armed, "link_up": st.link_up,
-                "last_statustext": st.last_statustext, "ready": st.ready, "fix_type": st.fix_type,
-                "ekf_ok": st.ekf_ok, "target": None if sent is None else [round(sent[0], 3), round(sent[1], 3)],
-                "pending": pending is not None, "distance_to_target": None if d is None else round(d, 2),
-                "at_target": d is not None and d <= float(self.p["arrival_radius"]),
-                "waypoints_refused": refused, "reconnects": st.reconnects,
-            }
+                engaged = self._engaged_session
+            if st.link_up and not engaged and self.p["auto_arm"]:
+                try:
+                    self.client.engage(ready_timeout_s=self.p["ready_timeout"],
+                                       mode_timeout_s=self.p["command_timeout"],
+                                       retries=max(1, self.p["command_retries"]))
+                    with self._lock:
+                        self._engaged_session = True
+                    log.info("vehicle ready, GUIDED and armed")
+                except MavlinkError as exc:
+                    log.error(f"could not engage the vehicle: {exc}")
+                    self._stop.wait(1.0)
+            elif st.link_up and not engaged:
+                with self._lock:
+                    self._engaged_session = True  # operator-driven: nothing to do but wait for GUIDED
+            self._try_send()
+            self._publish_state()
+            self._stop.wait(0.05)
 
-        def _publish_state(self, force: bool = False) -> None:
-            try:
-                text = json.dumps(self.state_dict(), sort_keys=True)
-            except Exception:  # noqa: BLE001 - during shutdown the client may be gone
+    # ----- from the vehicle ----------------------------------------------------------------------------
+    def _on_mavlink(self, msg: Any) -> None:
+        """Every vehicle message, from the client's I/O thread."""
+        if self._stop.is_set():
+            return  # shutting down: the ROS context may already be gone
+        handler = self._vehicle_handlers.get(msg.get_type())
+        if handler is not None:
+            handler(msg)
+
+    def _on_position(self, msg: Any) -> None:
+        """GLOBAL_POSITION_INT -> fix, and the map-frame pose once the geodetic origin is known."""
+        with self._lock:
+            geo = self._geo
+        stamp = self.get_clock().now().to_msg()
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        fix = NavSatFix()
+        fix.header.stamp = stamp
+        fix.header.frame_id = "gps"
+        st = self.client.state()
+        fix.status.status = NavSatStatus.STATUS_FIX if st.fix_type >= 3 else NavSatStatus.STATUS_NO_FIX
+        fix.status.service = NavSatStatus.SERVICE_GPS
+        fix.latitude, fix.longitude, fix.altitude = lat, lon, msg.alt * 1e-3
+        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+        self._fix_pub.publish(fix)
+        if geo is None:
+            return
+        x, y = geodetic_to_enu(lat, lon, geo[0], geo[1])
+        yaw = 0.0 if msg.hdg == 65535 else math.pi / 2.0 - math.radians(msg.hdg / 100.0)
+        self._pose_pub.publish(conversions.pose_stamped(x, y, stamp, yaw))
+
+    def _on_statustext(self, msg: Any) -> None:
+        if "GCS Failsafe Cleared" in str(msg.text) and self.p["auto_arm"] and self.p["resume_after_failsafe"]:
+            # The vehicle went to HOLD because it missed our heartbeat, not because an operator asked: once it
+            # hears us again, resume the survey.
+            self.get_logger().warning("GCS failsafe cleared: re-engaging (resume_after_failsafe)")
+            self._new_session()
+        self._publish_state()
+
+    def _new_session(self) -> None:
+        """The vehicle must be engaged again (link lost, failsafe): forget the engagement, queue the last target."""
+        with self._lock:
+            self._engaged_session = False
+            if self._sent is not None and self._pending is None:
+                self._pending = self._sent
+
+    def state_dict(self) -> dict:
+        st = self.client.state()
+        with self._lock:
+            sent, pending, refused = self._sent, self._pending, self._refused
+        d = self.client.distance_to_target()
+        return {
+            "boat_index": self.p["boat_index"], "mode": st.mode_name, "armed": st.armed, "link_up": st.link_up,
+            "last_statustext": st.last_statustext, "ready": st.ready, "fix_type": st.fix_type,
+            "ekf_ok": st.ekf_ok, "target": None if sent is None else [round(sent[0], 3), round(sent[1], 3)],
+            "pending": pending is not None, "distance_to_target": None if d is None else round(d, 2),
+            "at_target": d is not None and d <= float(self.p["arrival_radius"]),
+            "waypoints_refused": refused, "reconnects": st.reconnects,
+        }
+
+    def _publish_state(self, force: bool = False) -> None:
+        try:
+            text = json.dumps(self.state_dict(), sort_keys=True)
+        except Exception:  # noqa: BLE001 - during shutdown the client may be gone
+            return
+        now = time.monotonic()
+        with self._lock:
+            changed = text != self._last_state_json
+            due = now - self._last_state_pub >= 1.0
+            if not (force or changed or due):
                 return
-            now = time.monotonic()
-            with self._lock:
-                changed = text != self._last_state_json
-                due = now - self._last_state_pub >= 1.0
-                if not (force or changed or due):
-                    return
-                self._last_state_json, self._last_state_pub = text, now
-            try:
-                self._state_pub.publish(String(data=text))
-            except Exception:  # noqa: BLE001 - publisher destroyed at shutdown
-                pass
+            self._last_state_json, self._last_state_pub = text, now
+        try:
+            self._state_pub.publish(String(data=text))
+        except Exception:  # noqa: BLE001 - publisher destroyed at shutdown
+            pass
 
-        def close(self) -> None:
-            """SIGINT / shutdown: HOLD (if asked), stop the threads and the link."""
-            self._stop.set()
-            self._thread.join(3.0)
-            # rclpy's context is shut down by now: log the last words to stderr instead of /rosout.
-            mlog = logging.getLogger("asv_sampling.mavlink")
-            mlog.removeHandler(self._handler)
-            plain = logging.StreamHandler(sys.stderr)
-            plain.setFormatter(logging.Formatter(f"[{NAME} boat {self.p['boat_index']}] %(message)s"))
-            mlog.addHandler(plain)
-            try:
-                self.client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
-                mlog.info("link closed" + (" (boat in HOLD)" if self.p["hold_on_exit"] else ""))
-            finally:
-                mlog.removeHandler(plain)
+    def close(self) -> None:
+        """SIGINT / shutdown: HOLD (if asked), stop the threads and the link."""
+        self._stop.set()
+        self._thread.join(3.0)
+        # rclpy's context is shut down by now: log the last words to stderr instead of /rosout.
+        mlog = logging.getLogger("asv_sampling.mavlink")
+        mlog.removeHandler(self._handler)
+        plain = logging.StreamHandler(sys.stderr)
+        plain.setFormatter(logging.Formatter(f"[{NAME} boat {self.p['boat_index']}] %(message)s"))
+        mlog.addHandler(plain)
+        try:
+            self.client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
+            mlog.info("link closed" + (" (boat in HOLD)" if self.p["hold_on_exit"] else ""))
+        finally:
+            mlog.removeHandler(plain)
 
-    return MavlinkBridge
 
 
 def main(argv: list[str] | None = None) -> int:
-    return node_main(argv, NAME, SUMMARY, SPECS, lambda: _node_class()())
+    return node_main(argv, NAME, SUMMARY, SPECS, MavlinkBridge)
 
 
 if __name__ == "__main__":

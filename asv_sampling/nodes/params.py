@@ -193,12 +193,15 @@ def one_of(*choices: Any) -> Validator:
     return check
 
 
-def all_of(*validators: Validator) -> Validator:
+def parsed_by(parse: Callable[[Any], object]) -> Validator:
+    """A parser as validator: the value is good when ``parse(value)`` returns; its ValueError is the reason.
+
+    So a string parameter is checked by the very function that later reads it (``parse_lat_lon``,
+    ``parse_connection``), and the two cannot disagree.
+    """
+
     def check(value: Any) -> str | None:
-        for v in validators:
-            reason = v(value)
-            if reason:
-                return reason
+        parse(value)
         return None
 
     return check

@@ -8,7 +8,6 @@ refused with its reason and the last good map stays published.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -19,42 +18,30 @@ from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from asv_sampling.core.geodesy import parse_lat_lon, parse_xy
 from asv_sampling.core.grid import Grid, GridError
-from asv_sampling.nodes.params import (
+from asv_sampling.core.loaders import load_scoremap
+from asv_sampling.paths import share_path
+
+from . import topics
+from .conversions import grid_to_msg, grid_to_occupancy
+from .params import (
     ParamSpec,
+    Validator,
     declare_specs,
     node_main,
     non_negative,
+    parsed_by,
     positive,
     set_validator,
 )
-from asv_sampling.nodes.topics import latched_qos
 
-SCOREMAP_TOPIC = "/scoremap"
-OCCUPANCY_TOPIC = "/scoremap/occupancy"
-LATCHED = latched_qos()
+NAME = "scoremap_publisher"
 
 
 def default_scoremap_path() -> Path:
     """The built-in demo field shipped in config/fields/."""
-    from asv_sampling.paths import share_path
-
     return share_path("config", "fields", "demo_bay.npz")
-
-
-def parse_pair(text: str, name: str) -> tuple[float, float] | None:
-    """'' -> None (keep the file's value); 'a, b' -> (a, b). Raises ValueError naming the parameter."""
-    text = str(text).strip()
-    if not text:
-        return None
-    parts = [p for p in text.replace(",", " ").split() if p]
-    try:
-        a, b = (float(p) for p in parts)
-    except ValueError:
-        raise ValueError(f"{name} must be '' or two numbers 'a, b', got {text!r}") from None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise ValueError(f"{name} must be finite, got {text!r}")
-    return (a, b)
 
 
 def parse_options(text: str) -> dict[str, Any]:
@@ -71,37 +58,18 @@ def parse_options(text: str) -> dict[str, Any]:
     return opts
 
 
-def _pair_validator(name: str):
-    def check(value: Any) -> str | None:
-        try:
-            parse_pair(value, name)
-        except ValueError as exc:
-            return str(exc)
-        return None
-
-    return check
-
-
-def _options_validator(value: Any) -> str | None:
-    try:
-        parse_options(value)
-    except ValueError as exc:
-        return str(exc)
-    return None
-
-
 SPECS = (
     ParamSpec("scoremap_file", "", "scoremap file (.npy/.npz/image/nav2 yaml/bathymetry); '' = built-in demo field"),
     ParamSpec("expression", "", "band expression for image scoremaps, e.g. 'g - r'; '' = the loader's default"),
     ParamSpec(
         "loader_options", "", "options for load_scoremap as a YAML mapping, e.g. '{band_expression: \"b1\"}'",
-        _options_validator,
+        parsed_by(parse_options),
     ),
     ParamSpec("resolution", 0.0, "cell size in metres overriding the file's; 0 = keep the file's", non_negative),
     ParamSpec("origin", "", "map-frame 'x, y' of cell (0,0)'s outer corner overriding the file's; '' = keep",
-              _pair_validator("origin")),
+              parsed_by(lambda v: parse_xy(v, "origin"))),
     ParamSpec("geo_origin", "", "'lat, lon' (degrees) of map x=y=0 overriding the file's; '' = keep",
-              _pair_validator("geo_origin")),
+              parsed_by(parse_lat_lon)),
     ParamSpec("frame_id", "map", "frame of the published maps", lambda v: None if str(v) else "must not be empty"),
     ParamSpec("poll_period", 1.0, "seconds between checks of the file's modification time", positive),
 )
@@ -109,8 +77,6 @@ SPECS = (
 
 def load_grid(values: dict[str, Any]) -> Grid:
     """Load the scoremap named by the parameter values and apply the overrides (raises GridError)."""
-    from asv_sampling.core.loaders import load_scoremap
-
     path = str(values["scoremap_file"]) or str(default_scoremap_path())
     opts = parse_options(values["loader_options"])
     if str(values["expression"]):
@@ -124,10 +90,10 @@ def load_grid(values: dict[str, Any]) -> Grid:
     changes: dict[str, Any] = {}
     if float(values["resolution"]) > 0:
         changes["resolution"] = float(values["resolution"])
-    origin = parse_pair(values["origin"], "origin")
+    origin = parse_xy(values["origin"], "origin")
     if origin is not None:
         changes["origin"] = origin
-    geo = parse_pair(values["geo_origin"], "geo_origin")
+    geo = parse_lat_lon(values["geo_origin"])
     if geo is not None:
         changes["geo_origin"] = geo
     if changes:
@@ -141,7 +107,7 @@ class ScoremapPublisher(Node):
     FILE_PARAMS = ("scoremap_file", "expression", "loader_options", "resolution", "origin", "geo_origin")
 
     def __init__(self) -> None:
-        super().__init__("scoremap_publisher")
+        super().__init__(NAME)
         self._ready = False
         self._trial: Grid | None = None  # the grid a run-time parameter change was validated with
         self.values = declare_specs(self, SPECS, on_change=self._on_param)
@@ -151,13 +117,13 @@ class ScoremapPublisher(Node):
         self.version = 0
         self.grid = load_grid(self.values)  # bad at start-up: GridError -> exit 2 with the reason
         self._stamp = self._file_stamp()
-        self.pub = self.create_publisher(Float64MultiArray, SCOREMAP_TOPIC, LATCHED)
-        self.occ_pub = self.create_publisher(OccupancyGrid, OCCUPANCY_TOPIC, LATCHED)
+        self.pub = self.create_publisher(Float64MultiArray, topics.SCOREMAP, topics.latched_qos())
+        self.occ_pub = self.create_publisher(OccupancyGrid, topics.SCOREMAP_OCCUPANCY, topics.latched_qos())
         self.publish()
         self.timer = self.create_timer(float(self.values["poll_period"]), self._poll)
         self._ready = True
 
-    def _chain(self, name: str):
+    def _chain(self, name: str) -> Validator:
         base = next(s.validator for s in SPECS if s.name == name)
 
         def check(value: Any) -> str | None:
@@ -211,8 +177,6 @@ class ScoremapPublisher(Node):
         self.publish()
 
     def publish(self) -> None:
-        from asv_sampling.nodes.conversions import grid_to_msg, grid_to_occupancy
-
         self.version += 1
         self.pub.publish(grid_to_msg(self.grid, self.version))
         stamp = self.get_clock().now().to_msg()
@@ -224,9 +188,7 @@ class ScoremapPublisher(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return node_main(
-        argv, "scoremap_publisher", __doc__.strip().splitlines()[0], SPECS, ScoremapPublisher, (GridError,)
-    )
+    return node_main(argv, NAME, __doc__.strip().splitlines()[0], SPECS, ScoremapPublisher, (GridError,))
 
 
 if __name__ == "__main__":

@@ -16,6 +16,11 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from . import topics
 from .params import (
     ParamSpec,
     declare_specs,
@@ -41,75 +46,65 @@ SPECS = (
 SETTLE = 0.2  # wall seconds between the last match and the first tick, for the subscribers' side of matching
 
 
-def _node_class() -> type:
-    from rclpy.clock import Clock, ClockType
-    from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock as ClockMsg
+class SimClock(Node):
+    """Wall-clock driven publisher of accelerated simulated time."""
 
-    class SimClock(Node):
-        """Wall-clock driven publisher of accelerated simulated time."""
+    def __init__(self) -> None:
+        super().__init__(NAME)
+        values = declare_specs(self, SPECS, on_change=self._on_param)
+        self._scale = float(values["time_scale"])
+        self._paused = bool(values["paused"])
+        self._base_sim = float(values["start_time"])
+        self._base_wall = time.monotonic()
+        self._wait_for = int(values["wait_for_subscribers"])
+        self._matched_at: float | None = None
+        self._pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.reliable_qos(1))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(1.0 / float(values["rate"]), self._tick, clock=self._steady)
+        self._tick()
 
-        def __init__(self) -> None:
-            super().__init__(NAME)
-            values = declare_specs(self, SPECS, on_change=self._on_param)
-            self._scale = float(values["time_scale"])
-            self._paused = bool(values["paused"])
-            self._base_sim = float(values["start_time"])
-            self._base_wall = time.monotonic()
-            self._wait_for = int(values["wait_for_subscribers"])
-            self._matched_at: float | None = None
-            self._msg_type = ClockMsg
-            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-            self._pub = self.create_publisher(ClockMsg, "/clock", qos)
-            self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self._timer = self.create_timer(1.0 / float(values["rate"]), self._tick, clock=self._steady)
-            self._tick()
+    def sim_now(self) -> float:
+        """Current simulated time in seconds."""
+        if self._paused or self._wait_for > 0:
+            return self._base_sim
+        return self._base_sim + self._scale * (time.monotonic() - self._base_wall)
 
-        def sim_now(self) -> float:
-            """Current simulated time in seconds."""
-            if self._paused or self._wait_for > 0:
-                return self._base_sim
-            return self._base_sim + self._scale * (time.monotonic() - self._base_wall)
+    def _rebase(self) -> None:
+        self._base_sim = self.sim_now()
+        self._base_wall = time.monotonic()
 
-        def _rebase(self) -> None:
-            self._base_sim = self.sim_now()
-            self._base_wall = time.monotonic()
+    def _on_param(self, name: str, value: Any) -> None:
+        if name == "time_scale":
+            self._rebase()
+            self._scale = float(value)
+        elif name == "paused":
+            self._rebase()
+            self._paused = bool(value)
+        elif name == "rate":
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / float(value), self._tick, clock=self._steady)
 
-        def _on_param(self, name: str, value: Any) -> None:
-            if name == "time_scale":
-                self._rebase()
-                self._scale = float(value)
-            elif name == "paused":
-                self._rebase()
-                self._paused = bool(value)
-            elif name == "rate":
-                self._timer.cancel()
-                self.destroy_timer(self._timer)
-                self._timer = self.create_timer(1.0 / float(value), self._tick, clock=self._steady)
-
-        def _tick(self) -> None:
-            if self._wait_for > 0:
-                if self._pub.get_subscription_count() < self._wait_for:
-                    self._matched_at = None
-                elif self._matched_at is None:
-                    self._matched_at = time.monotonic()
-                elif time.monotonic() - self._matched_at >= SETTLE:
-                    self.get_logger().info(f"{self._wait_for} /clock subscribers matched: time starts")
-                    self._wait_for = 0
-                    self._base_wall = time.monotonic()
-            t = self.sim_now()
-            msg = self._msg_type()
-            sec = int(t)
-            msg.clock.sec = sec
-            msg.clock.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
-            publish_safely(self, self._pub, msg)
-
-    return SimClock
+    def _tick(self) -> None:
+        if self._wait_for > 0:
+            if self._pub.get_subscription_count() < self._wait_for:
+                self._matched_at = None
+            elif self._matched_at is None:
+                self._matched_at = time.monotonic()
+            elif time.monotonic() - self._matched_at >= SETTLE:
+                self.get_logger().info(f"{self._wait_for} /clock subscribers matched: time starts")
+                self._wait_for = 0
+                self._base_wall = time.monotonic()
+        t = self.sim_now()
+        msg = ClockMsg()
+        sec = int(t)
+        msg.clock.sec = sec
+        msg.clock.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+        publish_safely(self, self._pub, msg)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return node_main(argv, NAME, SUMMARY, SPECS, lambda: _node_class()())
+    return node_main(argv, NAME, SUMMARY, SPECS, SimClock)
 
 
 if __name__ == "__main__":

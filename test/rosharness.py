@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -133,6 +134,17 @@ class ThreadedProbe:
         self.node.destroy_node()
         self.ctx.try_shutdown()
         self.thread.join(timeout=2.0)
+
+
+def start_node(env: dict[str, str], log: Path, module: str, *params: str, ns: str = "") -> subprocess.Popen:
+    """``python -m <module>`` as its own process with ``-p NAME:=VALUE`` params, in namespace ``ns``; output to ``log``."""
+    from asv_sampling.procs import spawn_module
+
+    args = ["--ros-args", "-r", f"__ns:={ns}"] if ns else ["--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    out = open(log, "w")  # noqa: SIM115 - the child owns it
+    return spawn_module(module, args, env=env, stdout=out, stderr=subprocess.STDOUT)
 
 
 def map_pose(x: float, y: float) -> Any:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asv_sampling.core.kinematics import BoatState, step_unicycle, wrap_angle
-from asv_sampling.procs import spawn_module, stop_process
+from asv_sampling.procs import stop_process
 
 
 # --- pure kinematics ------------------------------------------------------------------------------------------
@@ -44,7 +44,7 @@ def test_no_target_means_no_motion():
 # --- the node -------------------------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
 
-from rosharness import Probe, map_pose  # noqa: E402
+from rosharness import Probe, map_pose, start_node  # noqa: E402
 
 from asv_sampling.nodes.topics import latched_qos  # noqa: E402
 
@@ -73,11 +73,7 @@ def probe(monkeypatch, ros_env):
 
 
 def _start(env, tmp_path, module: str, *params: str, ns: str = "/boat0", name: str = "sim") -> subprocess.Popen:
-    args = ["--ros-args", "-r", f"__ns:={ns}"] if ns else ["--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    log = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115 - the child owns it
-    return spawn_module(module, args, env=env, stdout=log, stderr=subprocess.STDOUT)
+    return start_node(env, tmp_path / f"{name}.log", module, *params, ns=ns)
 
 
 def _xy(m) -> tuple[float, float]:

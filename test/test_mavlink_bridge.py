@@ -14,11 +14,11 @@ import pytest
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
 from asv_sampling.mavlink.boat_sim import MODE_HOLD, BoatSimConfig, BoatSimServer
-from asv_sampling.procs import spawn_module, stop_process
+from asv_sampling.procs import stop_process
 
 rclpy = pytest.importorskip("rclpy")
 
-from rosharness import Probe, map_pose  # noqa: E402
+from rosharness import Probe, map_pose, start_node  # noqa: E402
 
 from asv_sampling.nodes.topics import latched_qos  # noqa: E402
 
@@ -77,12 +77,9 @@ def harness(monkeypatch, ros_env):
 
 
 def start_bridge(env, tmp_path, port: int, *params: str) -> subprocess.Popen:
-    args = ["--ros-args", "-r", "__ns:=/boat0", "-p", "boat_index:=0", "-p", f"connection:=tcp:127.0.0.1:{port}",
-            "-p", "arrival_radius:=3.0", "-p", "auto_arm:=true", "-p", "fence_margin:=1.0"]
-    for p in params:
-        args += ["-p", p]
-    log = open(tmp_path / "mavlink_bridge.log", "w")  # noqa: SIM115 - the child owns it
-    return spawn_module("asv_sampling.nodes.mavlink_bridge", args, env=env, stdout=log, stderr=subprocess.STDOUT)
+    return start_node(env, tmp_path / "mavlink_bridge.log", "asv_sampling.nodes.mavlink_bridge", "boat_index:=0",
+                      f"connection:=tcp:127.0.0.1:{port}", "arrival_radius:=3.0", "auto_arm:=true",
+                      "fence_margin:=1.0", *params, ns="/boat0")
 
 
 @pytest.mark.timeout(60)

@@ -157,6 +157,7 @@ def test_link_loss_and_recovery(server) -> None:
         srv.stop()
         wait_until(lambda: not c.state().link_up, 4.0, "link loss detected")
         assert False in lost
+        assert c.state().mode is None and not c.state().armed  # not believed across a possible reboot
         with pytest.raises(TargetRejected, match="link .* is down"):
             c.set_target(LAT0, LON0)
         srv2 = server(port=port)  # the vehicle reboots on the same port

@@ -12,8 +12,12 @@ import logging
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
 from asv_sampling.core.geodesy import GeodesyError, enu_to_geodetic
+
+if TYPE_CHECKING:  # pymavlink is imported only past --help
+    from asv_sampling.mavlink.boat_sim import BoatSimConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _configs(args):
+def _configs(args: argparse.Namespace) -> list[tuple[BoatSimConfig, int]]:
+    """One validated simulator config and TCP port per boat (SimConfigError / ValueError naming the option)."""
     from asv_sampling.mavlink.boat_sim import BoatSimConfig
 
     key = None
@@ -72,6 +77,7 @@ def _configs(args):
     gps = 0.6 * ready if args.gps_fix_time is None else args.gps_fix_time
     if args.boats < 1:
         raise ValueError(f"--boats must be >= 1, got {args.boats}")
+    fs_gcs_timeout = 5.0 * max(1.0, args.speedup) if args.fs_gcs_timeout is None else args.fs_gcs_timeout
     out = []
     for i in range(args.boats):
         lat, lon = enu_to_geodetic(i * args.spacing, 0.0, args.lat, args.lon) if i else (args.lat, args.lon)
@@ -82,7 +88,7 @@ def _configs(args):
             cruise_speed=args.cruise_speed, turn_rate_dps=args.turn_rate, accel_max=args.accel,
             wp_radius=args.wp_radius, init_s=init, mode_change_s=mode_change, gps_fix_s=gps, ready_s=ready,
             junk=not args.no_junk, flicker=not args.no_flicker, fs_gcs_enable=args.fs_gcs_enable,
-            fs_gcs_timeout=5.0 * max(1.0, args.speedup) if args.fs_gcs_timeout is None else args.fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
+            fs_gcs_timeout=fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
             default_stream_hz=args.stream_hz, tick_hz=args.tick_hz, signing_key=key,
         ).validate()
         out.append((cfg, port))

@@ -204,12 +204,16 @@ class Vehicle:
         return handler is None or handler(msg, now) is not False
 
     def check_link(self, now: float) -> None:
-        """Declare the link lost after ``link_timeout_s`` without a vehicle heartbeat."""
+        """Declare the link lost after ``link_timeout_s`` without a vehicle heartbeat.
+
+        The mode and arming state are forgotten with it: the vehicle may come back rebooted (MANUAL, disarmed), and
+        a stale GUIDED/armed would let ``engage`` skip a mode change and arming it really needs.
+        """
         with self.cond:
             down = (self._state.link_up and self._last_hb is not None
                     and now - self._last_hb > self.cfg.link_timeout_s)
             if down:
-                self._state = replace(self._state, link_up=False)
+                self._state = replace(self._state, link_up=False, mode=None, armed=False)
                 self._booted, self._pending_mode = False, None
                 self._hb_intervals.clear()
                 self.cond.notify_all()

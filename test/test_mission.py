@@ -181,3 +181,22 @@ def test_journal_records_what_each_sample_collected(grid, policy, tmp_path):
     state, _ = read_journal(path)
     assert [s.gained for s in state.samples] == m.gains
     assert [s.cell for s in state.samples] == m.visited
+
+
+def test_measurements_are_recorded_with_their_samples_and_survive_a_restart(grid, policy, tmp_path):
+    path = tmp_path / "j.jsonl"
+    m = BoatMission.with_policy(grid, 0, policy, SEED)
+    header = m.journal_header(SEED, policy, False, "boat0")
+    m.open_journal(str(path), header)
+    m.start((4, 4), 0.0, value=1.5)  # a reading already there at the start pose
+    m.decide()
+    m.sample(None, 1.0)  # no reading yet: the first one at or after t = 1 counts
+    assert not m.measure(0.5, 9.0, timeout=2.0)  # taken before the sample: not its value
+    assert m.measure(1.2, 2.5, timeout=2.0) and not m.measure(1.4, 3.0, timeout=2.0)  # the first one only
+    m.decide()
+    m.sample(None, 2.0)
+    assert not m.measure(4.5, 7.0, timeout=2.0)  # too late: the sample keeps no value
+    assert m.values == [1.5, 2.5, None] and m.status(0.99)["values"] == [1.5, 2.5, None]
+    m.journal.close()
+    r = BoatMission.with_policy(grid, 0, policy, SEED)
+    assert r.resume_journal(str(path), header) and r.values == [1.5, 2.5, None]

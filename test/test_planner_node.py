@@ -557,3 +557,73 @@ def test_help_without_ros():
     assert out.returncode == 0
     for name in ("boat_index", "theta_file", "horizon", "comm_period", "arrival_radius", "journal_path", "seed"):
         assert name in out.stdout
+
+
+class ParkingHarness(Harness):
+    """A boat that parks off-centre in each target cell, as an autopilot inside its WP_RADIUS does, optionally
+    says it arrived (``waypoint_reached``), and measures ``value_of(cell)`` on ``sensor`` with every pose."""
+
+    def __init__(self, domain_id: int, grid: Grid, start, offset: tuple[float, float]) -> None:
+        from sensor_msgs.msg import Temperature
+
+        self.offset, self.announce, self.poses = offset, False, 0
+        self._Temperature = Temperature
+        self.sensor_pub = None  # the base class starts the timer; publishers follow
+        super().__init__(domain_id, grid, start)
+        self.reached_pub = self.node.create_publisher(PoseStamped, f"{NS}/waypoint_reached", LATCHED)
+        self.sensor_pub = self.node.create_publisher(Temperature, f"{NS}/sensor", 10)
+
+    @staticmethod
+    def value_of(cell) -> float:
+        return 100.0 * cell[0] + cell[1]
+
+    def _tick(self) -> None:
+        if self.sensor_pub is None:
+            return
+        with self.lock:
+            if not self.started:  # the sensor is on before the boat reports poses
+                pos, t = self.pos, self.t
+                self.sensor_pub.publish(self._Temperature(header=pose_stamped(*pos, sec_to_stamp(t)).header,
+                                                          temperature=self.value_of(self.grid.cell_at(*pos))))
+                return
+            moved = self.pending
+            if moved is not None:
+                self.pos = (moved[0] + self.offset[0], moved[1] + self.offset[1])
+                self.pending, self.t = None, self.t + 1.0
+                self.target = moved
+            pos, t, announce, target = self.pos, self.t, self.announce, getattr(self, "target", None)
+            self.poses += 1
+        cell = self.grid.cell_at(*pos)
+        self.sensor_pub.publish(self._Temperature(header=pose_stamped(*pos, sec_to_stamp(t)).header,
+                                                  temperature=self.value_of(cell)))
+        self.pose_pub.publish(pose_stamped(pos[0], pos[1], sec_to_stamp(t)))
+        if announce and target is not None:
+            self.reached_pub.publish(pose_stamped(target[0], target[1], sec_to_stamp(t)))
+
+
+@pytest.mark.timeout(90)
+def test_autopilot_arrival_counts_off_centre_and_measurements_are_recorded(tmp_path, ros_env, ros_domain_id,
+                                                                          env_harness, monkeypatch):
+    """A boat parked 0.85 m off-centre (inside its cell, outside the 0.3 m radius) samples only once the
+    autopilot says it arrived; each sample records the sensor value measured there."""
+    _, procs = env_harness
+    grid, start, horizon = make_grid(), (2, 3), 6
+    policy = make_theta(tmp_path / "theta.yaml")
+    h = ParkingHarness(ros_domain_id, grid, start, offset=(0.6, -0.6))
+    try:
+        h.publish_map(grid, 1)
+        start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, arrival_radius=0.3)
+        h.wait_matched()
+        h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+        h.go()
+        h.wait(lambda: h.status["samples"] == 1 and len(h.waypoints) == 1, 20, "the start sample and a waypoint")
+        h.wait(lambda: h.poses > 40, 20, "poses parked off-centre")
+        assert h.status["samples"] == 1  # within the cell but outside the planner's radius: no arrival yet
+        with h.lock:
+            h.announce = True
+        h.wait(lambda: h.status["state"] == "done", 40, "the mission to finish")
+        visited = [tuple(c) for c in h.status["visited"]]
+        assert visited == core_path(grid, policy, start, horizon, SEED)
+        assert h.status["values"] == [h.value_of(c) for c in visited]
+    finally:
+        h.close()

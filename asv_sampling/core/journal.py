@@ -9,8 +9,11 @@ Format (JSON lines, append-only):
 - line 1, header: ``{"kind": "header", "format": 1, "boat": 0, "seed": 7, "grid_shape": [H, W],
   "theta_hash": "...", ...extra}``
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
-  "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected}``
+  "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected,
+  "value": the boat's measurement current at the sample (null: none)}``
 - heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
+- value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
+  sample itself: the sensor's first reading at or after the pose that completed the sample)
 - broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
   the broadcast instant of path index ``i``, so a restart knows which visits its teammates may not have had yet;
   records without ``t``, from older journals, mean the instant ``(s + 1) * k``)
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +46,7 @@ class SampleRecord:
     heading: int
     rng: dict[str, Any] | None  # numpy bit_generator.state at this point (None: not recorded)
     gained: float | None = None  # belief score collected (0 if heard or visited before); None: not recorded
+    value: float | None = None  # the measured value current at the sample (None: no sensor)
 
 
 @dataclass
@@ -118,6 +122,7 @@ class Journal:
         heading: int = 0,
         rng: dict[str, Any] | None = None,
         gained: float | None = None,
+        value: float | None = None,
     ) -> None:
         self._write(
             {
@@ -129,8 +134,12 @@ class Journal:
                 "heading": int(heading),
                 "rng": _jsonable(rng),
                 "gained": None if gained is None else float(gained),
+                "value": None if value is None else float(value),
             }
         )
+
+    def record_value(self, index: int, value: float) -> None:
+        self._write({"kind": "value", "index": int(index), "value": float(value)})
 
     def record_heard(self, sender: int, seq: int, cells: list[Cell]) -> None:
         self._write(
@@ -209,12 +218,16 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                         heading=int(rec.get("heading", 0)),
                         rng=rec.get("rng"),
                         gained=None if rec.get("gained") is None else float(rec["gained"]),
+                        value=None if rec.get("value") is None else float(rec["value"]),
                     )
                 )
             elif kind == "broadcast":
                 if int(rec["seq"]) + 1 >= state.broadcasts:
                     state.broadcasts = int(rec["seq"]) + 1
                     state.broadcast_t = int(rec["t"]) if rec.get("t") is not None else None
+            elif kind == "value":
+                i = int(rec["index"])
+                state.samples[i] = replace(state.samples[i], value=float(rec["value"]))
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
                 for r, c in rec["cells"]:

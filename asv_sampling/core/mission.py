@@ -105,6 +105,7 @@ class BoatMission:
         self.visited: list[Cell] = []
         self.stamps: list[float] = []  # time of each sample (ROS seconds in the node, the step in the simulator)
         self.gains: list[float] = []  # what each sample collected from the belief
+        self.values: list[float | None] = []  # the boat's measurement current at each sample (None: no sensor)
         self.heard: list[Cell] = []  # in the order first heard (keep_heard)
         self._heard_set: set[Cell] = set()
         self._heard_msgs: set[tuple[int, int]] = set()
@@ -157,12 +158,12 @@ class BoatMission:
         """Path index of the last sample (the start cell is 0)."""
         return len(self.visited) - 1
 
-    def start(self, cell: Cell, t: float = 0.0) -> float:
+    def start(self, cell: Cell, t: float = 0.0, value: float | None = None) -> float:
         """Sample the start cell (path index 0)."""
         cell = (int(cell[0]), int(cell[1]))
         if not self.grid.is_navigable(cell):
             raise MissionError(f"start cell {cell} is not navigable")
-        return self.sample(cell, t, self.brain.heading)
+        return self.sample(cell, t, self.brain.heading, value)
 
     def decide(self) -> Cell | None:
         """Choose the next cell (it becomes ``target``); None when the boat has no valid move and stays."""
@@ -176,15 +177,26 @@ class BoatMission:
         self.target, self.target_heading = move
         return self.target
 
-    def reached(self, x: float, y: float) -> bool:
-        """A pose at (x, y) map metres completes the target: inside its cell and within ``arrival_radius``."""
+    def reached(self, x: float, y: float, autopilot_arrived: bool = False) -> bool:
+        """A pose at (x, y) map metres completes the target: inside its cell, and either within
+        ``arrival_radius`` of its centre or the autopilot said it arrived at it.
+
+        Why both: an autopilot declares arrival within its own WP_RADIUS (or once past the finish line) and then
+        loiters, possibly farther from the centre than the planner's radius; a sample must not wait for a pose
+        the autopilot will never reach.
+        """
         if self.target is None or self.grid.cell_at(x, y) != self.target:
             return False
         tx, ty = self.grid.cell_center(self.target)
-        return math.hypot(x - tx, y - ty) <= self.arrival_radius
+        return autopilot_arrived or math.hypot(x - tx, y - ty) <= self.arrival_radius
 
-    def sample(self, cell: Cell | None = None, t: float = 0.0, heading: int | None = None) -> float:
-        """The boat is in ``cell`` (default: the target): collect it, queue it for broadcast, journal it."""
+    def sample(
+        self, cell: Cell | None = None, t: float = 0.0, heading: int | None = None, value: float | None = None
+    ) -> float:
+        """The boat is in ``cell`` (default: the target): collect it, queue it for broadcast, journal it.
+
+        ``value``: what the boat's sensor measured there (recorded with the sample, not used for planning).
+        """
         if cell is None:
             if self.target is None:
                 raise MissionError("sample() without a cell needs a target")
@@ -195,14 +207,25 @@ class BoatMission:
         self.visited.append(cell)
         self.stamps.append(float(t))
         self.gains.append(gained)
+        self.values.append(None if value is None else float(value))
         self.outbox.append(cell)
         if self.journal is not None:
             rng = self.brain.rng
             self.journal.record_sample(
                 cell, t, t - self.stamps[0], self.decisions, self.brain.heading,
-                rng.bit_generator.state if rng is not None else None, gained,
+                rng.bit_generator.state if rng is not None else None, gained, value,
             )
         return gained
+
+    def measure(self, t: float, value: float, timeout: float) -> bool:
+        """A sensor reading at time ``t``: it is the last sample's value if that sample has none yet and the
+        reading is its first one (taken at or after the sample, within ``timeout`` s). Journaled."""
+        if not self.values or self.values[-1] is not None or not 0.0 <= t - self.stamps[-1] <= timeout:
+            return False
+        self.values[-1] = float(value)
+        if self.journal is not None:
+            self.journal.record_value(len(self.values) - 1, value)
+        return True
 
     def end_reason(self, now: float | None = None, time_budget: float = 0.0) -> str:
         """Why the mission is over ('' while it is not): the horizon, or the time budget since the start."""
@@ -362,6 +385,7 @@ class BoatMission:
             self.visited.append(rec.cell)
             self.stamps.append(rec.t)
             self.gains.append(gained)
+            self.values.append(rec.value)
         self.decisions = last.decisions
         self.target, self.target_heading = None, last.heading
         if rng is not None:
@@ -419,6 +443,7 @@ class BoatMission:
             "decisions": self.decisions,
             "collected": float(sum(self.gains)),
             "discounted_collected": float(sum(v * gamma**i for i, v in enumerate(self.gains))),
+            "values": list(self.values),
             "messages_sent": self.seq,
             "decision_ms": self.decision_ms.summary(),
         }
@@ -462,6 +487,6 @@ def idle_status(boat: int, failure: str = "") -> dict[str, Any]:
     return {
         "boat": int(boat), "state": "failed" if failure else "waiting_scoremap", "reason": failure, "samples": 0,
         "visited_count": 0, "horizon": None, "waypoint": None, "mission_time": 0.0, "visited": [], "sampled_at": [],
-        "heard": 0, "decisions": 0, "collected": 0.0, "discounted_collected": 0.0, "messages_sent": 0,
+        "heard": 0, "decisions": 0, "collected": 0.0, "discounted_collected": 0.0, "values": [], "messages_sent": 0,
         "decision_ms": DecisionTimes().summary(),
     }

@@ -26,6 +26,7 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
+from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 
 from asv_sampling.core.comms import CommsError, VisitMessage, decode_visits
@@ -66,6 +67,8 @@ SPECS = (
               read_only=True),
     ParamSpec("n_boats", 0, "fleet size; visits from boat indices >= n_boats are ignored (0 = accept any)",
               non_negative_int),
+    ParamSpec("sensor_timeout", 5.0, "a sample records the first 'sensor' reading taken within this many seconds "
+              "after it (none: no value)", positive),
 )
 
 
@@ -99,6 +102,9 @@ class Planner(Node):
         self.pending: list[VisitMessage] = []  # heard before the first scoremap
         self.failure = ""  # why the node failed before a mission existed
         self.last_stamp: float | None = None
+        self.last_xy: tuple[float, float] | None = None
+        self.arrived: tuple[float, float] | None = None  # the waypoint the autopilot last said it reached
+        self.measured: tuple[float, float] | None = None  # (stamp, value) of the latest sensor message
         self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
         self._path: PathMsg | None = None
         self._path_dirty, self._path_sent = False, -1e9
@@ -111,6 +117,8 @@ class Planner(Node):
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, latched)
         self.create_subscription(PoseStamped, topics.POSE, self._on_pose, topics.pose_qos())
         self.create_subscription(UInt8MultiArray, topics.VISITS_IN, self._on_visits, topics.visits_qos())
+        self.create_subscription(PoseStamped, topics.WAYPOINT_REACHED, self._on_reached, latched)
+        self.create_subscription(Temperature, topics.SENSOR, self._on_sensor, topics.sensor_qos())
         self.create_timer(PATH_PERIOD, self._flush_path)
         self.get_logger().info(
             f"planner boat {self.boat} ({self.name_}): θ {theta_file} [{self.policy.action_set}, "
@@ -210,6 +218,41 @@ class Planner(Node):
             )
             return self.publish_status()
         self.last_stamp = stamp = conv.stamp_to_sec(msg.header.stamp)
+        self.last_xy = conv.pose_xy(msg)
+        self._advance(m, msg, stamp)
+
+    def _on_reached(self, msg: PoseStamped) -> None:
+        """The autopilot says it arrived at a waypoint: the sample counts once the boat is in the target cell."""
+        self.arrived = conv.pose_xy(msg)
+        m = self.mission
+        if m is not None and self.running and m.started and self.last_xy is not None and self.last_stamp is not None:
+            self._advance_at(m, self.last_xy, self.last_stamp)
+
+    @_fails_on_error
+    def _on_sensor(self, msg: Temperature) -> None:
+        self.measured = (conv.stamp_to_sec(msg.header.stamp), float(msg.temperature))
+        if self.mission is not None and self.mission.measure(*self.measured, float(self.p["sensor_timeout"])):
+            self.publish_status()
+
+    def _value_at(self, stamp: float) -> float | None:
+        """A reading taken at or after the pose ``stamp`` that completes a sample (within sensor_timeout), else
+        None: the sample then takes the first later reading (``BoatMission.measure``)."""
+        if self.measured is None or not 0.0 <= self.measured[0] - stamp <= float(self.p["sensor_timeout"]):
+            return None
+        return self.measured[1]
+
+    def _autopilot_arrived(self, m: BoatMission) -> bool:
+        if self.arrived is None or m.target is None:
+            return False
+        return m.grid.cell_at(*self.arrived) == m.target
+
+    @_fails_on_error
+    def _advance_at(self, m: BoatMission, xy: tuple[float, float], stamp: float) -> None:
+        if self._check_end() or not m.reached(*xy, self._autopilot_arrived(m)):
+            return
+        self._sample_and_continue(m, stamp)
+
+    def _advance(self, m: BoatMission, msg: PoseStamped, stamp: float) -> None:
         if not m.started:
             cell = conv.pose_cell(m.grid, msg)
             if cell is None or not m.grid.is_navigable(cell):
@@ -219,14 +262,19 @@ class Planner(Node):
                 return
             if self.p["journal_path"]:  # also takes over heard cells of a run killed before its first sample
                 m.open_journal(str(self.p["journal_path"]), self._header())
-            m.start(cell, stamp)
-        elif self._check_end() or not m.reached(*conv.pose_xy(msg)):
-            return
-        else:
-            m.sample(None, stamp)
-            data = m.broadcast()
-            if data is not None:
-                self.visits_pub.publish(conv.bytes_msg(data))
+            m.start(cell, stamp, self._value_at(stamp))
+            self._continue()
+        elif not self._check_end() and m.reached(*conv.pose_xy(msg), self._autopilot_arrived(m)):
+            self._sample_and_continue(m, stamp)
+
+    def _sample_and_continue(self, m: BoatMission, stamp: float) -> None:
+        m.sample(None, stamp, value=self._value_at(stamp))
+        data = m.broadcast()
+        if data is not None:
+            self.visits_pub.publish(conv.bytes_msg(data))
+        self._continue()
+
+    def _continue(self) -> None:
         self._publish_path()
         if not self._check_end():
             self._decide()

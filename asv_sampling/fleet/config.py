@@ -379,12 +379,13 @@ def _sim(src: str, s: Mapping[str, Any], ov: Mapping[str, Any]) -> SimConfig:
         fail_at.update({str(k): _num(OVERRIDES, f"--fail-at {k}", v, lo=0) for k, v in dict(ov["fail_at"]).items()})
     d = SimConfig()
 
-    def positive(key: str) -> float:
-        return _num(src, f"sim.{key}", s.get(key, getattr(d, key)), lo=0, lo_open=True)
+    def positive(key: str, default: float) -> float:
+        return _num(src, f"sim.{key}", s.get(key, default), lo=0, lo_open=True)
 
     sim = SimConfig(
-        time_scale=positive("time_scale"), max_speed=positive("max_speed"), max_turn_rate=positive("max_turn_rate"),
-        pose_rate=positive("pose_rate"), clock_rate=positive("clock_rate"), arrival_radius=positive("arrival_radius"),
+        time_scale=positive("time_scale", d.time_scale), max_speed=positive("max_speed", d.max_speed),
+        max_turn_rate=positive("max_turn_rate", d.max_turn_rate), pose_rate=positive("pose_rate", d.pose_rate),
+        clock_rate=positive("clock_rate", d.clock_rate), arrival_radius=positive("arrival_radius", d.arrival_radius),
         fail_at=fail_at,
     )
     if "time_scale" in ov:

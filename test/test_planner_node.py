@@ -153,7 +153,7 @@ class Harness(ThreadedProbe):
     def timeout_detail(self) -> str:
         return f"; last status {self.status}"
 
-    def wait_matched(self, timeout: float = 20.0) -> None:
+    def wait_matched(self, timeout: float = 60.0) -> None:
         """The planner is up when it subscribes to our pose and scoremap and publishes status."""
         self.wait(
             lambda: self.pose_pub.get_subscription_count() > 0

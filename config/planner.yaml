@@ -14,3 +14,4 @@
     gamma: 0.99
     initial_heading: 0         # heading3 action set only
     n_boats: 0                 # visits from boat indices >= n_boats are ignored; 0 = accept any
+    sensor_timeout: 5.0        # a sample records the first 'sensor' reading within this many seconds after it

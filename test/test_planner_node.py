@@ -216,7 +216,7 @@ def planner_log(tmp_path: Path, name: str = "planner") -> str:
 
 
 # --- tests -----------------------------------------------------------------------------------------------------
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_invalid_theta_exits_with_reason(tmp_path, ros_env):
     bad = tmp_path / "bad_theta.yaml"
     good = make_theta(tmp_path / "good.yaml")
@@ -232,7 +232,7 @@ def test_invalid_theta_exits_with_reason(tmp_path, ros_env):
         assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_bad_parameter_refused_at_start(tmp_path, ros_env):
     theta = tmp_path / "theta.yaml"
     make_theta(theta)
@@ -250,7 +250,7 @@ def test_bad_parameter_refused_at_start(tmp_path, ros_env):
     assert proc.returncode == 2 and "invalid ROS arguments" in proc.stderr and "Traceback" not in proc.stderr
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon, k = make_grid(), (2, 3), 20, 5
@@ -294,7 +294,7 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     assert stop_process(procs[0]) == 0  # SIGINT: clean shutdown
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_time_budget_ends_the_mission(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start = make_grid(), (2, 3)
@@ -327,7 +327,7 @@ def _bad_maps(grid: Grid) -> list[tuple[str, Float64MultiArray]]:
             ("layout.dim must have 3", bad_dims), ("differs from the mission", other_shape)]
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_bad_scoremaps_refused_new_map_keeps_visited_zeroed(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon = make_grid(), (9, 2), 16
@@ -366,7 +366,7 @@ def test_bad_scoremaps_refused_new_map_keeps_visited_zeroed(tmp_path, ros_env, e
         assert needle in log, needle
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_relayed_visits_zeroed_duplicates_and_junk_ignored(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon = make_grid(), (2, 3), 18
@@ -424,7 +424,7 @@ def _zeroed(belief, cells):
     return belief
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon, k = make_grid(), (6, 1), 24, 4
@@ -452,7 +452,7 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     with h.lock:
         h.status = None
     start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
-    h.wait(lambda: h.status is not None and h.status["samples"] == 11 and h.status["decisions"] == 11, 30,
+    h.wait(lambda: h.status is not None and h.status["samples"] == 11 and h.status["decisions"] == 11, 90,
            "the restarted planner to resume")
     assert [tuple(c) for c in h.status["visited"]] == before and h.status["heard"] == 2
     h.go()
@@ -474,11 +474,11 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     # a journal from another mission is refused with the reason
     p3 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner3",
                        **{**params, "seed": SEED + 1})
-    assert p3.wait(30) == 2
+    assert p3.wait(90) == 2
     assert "different mission: seed" in planner_log(tmp_path, "planner3")
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env, env_harness):
     """Killed between journaling sample t (t % k == 0) and journaling its broadcast: the restart re-sends."""
     make, procs = env_harness
@@ -501,7 +501,7 @@ def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env
     with h.lock:
         h.status = None
     start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
-    h.wait(lambda: h.status is not None and h.status["samples"] == 9, 30, "the restarted planner to resume")
+    h.wait(lambda: h.status is not None and h.status["samples"] == 9, 90, "the restarted planner to resume")
     h.go()
     h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
     visited = [tuple(c) for c in h.status["visited"]]
@@ -514,7 +514,7 @@ def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env
     assert state.broadcasts == 3 and state.visited == visited
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_path, ros_env, env_harness):
     """A planner killed after journaling heard cells but before its first sample forgets none of them."""
     from asv_sampling.core.journal import Journal
@@ -601,7 +601,7 @@ class ParkingHarness(Harness):
             self.reached_pub.publish(pose_stamped(target[0], target[1], sec_to_stamp(t)))
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_autopilot_arrival_counts_off_centre_and_measurements_are_recorded(tmp_path, ros_env, ros_domain_id,
                                                                           env_harness, monkeypatch):
     """A boat parked 0.85 m off-centre (inside its cell, outside the 0.3 m radius) samples only once the

@@ -126,3 +126,14 @@ def enu_to_geodetic(x, y, lat0: float, lon0: float):
     if lat.ndim == 0:
         return float(lat), float(lon)
     return lat, lon
+
+
+def tangent_plane_crs(lat0: float, lon0: float) -> str:
+    """This map frame as a PROJ CRS, for pyproj/GDAL: the ellipsoidal orthographic projection at (lat0, lon0).
+
+    PROJ's ellipsoidal ``ortho`` (EPSG method 9840) is the same tangent plane as :func:`geodetic_to_enu`
+    (agreement ~1e-9 m, test/test_geotiff.py), so rasters and polygons reprojected into it land where the
+    bridge sends the boats.
+    """
+    _check_origin(lat0, lon0)
+    return f"+proj=ortho +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs +type=crs"

@@ -26,6 +26,7 @@ from ..grid import Grid
 from .arrays import load_npy, load_npz, save_npz
 from .bathymetry import BATHYMETRY_EXTENSIONS, bathymetry_scores, load_bathymetry, looks_like_bathymetry
 from .expressions import BandExpression, evaluate_band_expression
+from .geotiff import GDAL_EXTENSIONS, is_georeferenced, load_geotiff
 from .images import load_image, scores_from_image_array
 from .nav2 import YAML_EXTENSIONS, load_nav2_yaml, nav2_occupancy
 from .readers import IMAGE_EXTENSIONS, read_image_bands
@@ -50,6 +51,7 @@ FORMATS: tuple[ScoremapFormat, ...] = (
     ScoremapFormat("scores", (".npy",), load_npy),
     ScoremapFormat("scores", (".npz",), load_npz),
     ScoremapFormat("scores", IMAGE_EXTENSIONS, load_image),
+    ScoremapFormat("scores", GDAL_EXTENSIONS, load_geotiff, detect=is_georeferenced),
     ScoremapFormat("scores", YAML_EXTENSIONS, load_nav2_yaml),
     ScoremapFormat("bathymetry", BATHYMETRY_EXTENSIONS, load_bathymetry, detect=looks_like_bathymetry),
 )

@@ -1,0 +1,170 @@
+"""GeoTIFF loader: a raster written in a UTM zone lands where pyproj says, in the bridge's map frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+from affine import Affine
+from pyproj import Transformer
+from scipy.ndimage import binary_erosion
+
+from asv_sampling.core import geodesy
+from asv_sampling.core.scoremaps import LoaderError, load_scoremap
+from asv_sampling.core.scoremaps.geotiff import load_geotiff, utm_epsg
+
+# Near the eastern edge of UTM zone 32 (central meridian 9 E): grid north is ~2.6 deg off true north here,
+# so a loader that took UTM metres for the tangent plane would be tens of metres off at the corners.
+EPSG = 32632
+E0, N0 = 612_000.0, 6_650_000.0  # upper-left corner of the raster, metres
+PIX = 10.0
+H, W = 150, 200
+
+
+def write_ramp(path: Path, *, nodata_block: bool = False, transform: Affine | None = None, crs: object = EPSG) -> None:
+    """Two float64 bands holding each pixel centre's own easting/northing, offset so they stay > 0."""
+    cols, rows = np.meshgrid(np.arange(W), np.arange(H))
+    east = E0 + (cols + 0.5) * PIX
+    north = N0 - (rows + 0.5) * PIX
+    data = np.stack([east - (E0 - 1000.0), north - (N0 - H * PIX - 1000.0)]).astype(np.float64)
+    if nodata_block:
+        data[:, 20:40, 30:60] = -9999.0
+    profile = {
+        "driver": "GTiff", "width": W, "height": H, "count": 2, "dtype": "float64",
+        "crs": None if crs is None else rasterio.crs.CRS.from_epsg(crs),
+        "transform": transform or Affine(PIX, 0.0, E0, 0.0, -PIX, N0), "nodata": -9999.0,
+    }
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(data)
+
+
+def test_cell_centres_within_half_a_metre_of_pyproj(tmp_path):
+    tif = tmp_path / "ramp.tif"
+    write_ramp(tif)
+    ge = load_scoremap(tif, expression="b0", cell_size=10.0)
+    gn = load_scoremap(tif, expression="b1", cell_size=10.0)
+    assert ge.resolution == 10.0 and ge.geo_origin is not None
+    assert ge.shape == gn.shape and ge.origin == gn.origin
+    # cells off the raster's edge (bilinear needs the neighbours): the value is the UTM coordinate sampled
+    nav = ge.navigable & gn.navigable
+    cells = np.argwhere(binary_erosion(nav, iterations=1, border_value=0))
+    assert len(cells) > 0.8 * H * W
+    east = ge.scores[cells[:, 0], cells[:, 1]] + (E0 - 1000.0)
+    north = gn.scores[cells[:, 0], cells[:, 1]] + (N0 - H * PIX - 1000.0)
+    lon, lat = Transformer.from_crs(f"EPSG:{EPSG}", "EPSG:4326", always_xy=True).transform(east, north)
+    x, y = geodesy.geodetic_to_enu(lat, lon, *ge.geo_origin)
+    cx = ge.origin[0] + (cells[:, 1] + 0.5) * ge.resolution
+    cy = ge.origin[1] + (cells[:, 0] + 0.5) * ge.resolution
+    err = np.hypot(x - cx, y - cy)
+    assert err.max() < 0.5, err.max()  # measured: 1.5 mm
+    # the map origin is geo_origin, and the grid covers the raster's footprint
+    lat0, lon0 = ge.geo_origin
+    e_c, n_c = Transformer.from_crs("EPSG:4326", f"EPSG:{EPSG}", always_xy=True).transform(lon0, lat0)
+    assert E0 < e_c < E0 + W * PIX and N0 - H * PIX < n_c < N0
+
+
+def test_tangent_plane_crs_is_geodesy():
+    lat0, lon0 = 59.95, 10.71
+    t = Transformer.from_crs("EPSG:4326", geodesy.tangent_plane_crs(lat0, lon0), always_xy=True)
+    for x, y in [(1500.0, -800.0), (-4000.0, 3000.0)]:
+        lat, lon = geodesy.enu_to_geodetic(x, y, lat0, lon0)
+        px, py = t.transform(lon, lat)
+        assert abs(px - x) < 1e-6 and abs(py - y) < 1e-6
+
+
+def test_nodata_is_not_navigable_and_outside_cells_too(tmp_path):
+    tif = tmp_path / "holes.tif"
+    write_ramp(tif, nodata_block=True)
+    g = load_geotiff(tif, expression="b0", cell_size=10.0)
+    # the hole: file rows 20..40, cols 30..60 -> a block of non-navigable cells in the middle of water
+    e = E0 + 45 * PIX
+    n = N0 - 30 * PIX
+    lon, lat = Transformer.from_crs(f"EPSG:{EPSG}", "EPSG:4326", always_xy=True).transform(e, n)
+    x, y = geodesy.geodetic_to_enu(lat, lon, *g.geo_origin)
+    assert not g.is_navigable(g.cell_at(x, y))
+    assert g.scores[g.cell_at(x, y)] == 0.0
+    # the grid is axis-aligned with true north, the raster with UTM grid north: corners fall outside it
+    assert not g.navigable[0, 0] or not g.navigable[-1, -1] or not g.navigable[0, -1] or not g.navigable[-1, 0]
+    assert g.navigable.sum() > 0.8 * H * W
+
+
+def test_default_cell_size_is_the_pixel_size(tmp_path):
+    tif = tmp_path / "ramp.tif"
+    write_ramp(tif)
+    g = load_geotiff(tif, expression="b0")
+    assert 9.5 <= g.resolution <= 10.5
+
+
+def test_bbox_crops_and_empty_window_is_an_error(tmp_path):
+    tif = tmp_path / "ramp.tif"
+    write_ramp(tif)
+    full = load_geotiff(tif, expression="b0", cell_size=20.0)
+    lat0, lon0 = full.geo_origin
+    small = load_geotiff(tif, expression="b0", cell_size=20.0, bbox=[lon0 - 0.002, lat0 - 0.001, lon0 + 0.002, lat0 + 0.001])
+    assert small.shape[0] < full.shape[0] and small.shape[1] < full.shape[1]
+    with pytest.raises(LoaderError, match="do not overlap"):
+        load_geotiff(tif, expression="b0", bbox=[lon0 + 1.0, lat0, lon0 + 1.1, lat0 + 0.1])
+
+
+def test_missing_crs_and_rotated_transform_are_clear_errors(tmp_path):
+    plain = tmp_path / "nocrs.tif"
+    write_ramp(plain, crs=None)
+    with pytest.raises(LoaderError, match=r"nocrs\.tif: has no CRS.*gdal_edit"):
+        load_geotiff(plain, expression="b0")
+    rotated = tmp_path / "rot.tif"
+    write_ramp(rotated, transform=Affine(PIX, 2.0, E0, 1.0, -PIX, N0))
+    with pytest.raises(LoaderError, match=r"rot\.tif: geotransform is rotated"):
+        load_geotiff(rotated, expression="b0")
+    with pytest.raises(LoaderError, match=r"projection must be one of"):
+        load_geotiff(tmp_path / "rot.tif", projection="mercator")
+    junk = tmp_path / "junk.tif"
+    junk.write_bytes(b"not a tiff")
+    with pytest.raises(LoaderError, match="junk.tif"):
+        load_scoremap(junk)
+
+
+def test_all_nodata_is_an_error(tmp_path):
+    tif = tmp_path / "empty.tif"
+    with rasterio.open(tif, "w", driver="GTiff", width=10, height=10, count=1, dtype="float32", crs="EPSG:32632",
+                       transform=Affine(5.0, 0, E0, 0, -5.0, N0), nodata=0.0) as ds:
+        ds.write(np.zeros((1, 10, 10), np.float32))
+    with pytest.raises(LoaderError, match="every pixel .* is no-data"):
+        load_geotiff(tif)
+
+
+def test_band_expression_over_rgb_geotiff_and_dispatch(tmp_path):
+    """A georeferenced .tif goes to the GeoTIFF loader; the image loader's r/g/b names and checks apply."""
+    tif = tmp_path / "rgb.tif"
+    rgb = np.zeros((3, 40, 50), np.uint8)
+    rgb[0] = 40
+    rgb[1, :, 25:] = 200  # greener east half
+    rgb[1, :, :25] = 60
+    with rasterio.open(tif, "w", driver="GTiff", width=50, height=40, count=3, dtype="uint8", crs="EPSG:4326",
+                       transform=Affine(0.0001, 0, 10.7, 0, -0.0001, 59.95), photometric="RGB") as ds:
+        ds.write(rgb)
+    g = load_scoremap(tif, expression="(g - r) / (g + r)", cell_size=5.0, resampling="nearest")
+    assert g.geo_origin is not None and g.resolution == 5.0
+    nav = g.navigable
+    west = g.scores[:, : g.shape[1] // 3][nav[:, : g.shape[1] // 3]]
+    east = g.scores[:, -g.shape[1] // 3 :][nav[:, -g.shape[1] // 3 :]]
+    assert np.allclose(east, 160 / 240) and np.allclose(west, 20 / 100)
+    with pytest.raises(LoaderError, match="unknown band 'nir'"):
+        load_scoremap(tif, expression="nir - r")
+    with pytest.raises(LoaderError, match="negative"):
+        load_scoremap(tif, expression="r - g")
+
+
+def test_utm_projection_refuses_a_grid_the_bridge_would_misplace(tmp_path):
+    tif = tmp_path / "ramp.tif"
+    write_ramp(tif)
+    with pytest.raises(LoaderError, match="misplaces grid corners by up to"):
+        load_geotiff(tif, expression="b0", projection="utm", cell_size=10.0)
+    g = load_geotiff(tif, expression="b0", projection="utm", cell_size=10.0, max_misplacement=200.0)
+    assert g.resolution == 10.0
+
+
+def test_utm_zone_lookup():
+    assert utm_epsg(59.9, 10.7) == 32632
+    assert utm_epsg(-33.9, 18.4) == 32734

@@ -57,7 +57,7 @@ FORMATS: tuple[ScoremapFormat, ...] = (
 )
 KINDS = tuple(dict.fromkeys(f.kind for f in FORMATS))
 KNOWN_EXTENSIONS = tuple(dict.fromkeys(ext for f in FORMATS for ext in f.extensions))
-_GENERIC_OPTIONS = ["kind", "normalize"]
+_GENERIC_OPTIONS = ["kind", "normalize", "fence", "keep_out"]
 
 
 def _format_of(path: Path, kind: str | None) -> ScoremapFormat:
@@ -79,7 +79,9 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
     """Load any supported scoremap file, dispatching on :data:`FORMATS` by ``kind`` and extension.
 
     ``kind="bathymetry"`` reads .npy/.npz/.tif as depths (an .npz holding ``depth`` and no ``scores`` is
-    bathymetry automatically). ``band_expression`` is an alias of ``expression``. ``normalize=True`` rescales
+    bathymetry automatically). ``band_expression`` is an alias of ``expression``. ``fence`` / ``keep_out`` (polygon
+    files, ``core/areas.py``) make the cells outside the fence or inside a keep-out zone non-navigable (the grid
+    needs a ``geo_origin``). ``normalize=True`` rescales
     the scores so the maximum is 1 (the scale the policy was trained on). Other options go to the format's
     loader; an option the format does not take is an error naming it.
     """
@@ -91,6 +93,7 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
             raise LoaderError(f"{src}: give either expression or band_expression, not both")
         options["expression"] = options.pop("band_expression")
     normalize = options.pop("normalize", False)
+    area_options = {k: v for k in ("fence", "keep_out") if (v := options.pop(k, None)) is not None}
     if not isinstance(normalize, bool):
         raise LoaderError(f"{src}: option normalize must be true or false, got {normalize!r}")
     if kind is not None and kind not in KINDS:
@@ -103,6 +106,9 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
     require_file(p)
     loader = _format_of(p, kind).load
     accepted = [n for n, prm in inspect.signature(loader).parameters.items() if prm.kind is prm.KEYWORD_ONLY]
+    if area_options and "fence" in accepted:  # the format crops to the fence itself (GeoTIFF)
+        options.update(area_options)
+        area_options = {}
     for name in options:
         if name not in accepted:
             raise LoaderError(
@@ -110,6 +116,10 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
                 f"valid: {', '.join(accepted + _GENERIC_OPTIONS)}"
             )
     grid = loader(p, **options)
+    if area_options:
+        from ..areas import apply_area, load_area
+
+        grid = apply_area(grid, load_area(area_options.get("fence"), area_options.get("keep_out")))
     if normalize:
         peak = float(grid.scores.max())
         if peak > 0:

@@ -12,6 +12,7 @@ EXECUTABLES = {
     "run_experiments": "asv_sampling.cli.run_experiments:main",
     "fleet_mission": "asv_sampling.cli.fleet_mission:main",
     "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
+    "plan_survey": "asv_sampling.cli.plan_survey:main",
     "scoremap_publisher": "asv_sampling.nodes.scoremap_publisher:main",
     "planner": "asv_sampling.nodes.planner:main",
     "comms_emulator": "asv_sampling.nodes.comms_emulator:main",

@@ -168,3 +168,24 @@ def test_utm_projection_refuses_a_grid_the_bridge_would_misplace(tmp_path):
 def test_utm_zone_lookup():
     assert utm_epsg(59.9, 10.7) == 32632
     assert utm_epsg(-33.9, 18.4) == 32734
+
+
+def test_save_geotiff_round_trip_of_demo_bay(tmp_path):
+    """demo_bay written in its UTM zone (21N) and read back: same geo_origin frame, same scores where both see water."""
+    from asv_sampling.core.fields import demo_bay
+    from asv_sampling.core.scoremaps.geotiff import save_geotiff
+
+    bay = demo_bay()
+    tif = tmp_path / "bay_utm.tif"
+    save_geotiff(bay, tif)
+    with rasterio.open(tif) as ds:
+        assert ds.crs.to_epsg() == 32621 and ds.nodata == -1.0
+    back = load_scoremap(tif, cell_size=bay.resolution, geo_origin=bay.geo_origin)
+    both = 0
+    for r in range(2, bay.shape[0] - 2):
+        for c in range(2, bay.shape[1] - 4):
+            cell = back.cell_at(*bay.cell_center((r, c)))
+            if cell is not None and bay.navigable[r, c] and back.navigable[cell]:
+                both += 1
+                assert back.scores[cell] == pytest.approx(bay.scores[r, c], abs=0.05)
+    assert both > 0.8 * bay.navigable.sum()

@@ -372,3 +372,37 @@ def _check_misplacement(
             f"{src}: projection 'utm': the bridge's tangent plane misplaces grid corners by up to {worst:.2f} m "
             f"(limit max_misplacement={limit:g} m); use projection='enu' or a smaller area"
         )
+
+
+def save_geotiff(grid: Grid, path: str | Path, *, crs: str | int | None = None, cell_size: float | None = None) -> None:
+    """Write a georeferenced grid as a float32 GeoTIFF (non-navigable = nodata -1), by default in its UTM zone.
+
+    Why: the prior goes to QGIS next to the exports, and a demo field becomes the kind of file a field team
+    brings (a UTM raster), so the GeoTIFF path is exercised end to end.
+    """
+    import rasterio
+    from affine import Affine
+    from rasterio.crs import CRS
+    from rasterio.warp import Resampling, calculate_default_transform, reproject
+
+    if grid.geo_origin is None:
+        raise LoaderError(f"{path}: cannot write {grid.source} as a GeoTIFF: the grid has no geo_origin")
+    lat0, lon0 = grid.geo_origin
+    src_crs = CRS.from_proj4(tangent_plane_crs(lat0, lon0))
+    dst_crs = CRS.from_epsg(utm_epsg(lat0, lon0)) if crs is None else CRS.from_user_input(crs)
+    h, w = grid.shape
+    res = grid.resolution
+    src_t = Affine(res, 0.0, grid.origin[0], 0.0, -res, grid.origin[1] + h * res)
+    left, bottom, right, top = grid.origin[0], grid.origin[1], grid.origin[0] + w * res, grid.origin[1] + h * res
+    kw = {"resolution": cell_size} if cell_size is not None else {}
+    dst_t, dw, dh = calculate_default_transform(src_crs, dst_crs, w, h, left, bottom, right, top, **kw)
+    scores = np.where(np.flipud(grid.navigable), np.flipud(grid.scores), np.nan)
+    out = np.full((dh, dw), np.nan)
+    reproject(scores, out, src_transform=src_t, src_crs=src_crs, src_nodata=np.nan, dst_transform=dst_t,
+              dst_crs=dst_crs, dst_nodata=np.nan, resampling=Resampling.nearest)
+    data = np.where(np.isfinite(out), out, -1.0).astype(np.float32)
+    with _quiet_gdal(), rasterio.open(
+        path, "w", driver="GTiff", width=dw, height=dh, count=1, dtype="float32", crs=dst_crs, transform=dst_t,
+        nodata=-1.0, compress="deflate",
+    ) as ds:
+        ds.write(data[None])

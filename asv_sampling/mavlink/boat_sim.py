@@ -24,6 +24,8 @@ failsafe.cpp and AP_Arming behaviour:
 * GCS failsafe: only once a heartbeat from SYSID_MYGCS was seen; silent for FS_GCS_TIMEOUT, then after
   FS_TIMEOUT "GCS Failsafe" and FS_ACTION (Hold), not while in HOLD or RTL; "GCS Failsafe Cleared" after.
 * All times are autopilot (simulated) time; ``speedup`` runs it faster than the wall clock, like SITL.
+* Mission protocol and AUTO (``sim_mission``): uploads, downloads and clears like ArduPilot; AUTO (refused
+  without a mission) drives to the current item, MISSION_ITEM_REACHED / MISSION_CURRENT on each arrival.
 * Optional MAVLink 2 signing: outgoing messages signed, unsigned or wrongly signed input ignored.
 
 The motion is integrated on the WGS-84 ellipsoid (local radii); navigation distance and bearing use ArduPilot's
@@ -42,6 +44,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from .sim_mission import SimMission
 
 LOG = logging.getLogger("asv_sampling.boat_sim")
 
@@ -184,6 +188,7 @@ class BoatSim:
         self.ready_announced = False
         self.received: list[tuple[float, object]] = []  # (wall monotonic, msg) of SET_POSITION_TARGETs
         self._text_id = 0
+        self.mission = SimMission(self.mav, self.send, self.statustext)
 
     # ----- helpers ------------------------------------------------------------------------------------
     @property
@@ -247,7 +252,7 @@ class BoatSim:
             return False
         if self.t < self.cfg.mode_change_s or self.mode == MODE_INITIALISING or (
             mode in POSITION_MODES and not self.position_ok()
-        ):
+        ) or (mode == MODE_AUTO and not self.mission.has_mission):
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, "Flight mode change failed")
             return False
         old = self.mode
@@ -295,6 +300,10 @@ class BoatSim:
                 self.received.append((time.monotonic() if wall is None else wall, msg))
                 del self.received[:-1000]
                 self._handle_position_target(msg)
+            return
+        if mtype.startswith("MISSION_"):
+            if self._for_me(msg):
+                self.mission.handle(msg, self.t)
             return
         if mtype == "SET_MODE":
             if self._for_me(msg):
@@ -487,6 +496,7 @@ class BoatSim:
         if c.flicker and not self.flickered and self.mode == MODE_INITIALISING and self.t >= c.init_s * 0.5:
             self.flickered = True
             self.heartbeat(mode=MODE_MANUAL)  # SITL's early heartbeats may flicker; clients must not trust them
+        self.mission.tick(self.t)
         if self.t >= self.next_failsafe_check:
             self.next_failsafe_check = self.t + 0.1
             self._gcs_failsafe()
@@ -519,6 +529,15 @@ class BoatSim:
                 self.fs_triggered = False
                 self.statustext(mavlink2.MAV_SEVERITY_INFO, "GCS Failsafe Cleared")
 
+    def _auto_goal(self) -> tuple[float, float] | None:
+        """AUTO's goal: the current mission item; items already within WP_RADIUS are reached on the way."""
+        goal = self.mission.goal()
+        while goal is not None and ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])[0] <= self.cfg.wp_radius:
+            self.mission.arrived()
+            goal = self.mission.goal()
+        self.reached = False
+        return goal
+
     def _physics(self, dt: float) -> None:
         c = self.cfg
         goal: tuple[float, float] | None = None
@@ -526,6 +545,8 @@ class BoatSim:
             goal = self.target
         elif self.armed and self.mode == MODE_RTL and self.home is not None:
             goal = (self.home[0], self.home[1])
+        elif self.armed and self.mode == MODE_AUTO:
+            goal = self._auto_goal()
         want_speed, want_turn = 0.0, 0.0
         if goal is not None:
             dist, bearing = ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])

@@ -1,0 +1,203 @@
+"""Mission upload over the MAVLink mission protocol, and following an AUTO mission, without ROS.
+
+Why: an offline plan (``plan_survey``) must reach a boat the way a ground station sends it, so the boat flies it
+in AUTO even if the planning computer's link drops. The protocol (mavlink.io/en/services/mission.html):
+
+    GCS  MISSION_COUNT(n)            -> vehicle
+    GCS  <- MISSION_REQUEST_INT(seq) (legacy MISSION_REQUEST is answered too)
+    GCS  MISSION_ITEM_INT(seq)       -> ...  for seq = 0 .. n-1, in the order the vehicle asks
+    GCS  <- MISSION_ACK(type)        ACCEPTED ends it; any other type is an error naming the MAV_MISSION_RESULT
+
+Retries: MISSION_COUNT is re-sent when no request comes within ``item_timeout_s``, the last item is re-sent
+when the final ACK does not come; after ``retries`` silent periods in a row the upload fails with the stage it
+stalled at. Item 0 is home (ArduPilot overwrites it with its own); the survey waypoints are items 1..n.
+Progress in AUTO comes from MISSION_ITEM_REACHED and MISSION_CURRENT (:class:`MissionLink` records both).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from .client import MavlinkError, mavlink
+
+MAV_MISSION_TYPE_MISSION = 0
+
+
+class MissionUploadError(MavlinkError):
+    """The vehicle refused or never finished a mission upload; the message says which item and why."""
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MISSION_ITEM_INT; ``lat``/``lon`` degrees (sent as degE7), ``alt`` metres in ``frame``."""
+
+    command: int
+    lat: float
+    lon: float
+    alt: float = 0.0
+    frame: int = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    autocontinue: int = 1
+
+
+def result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else str(result)
+
+
+def waypoint_items(waypoints: Sequence[tuple[float, float]], home: tuple[float, float] | None = None) -> list[MissionItem]:
+    """Item 0 = home (default: the first waypoint), then one MAV_CMD_NAV_WAYPOINT per (lat, lon)."""
+    if not waypoints:
+        raise MissionUploadError("a mission needs at least one waypoint")
+    for i, (lat, lon) in enumerate(waypoints):
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise MissionUploadError(f"waypoint {i} = ({lat}, {lon}) is not (lat, lon) degrees")
+    h = home if home is not None else waypoints[0]
+    items = [MissionItem(mavlink.MAV_CMD_NAV_WAYPOINT, h[0], h[1], frame=mavlink.MAV_FRAME_GLOBAL)]
+    items += [MissionItem(mavlink.MAV_CMD_NAV_WAYPOINT, lat, lon) for lat, lon in waypoints]
+    return items
+
+
+class MissionLink:
+    """The mission side of one :class:`~asv_sampling.mavlink.client.MavlinkClient` (one per client).
+
+    It listens to the client's messages (its I/O thread) and sends through the client's link, so it needs no
+    socket of its own. ``reached`` lists MISSION_ITEM_REACHED seqs in arrival order; ``current`` the last
+    MISSION_CURRENT.
+    """
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self._cond = threading.Condition()
+        self._requests: list[tuple[float, int]] = []  # (stamp, seq) of MISSION_REQUEST(_INT)
+        self._ack: tuple[float, int] | None = None
+        self.reached: list[int] = []
+        self.current: int | None = None
+        client.add_listener(self._on_message)
+
+    # ----- from the client's I/O thread ----------------------------------------------------------------
+    def _on_message(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        if not mtype.startswith("MISSION_"):
+            return
+        with self._cond:
+            if mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                if getattr(msg, "mission_type", 0) == MAV_MISSION_TYPE_MISSION:
+                    self._requests.append((time.monotonic(), int(msg.seq)))
+            elif mtype == "MISSION_ACK":
+                if getattr(msg, "mission_type", 0) == MAV_MISSION_TYPE_MISSION:
+                    self._ack = (time.monotonic(), int(msg.type))
+            elif mtype == "MISSION_ITEM_REACHED":
+                self.reached.append(int(msg.seq))
+            elif mtype == "MISSION_CURRENT":
+                self.current = int(msg.seq)
+            else:
+                return
+            self._cond.notify_all()
+
+    # ----- sending -------------------------------------------------------------------------------------
+    def _target(self) -> tuple[int, int]:
+        return self.client.cfg.target_system, self.client.cfg.target_component
+
+    def _send(self, fn_name: str, *args: Any) -> None:
+        if not self.client._send(fn_name, *args):  # noqa: SLF001 - the client's one link, shared on purpose
+            raise MissionUploadError(f"could not write to {self.client.cfg.connection}")
+
+    def _send_item(self, seq: int, item: MissionItem) -> None:
+        ts, tc = self._target()
+        self._send("mission_item_int_send", ts, tc, seq, item.frame, item.command, 0, item.autocontinue,
+                   *item.params, int(round(item.lat * 1e7)), int(round(item.lon * 1e7)), float(item.alt),
+                   MAV_MISSION_TYPE_MISSION)
+
+    def upload(self, items: Sequence[MissionItem], *, item_timeout_s: float = 1.5, retries: int = 5,
+               timeout_s: float = 120.0) -> None:
+        """Upload ``items`` (seq = index); returns on MISSION_ACK ACCEPTED, raises MissionUploadError otherwise."""
+        if not items:
+            raise MissionUploadError("nothing to upload (an empty mission)")
+        n = len(items)
+        ts, tc = self._target()
+        with self._cond:
+            self._requests.clear()
+            self._ack = None
+            self.reached.clear()
+        t0 = time.monotonic()
+        deadline = t0 + timeout_s
+        self._send("mission_count_send", ts, tc, n, MAV_MISSION_TYPE_MISSION)
+        last_sent: int | None = None  # seq of the last item sent (None: only MISSION_COUNT so far)
+        silent = 0
+        with self._cond:
+            while True:
+                if self._ack is not None and self._ack[0] >= t0:
+                    result = self._ack[1]
+                    if result == mavlink.MAV_MISSION_ACCEPTED and last_sent == n - 1:
+                        return
+                    if result != mavlink.MAV_MISSION_ACCEPTED:
+                        at = "before any item" if last_sent is None else f"after item {last_sent} of {n}"
+                        raise MissionUploadError(
+                            f"vehicle refused the mission upload {at}: MISSION_ACK {result_name(result)}",
+                            self.client.statustexts()[-3:],
+                        )
+                    self._ack = None  # an ACCEPTED for an earlier upload: ignore it
+                if self._requests:
+                    _, seq = self._requests.pop(0)
+                    if not 0 <= seq < n:
+                        raise MissionUploadError(f"vehicle asked for item {seq}, the mission has {n} (0..{n - 1})")
+                    self._cond.release()
+                    try:
+                        self._send_item(seq, items[seq])
+                    finally:
+                        self._cond.acquire()
+                    last_sent = seq
+                    silent = 0
+                    continue
+                now = time.monotonic()
+                if now >= deadline:
+                    raise MissionUploadError(f"mission upload of {n} items not finished after {timeout_s:g} s")
+                if not self._cond.wait(min(item_timeout_s, deadline - now)):
+                    silent += 1
+                    if silent > retries:
+                        stage = ("no MISSION_REQUEST for item 0 after MISSION_COUNT" if last_sent is None
+                                 else f"no reply after item {last_sent} of {n}")
+                        raise MissionUploadError(
+                            f"mission upload failed: {stage} ({retries} retries of {item_timeout_s:g} s)",
+                            self.client.statustexts()[-3:],
+                        )
+                    self._cond.release()
+                    try:
+                        if last_sent is None:
+                            self._send("mission_count_send", ts, tc, n, MAV_MISSION_TYPE_MISSION)
+                        else:
+                            self._send_item(last_sent, items[last_sent])
+                    finally:
+                        self._cond.acquire()
+
+    def start(self, *, arm: bool = True, timeout_s: float = 5.0) -> None:
+        """Fly the uploaded mission: from item 1, AUTO mode, armed."""
+        ts, tc = self._target()
+        self._send("mission_set_current_send", ts, tc, 1)
+        self.client.set_mode("AUTO", timeout_s=timeout_s)
+        if arm:
+            self.client.arm(timeout_s=timeout_s)
+
+    def wait_reached(self, seq: int, timeout_s: float) -> list[int]:
+        """Block until MISSION_ITEM_REACHED(seq) has come; returns the reached list so far."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while seq not in self.reached:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise MissionUploadError(f"item {seq} not reached within {timeout_s:g} s (reached {self.reached})")
+                self._cond.wait(min(left, 0.2))
+            return list(self.reached)
+
+
+def upload_waypoints(client: Any, waypoints: Sequence[tuple[float, float]], home: tuple[float, float] | None = None,
+                     **kw: Any) -> MissionLink:
+    """Upload a survey's (lat, lon) waypoints as a mission (item 0 = home) and return the client's MissionLink."""
+    link = MissionLink(client)
+    link.upload(waypoint_items(waypoints, home), **kw)
+    return link

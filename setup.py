@@ -19,6 +19,7 @@ EXECUTABLES = {
     "kinematic_sim": "asv_sampling.nodes.kinematic_sim:main",
     "sim_clock": "asv_sampling.nodes.sim_clock:main",
     "mavlink_bridge": "asv_sampling.nodes.mavlink_bridge:main",
+    "sensor_sim": "asv_sampling.nodes.sensor_sim:main",
 }
 
 setup(

@@ -31,8 +31,10 @@ VISITS_OUT = "visits_out"
 VISITS_IN = "visits_in"
 FIX = "fix"
 VEHICLE_STATE = "vehicle_state"
+SENSOR = "sensor"  # sensor_msgs/Temperature: the measured value at the boat (nodes/sensor_sim.py, docs/FIELDS.md)
 
 POSE_DEPTH = 10
+SENSOR_DEPTH = 10
 VISITS_DEPTH = 50
 
 BOAT_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -70,3 +72,7 @@ def pose_qos() -> QoSProfile:
 
 def visits_qos() -> QoSProfile:
     return reliable_qos(VISITS_DEPTH)
+
+
+def sensor_qos() -> QoSProfile:
+    return reliable_qos(SENSOR_DEPTH)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -69,7 +70,11 @@ def test_upload_wpl_file_and_fly_it_in_auto(boat, tmp_path) -> None:
     for seq, (x, y) in enumerate(square, start=1):
         bx, by = positions[seq]
         assert math.hypot(bx - x, by - y) <= srv.sim.cfg.wp_radius + 0.5
-    assert srv.sim.mission.complete and "Mission Complete" in c.statustexts()
+    assert srv.sim.mission.complete
+    deadline = time.monotonic() + 5.0  # the text follows MISSION_ITEM_REACHED on the wire
+    while "Mission Complete" not in c.statustexts():
+        assert time.monotonic() < deadline, c.statustexts()
+        time.sleep(0.02)
 
 
 @pytest.mark.timeout(60)
@@ -106,3 +111,22 @@ def test_silent_vehicle_is_a_clear_error(boat) -> None:
     srv.sim.mission.handle = lambda msg, t: True  # swallows everything
     with pytest.raises(MissionUploadError, match="no MISSION_REQUEST for item 0 after MISSION_COUNT"):
         MissionLink(c).upload(waypoint_items([(LAT0, LON0)]), item_timeout_s=0.2, retries=2)
+
+
+@pytest.mark.timeout(90)
+def test_upload_mission_cli_flies_a_plan_file(tmp_path, capsys) -> None:
+    """plan file -> upload_mission --start --wait against the simulator: every waypoint reached, boat left in AUTO."""
+    from asv_sampling.cli.upload_mission import main
+    from asv_sampling.core.missionfiles import MissionPlan, write_plan
+
+    srv = BoatSimServer(fast_cfg(speedup=20.0), tcp_port=0).start()
+    try:
+        wps = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0)]]
+        write_plan(tmp_path / "boat0.plan", MissionPlan(wps, (LAT0, LON0)))
+        assert main([str(tmp_path / "boat0.plan"), "--connection", srv.connection_string, "--start", "--wait"]) == 0
+        assert srv.sim.mission.reached == [1, 2, 3] and srv.sim.mode == MODE_AUTO
+        assert "reached waypoint 3 of 3" in capsys.readouterr().out
+        assert main([str(tmp_path / "none.plan"), "--connection", srv.connection_string]) == 2
+        assert "plan file does not exist" in capsys.readouterr().err
+    finally:
+        srv.stop()

@@ -173,13 +173,18 @@ class SimMission:
         return (it.lat, it.lon)
 
     def arrived(self) -> None:
-        """The boat reached the current item: report it and move on (or complete the mission)."""
+        """The boat reached the current item: move on (or complete the mission), then report it.
+
+        State first, messages after: a ground station that hears MISSION_ITEM_REACHED sees the new state.
+        """
         seq = self.current
         self.reached.append(seq)
-        self._send(self.mav.mission_item_reached_encode(seq))
         if seq + 1 < len(self.items):
             self.current = seq + 1
-            self._send(self.mav.mission_current_encode(self.current))
         else:
             self.complete = True
+        self._send(self.mav.mission_item_reached_encode(seq))
+        if self.complete:
             self._text(mavlink2.MAV_SEVERITY_INFO, "Mission Complete")
+        else:
+            self._send(self.mav.mission_current_encode(self.current))

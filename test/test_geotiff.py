@@ -23,26 +23,29 @@ PIX = 10.0
 H, W = 150, 200
 
 
-def write_ramp(path: Path, *, nodata_block: bool = False, transform: Affine | None = None, crs: object = EPSG) -> None:
+def write_ramp(path: Path, *, nodata_block: bool = False, transform: Affine | None = None, crs: object = EPSG,
+               pix: float = PIX) -> None:
     """Two float64 bands holding each pixel centre's own easting/northing, offset so they stay > 0."""
-    cols, rows = np.meshgrid(np.arange(W), np.arange(H))
-    east = E0 + (cols + 0.5) * PIX
-    north = N0 - (rows + 0.5) * PIX
+    n = round(PIX / pix)
+    cols, rows = np.meshgrid(np.arange(W * n), np.arange(H * n))
+    east = E0 + (cols + 0.5) * pix
+    north = N0 - (rows + 0.5) * pix
     data = np.stack([east - (E0 - 1000.0), north - (N0 - H * PIX - 1000.0)]).astype(np.float64)
     if nodata_block:
         data[:, 20:40, 30:60] = -9999.0
     profile = {
-        "driver": "GTiff", "width": W, "height": H, "count": 2, "dtype": "float64",
+        "driver": "GTiff", "width": W * n, "height": H * n, "count": 2, "dtype": "float64",
         "crs": None if crs is None else rasterio.crs.CRS.from_epsg(crs),
-        "transform": transform or Affine(PIX, 0.0, E0, 0.0, -PIX, N0), "nodata": -9999.0,
+        "transform": transform or Affine(pix, 0.0, E0, 0.0, -pix, N0), "nodata": -9999.0,
     }
     with rasterio.open(path, "w", **profile) as ds:
         ds.write(data)
 
 
-def test_cell_centres_within_half_a_metre_of_pyproj(tmp_path):
+@pytest.mark.parametrize("pix", [PIX, 2.0])  # 2 m pixels under 10 m cells: read averaged to 4 m first
+def test_cell_centres_within_half_a_metre_of_pyproj(tmp_path, pix):
     tif = tmp_path / "ramp.tif"
-    write_ramp(tif)
+    write_ramp(tif, pix=pix)
     ge = load_scoremap(tif, expression="b0", cell_size=10.0)
     gn = load_scoremap(tif, expression="b1", cell_size=10.0)
     assert ge.resolution == 10.0 and ge.geo_origin is not None

@@ -92,6 +92,8 @@ def load_geotiff(
     outside and ``keep_out`` polygons become non-navigable. ``nodata`` overrides the file's no-data value.
     """
     import rasterio
+    from affine import Affine
+    from rasterio.enums import Resampling
     from rasterio.errors import CRSError, RasterioIOError
 
     p = Path(path)
@@ -118,9 +120,18 @@ def load_geotiff(
             crs = _crs_of(ds, src)
             _check_transform(ds, src)
             window, read_box = _window(ds, crs, box, src)
-            masked = ds.read(window=window, masked=True)
+            lat0, lon0 = origin_geo if origin_geo is not None else _centre(read_box)
+            dst_crs = _target_crs(projection, lat0, lon0)
+            native = _native_pixel_size(ds, window, crs, dst_crs)
+            cs = cs if cs is not None else float(f"{native:.3g}")  # the file's pixel size, 3 significant figures
+            # A fine orthomosaic under coarse cells: read it averaged to about half a cell (GDAL overviews when
+            # present), never the full-resolution stack. Not with a nodata override: sentinels must not be averaged.
+            factor = max(1, int(cs / (2.0 * native))) if nodata is None else 1
+            shape = (max(1, math.ceil(window.height / factor)), max(1, math.ceil(window.width / factor)))
+            masked = ds.read(window=window, masked=True, out_shape=(ds.count, *shape),
+                             resampling=Resampling.average if factor > 1 else Resampling.nearest)
             colour = [str(ci.name) for ci in ds.colorinterp]
-            src_transform = ds.window_transform(window)
+            src_transform = ds.window_transform(window) * Affine.scale(window.width / shape[1], window.height / shape[0])
             file_nodata = ds.nodata
     except RasterioIOError as exc:
         raise LoaderError(f"{src}: cannot be read by GDAL ({str(exc).splitlines()[0]})") from None
@@ -136,10 +147,7 @@ def load_geotiff(
         what = f"nodata {nodata if nodata is not None else file_nodata!r}"
         raise LoaderError(f"{src}: every pixel of the {valid.shape[0]}x{valid.shape[1]} window is no-data ({what})")
     scores = _score_pixels(data, valid, colour, expr, band_names, clip_negative, src)
-
-    lat0, lon0 = origin_geo if origin_geo is not None else _centre(read_box)
-    dst_crs = _target_crs(projection, lat0, lon0)
-    x0, y0, w, h, cs = _target_grid(crs, dst_crs, src_transform, valid.shape, read_box, cs, projection, lat0, lon0, src)
+    x0, y0, w, h = _target_grid(dst_crs, read_box, cs, src)
     values, inside = _resample(scores, valid, src_transform, crs, dst_crs, x0, y0, w, h, cs, resampling)
     if projection == "utm":
         # map frame = UTM metres relative to the UTM point of geo_origin
@@ -277,29 +285,20 @@ def _utm_of(dst_crs: Any, lat: float, lon: float) -> tuple[float, float]:
     return float(e), float(n)
 
 
-def _target_grid(
-    crs: Any,
-    dst_crs: Any,
-    src_transform: Any,
-    shape: tuple[int, int],
-    box: Sequence[float],
-    cs: float | None,
-    projection: str,
-    lat0: float,
-    lon0: float,
-    src: str,
-) -> tuple[float, float, int, int, float]:
-    """Lower-left corner (target CRS), width, height and cell size; edges on multiples of the cell size."""
-    from rasterio.warp import calculate_default_transform, transform_bounds
+def _native_pixel_size(ds: Any, window: Any, crs: Any, dst_crs: Any) -> float:
+    """The file's pixel size in target metres (GDAL's default output resolution for the window)."""
+    from rasterio.warp import calculate_default_transform
+
+    left, bottom, right, top = ds.window_bounds(window)
+    t, _, _ = calculate_default_transform(crs, dst_crs, int(window.width), int(window.height), left, bottom, right, top)
+    return float(max(abs(t.a), abs(t.e)))
+
+
+def _target_grid(dst_crs: Any, box: Sequence[float], cs: float, src: str) -> tuple[float, float, int, int]:
+    """Lower-left corner (target CRS), width and height; edges on multiples of the cell size."""
+    from rasterio.warp import transform_bounds
 
     xmin, ymin, xmax, ymax = transform_bounds("EPSG:4326", dst_crs, *box, densify_pts=21)
-    if cs is None:
-        left, top = src_transform.c, src_transform.f
-        right = left + src_transform.a * shape[1]
-        bottom = top + src_transform.e * shape[0]
-        t, _, _ = calculate_default_transform(crs, dst_crs, shape[1], shape[0], left, bottom, right, top)
-        cs = float(max(abs(t.a), abs(t.e)))
-        cs = float(f"{cs:.3g}")  # the file's pixel size, to 3 significant figures
     x0 = math.floor(xmin / cs) * cs
     y0 = math.floor(ymin / cs) * cs
     w = max(1, math.ceil((xmax - x0) / cs - 1e-9))
@@ -308,7 +307,7 @@ def _target_grid(
         raise LoaderError(
             f"{src}: cell_size {cs:g} m gives a {h}x{w} grid (more than {MAX_CELLS} cells); choose a larger cell_size"
         )
-    return x0, y0, w, h, cs
+    return x0, y0, w, h
 
 
 def _resample(

@@ -122,9 +122,18 @@ def test_upload_mission_cli_flies_a_plan_file(tmp_path, capsys) -> None:
     srv = BoatSimServer(fast_cfg(speedup=20.0), tcp_port=0).start()
     try:
         wps = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0)]]
-        write_plan(tmp_path / "boat0.plan", MissionPlan(wps, (LAT0, LON0)))
-        assert main([str(tmp_path / "boat0.plan"), "--connection", srv.connection_string, "--start", "--wait"]) == 0
+        fence = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(-5.0, -5.0), (25.0, -5.0), (25.0, 25.0), (-5.0, 25.0)]]
+        keep = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(5.0, 5.0), (10.0, 5.0), (7.0, 10.0)]]
+        write_plan(tmp_path / "boat0.plan", MissionPlan(wps, (LAT0, LON0), fence=[fence], keep_out=[keep]))
+        assert main([str(tmp_path / "boat0.plan"), "--connection", srv.connection_string, "--fence",
+                     str(tmp_path / "boat0.plan"), "--start", "--wait"]) == 0
         assert srv.sim.mission.reached == [1, 2, 3] and srv.sim.mode == MODE_AUTO
+        stored = srv.sim.fence.items  # the autopilot's geofence: 4 inclusion vertices, 3 exclusion vertices
+        assert [it.command for it in stored] == [5001] * 4 + [5002] * 3
+        assert [it.params[0] for it in stored] == [4.0] * 4 + [3.0] * 3
+        for it, (lat, lon) in zip(stored, fence + keep, strict=True):
+            assert abs(it.lat - lat) < 1e-7 and abs(it.lon - lon) < 1e-7
+        assert len(srv.sim.mission.items) == 4  # the fence upload left the mission alone
         assert "reached waypoint 3 of 3" in capsys.readouterr().out
         assert main([str(tmp_path / "none.plan"), "--connection", srv.connection_string]) == 2
         assert "plan file does not exist" in capsys.readouterr().err

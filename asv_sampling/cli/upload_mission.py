@@ -1,9 +1,10 @@
 """upload_mission: send a boat's planned survey (a WPL ``.waypoints`` or QGC ``.plan`` file) to its autopilot.
 
-    upload_mission boat0.waypoints --connection udp:0.0.0.0:14550 [--start] [--wait]
+    upload_mission boat0.waypoints --connection udp:0.0.0.0:14550 [--fence AREA] [--start] [--wait]
 
 Over the MAVLink mission protocol (``mavlink.mission``), no ROS. ``--start`` then switches the boat to AUTO and
-arms it (after waiting for GPS/EKF readiness); ``--wait`` follows MISSION_ITEM_REACHED to the last waypoint.
+arms it (after waiting for GPS/EKF readiness); ``--fence`` first uploads the autopilot's geofence
+(mission type FENCE) from a GeoJSON/KML/``.plan`` area, e.g. the ``.plan`` itself; ``--wait`` follows MISSION_ITEM_REACHED to the last waypoint.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 "to an ArduPilot boat over MAVLink, optionally start it in AUTO.")
     p.add_argument("mission", help="mission file: .waypoints (WPL 110) or .plan (QGroundControl)")
     p.add_argument("--connection", required=True, help="MAVLink connection string, e.g. udp:0.0.0.0:14550, tcp:host:5760")
+    p.add_argument("--fence", metavar="AREA", help="also upload this survey area as the autopilot's geofence "
+                   "(GeoJSON, KML or a .plan's geoFence)")
     p.add_argument("--start", action="store_true", help="after the upload: wait until ready, AUTO, arm")
     p.add_argument("--wait", action="store_true", help="with --start: block until the last waypoint is reached")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds to wait for the mission (%(default)s)")
@@ -42,22 +45,27 @@ def read_mission(path: str) -> tuple[tuple[float, float] | None, list[tuple[floa
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from ..core.areas import AreaError, load_area
     from ..core.missionfiles import MissionFileError
     from ..mavlink.client import MavlinkClient, MavlinkError
-    from ..mavlink.mission import upload_waypoints
+    from ..mavlink.mission import MAV_MISSION_TYPE_FENCE, fence_items, upload_waypoints
 
     try:
         home, waypoints = read_mission(args.mission)
+        fence = fence_items(load_area(args.fence)) if args.fence else None
         if not waypoints:
             raise MissionFileError(f"{args.mission}: holds no MAV_CMD_NAV_WAYPOINT item")
         overrides = {"signing_key_file": args.signing_key} if args.signing_key else {}
         client = MavlinkClient(args.connection, **overrides)
-    except (MissionFileError, ValueError, MavlinkError) as exc:
+    except (AreaError, MissionFileError, ValueError, MavlinkError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     try:
         client.connect(30.0)
         link = upload_waypoints(client, waypoints, home)
+        if fence is not None:
+            link.upload(fence, mission_type=MAV_MISSION_TYPE_FENCE)
+            print(f"{PROG}: uploaded the geofence ({len(fence)} items) from {args.fence}")
         print(f"{PROG}: uploaded {len(waypoints)} waypoints (+ home) to {args.connection}")
         if args.start:
             client.wait_ready(120.0)

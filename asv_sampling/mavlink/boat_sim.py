@@ -24,7 +24,7 @@ failsafe.cpp and AP_Arming behaviour:
 * GCS failsafe: only once a heartbeat from SYSID_MYGCS was seen; silent for FS_GCS_TIMEOUT, then after
   FS_TIMEOUT "GCS Failsafe" and FS_ACTION (Hold), not while in HOLD or RTL; "GCS Failsafe Cleared" after.
 * All times are autopilot (simulated) time; ``speedup`` runs it faster than the wall clock, like SITL.
-* Mission protocol and AUTO (``sim_mission``): uploads, downloads and clears like ArduPilot; AUTO (refused
+* Mission protocol and AUTO (``sim_mission``): mission and fence uploads, downloads, clears like ArduPilot; AUTO (refused
   without a mission) drives to the current item, MISSION_ITEM_REACHED / MISSION_CURRENT on each arrival.
 * Optional MAVLink 2 signing: outgoing messages signed, unsigned or wrongly signed input ignored.
 
@@ -45,7 +45,7 @@ from dataclasses import dataclass, fields
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .sim_mission import SimMission
+from .sim_mission import FENCE_COMMANDS, MAV_MISSION_TYPE_FENCE, SimMission
 
 LOG = logging.getLogger("asv_sampling.boat_sim")
 
@@ -189,6 +189,8 @@ class BoatSim:
         self.received: list[tuple[float, object]] = []  # (wall monotonic, msg) of SET_POSITION_TARGETs
         self._text_id = 0
         self.mission = SimMission(self.mav, self.send, self.statustext)
+        self.fence = SimMission(self.mav, self.send, self.statustext, mission_type=MAV_MISSION_TYPE_FENCE,
+                                commands=FENCE_COMMANDS, home_item=False)
 
     # ----- helpers ------------------------------------------------------------------------------------
     @property
@@ -303,7 +305,7 @@ class BoatSim:
             return
         if mtype.startswith("MISSION_"):
             if self._for_me(msg):
-                self.mission.handle(msg, self.t)
+                self.mission.handle(msg, self.t) or self.fence.handle(msg, self.t)
             return
         if mtype == "SET_MODE":
             if self._for_me(msg):
@@ -497,6 +499,7 @@ class BoatSim:
             self.flickered = True
             self.heartbeat(mode=MODE_MANUAL)  # SITL's early heartbeats may flicker; clients must not trust them
         self.mission.tick(self.t)
+        self.fence.tick(self.t)
         if self.t >= self.next_failsafe_check:
             self.next_failsafe_check = self.t + 0.1
             self._gcs_failsafe()

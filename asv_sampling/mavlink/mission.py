@@ -11,6 +11,9 @@ in AUTO even if the planning computer's link drops. The protocol (mavlink.io/en/
 Retries: MISSION_COUNT is re-sent when no request comes within ``item_timeout_s``, the last item is re-sent
 when the final ACK does not come; after ``retries`` silent periods in a row the upload fails with the stage it
 stalled at. Item 0 is home (ArduPilot overwrites it with its own); the survey waypoints are items 1..n.
+The autopilot's geofence goes up the same way with ``mission_type`` FENCE (:func:`fence_items`: the survey
+area's polygons as MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION, circles as _CIRCLE_*), so the boat
+itself keeps to the area the grid was cut to even when the planner's link is down.
 Progress in AUTO comes from MISSION_ITEM_REACHED and MISSION_CURRENT (:class:`MissionLink` records both).
 """
 
@@ -24,7 +27,7 @@ from typing import Any
 
 from .client import MavlinkError, mavlink
 
-MAV_MISSION_TYPE_MISSION = 0
+MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE = 0, 1
 
 
 class MissionUploadError(MavlinkError):
@@ -62,6 +65,22 @@ def waypoint_items(waypoints: Sequence[tuple[float, float]], home: tuple[float, 
     return items
 
 
+def fence_items(area: Any) -> list[MissionItem]:
+    """A ``core.areas.SurveyArea`` as fence items: each polygon's vertices (param1 = vertex count), then circles."""
+    items: list[MissionItem] = []
+    frame = mavlink.MAV_FRAME_GLOBAL
+    for rings, cmd in ((area.fence_rings(), mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION),
+                       (area.keep_out_rings(), mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)):
+        for ring in rings:
+            items += [MissionItem(cmd, lat, lon, frame=frame, params=(float(len(ring)), 0.0, 0.0, 0.0)) for lat, lon in ring]
+    for lat, lon, radius, inclusion in area.circles:
+        cmd = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if inclusion else mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        items.append(MissionItem(cmd, lat, lon, frame=frame, params=(float(radius), 0.0, 0.0, 0.0)))
+    if not items:
+        raise MissionUploadError(f"{area.source}: the survey area has no fence or keep-out polygon to upload")
+    return items
+
+
 class MissionLink:
     """The mission side of one :class:`~asv_sampling.mavlink.client.MavlinkClient` (one per client).
 
@@ -75,6 +94,7 @@ class MissionLink:
         self._cond = threading.Condition()
         self._requests: list[tuple[float, int]] = []  # (stamp, seq) of MISSION_REQUEST(_INT)
         self._ack: tuple[float, int] | None = None
+        self._type = MAV_MISSION_TYPE_MISSION  # the mission type being uploaded
         self.reached: list[int] = []
         self.current: int | None = None
         client.add_listener(self._on_message)
@@ -86,10 +106,10 @@ class MissionLink:
             return
         with self._cond:
             if mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                if getattr(msg, "mission_type", 0) == MAV_MISSION_TYPE_MISSION:
+                if getattr(msg, "mission_type", 0) == self._type:
                     self._requests.append((time.monotonic(), int(msg.seq)))
             elif mtype == "MISSION_ACK":
-                if getattr(msg, "mission_type", 0) == MAV_MISSION_TYPE_MISSION:
+                if getattr(msg, "mission_type", 0) == self._type:
                     self._ack = (time.monotonic(), int(msg.type))
             elif mtype == "MISSION_ITEM_REACHED":
                 self.reached.append(int(msg.seq))
@@ -111,11 +131,14 @@ class MissionLink:
         ts, tc = self._target()
         self._send("mission_item_int_send", ts, tc, seq, item.frame, item.command, 0, item.autocontinue,
                    *item.params, int(round(item.lat * 1e7)), int(round(item.lon * 1e7)), float(item.alt),
-                   MAV_MISSION_TYPE_MISSION)
+                   self._type)
 
     def upload(self, items: Sequence[MissionItem], *, item_timeout_s: float = 1.5, retries: int = 5,
-               timeout_s: float = 120.0) -> None:
-        """Upload ``items`` (seq = index); returns on MISSION_ACK ACCEPTED, raises MissionUploadError otherwise."""
+               timeout_s: float = 120.0, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        """Upload ``items`` (seq = index); returns on MISSION_ACK ACCEPTED, raises MissionUploadError otherwise.
+
+        ``mission_type`` FENCE uploads the autopilot's geofence (:func:`fence_items`) instead of the mission.
+        """
         if not items:
             raise MissionUploadError("nothing to upload (an empty mission)")
         n = len(items)
@@ -123,10 +146,12 @@ class MissionLink:
         with self._cond:
             self._requests.clear()
             self._ack = None
-            self.reached.clear()
+            self._type = mission_type
+            if mission_type == MAV_MISSION_TYPE_MISSION:
+                self.reached.clear()
         t0 = time.monotonic()
         deadline = t0 + timeout_s
-        self._send("mission_count_send", ts, tc, n, MAV_MISSION_TYPE_MISSION)
+        self._send("mission_count_send", ts, tc, n, mission_type)
         last_sent: int | None = None  # seq of the last item sent (None: only MISSION_COUNT so far)
         silent = 0
         with self._cond:
@@ -169,7 +194,7 @@ class MissionLink:
                     self._cond.release()
                     try:
                         if last_sent is None:
-                            self._send("mission_count_send", ts, tc, n, MAV_MISSION_TYPE_MISSION)
+                            self._send("mission_count_send", ts, tc, n, mission_type)
                         else:
                             self._send_item(last_sent, items[last_sent])
                     finally:

@@ -13,6 +13,8 @@ hook lines. Behaviour taken from ArduPilot's MissionItemProtocol / AP_Mission:
 * item 0 is home (ArduPilot overwrites it), the mission proper starts at seq 1; download
   (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT), MISSION_CLEAR_ALL and
   MISSION_SET_CURRENT are answered too.
+* the geofence (mission_type FENCE) is a second store with the same protocol: polygon vertices and circles
+  (MAV_CMD_NAV_FENCE_*), no home item; it is stored, not enforced.
 * AUTO: the current item is the goal; on arrival MISSION_ITEM_REACHED(seq) and MISSION_CURRENT(next); after
   the last item "Mission Complete" and the boat stops (``complete``).
 """
@@ -24,8 +26,10 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-MAV_MISSION_TYPE_MISSION = 0
+MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE = 0, 1
 FLYABLE = {mavlink2.MAV_CMD_NAV_WAYPOINT}
+FENCE_COMMANDS = {mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+                  mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
 FRAMES = {mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink2.MAV_FRAME_GLOBAL_INT,
           mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
@@ -43,11 +47,20 @@ class StoredItem:
 
 
 class SimMission:
-    """Mission store and upload state machine; ``send`` writes one encoded message to the ground station."""
+    """Mission store and upload state machine; ``send`` writes one encoded message to the ground station.
+
+    One instance per mission type: ``mission_type`` 0 (the mission, item 0 = home, ``commands`` = what AUTO
+    flies) or 1 (the fence, ``commands`` = FENCE_COMMANDS, ``home_item=False``).
+    """
 
     def __init__(self, mav: mavlink2.MAVLink, send: Callable[[object], None], statustext: Callable[[int, str], None],
-                 *, max_items: int = 700, request_timeout_s: float = 1.0, upload_timeout_s: float = 8.0) -> None:
+                 *, max_items: int = 700, request_timeout_s: float = 1.0, upload_timeout_s: float = 8.0,
+                 mission_type: int = MAV_MISSION_TYPE_MISSION, commands: set[int] = FLYABLE,
+                 home_item: bool = True) -> None:
         self.mav = mav
+        self.mission_type = mission_type
+        self.commands = commands
+        self.home_item = home_item
         self._send = send
         self._text = statustext
         self.max_items = max_items
@@ -67,18 +80,18 @@ class SimMission:
 
     # ----- protocol ----------------------------------------------------------------------------------
     def _ack(self, result: int, peer: tuple[int, int]) -> None:
-        self._send(self.mav.mission_ack_encode(peer[0], peer[1], result, MAV_MISSION_TYPE_MISSION))
+        self._send(self.mav.mission_ack_encode(peer[0], peer[1], result, self.mission_type))
 
     def _request(self, seq: int, t: float) -> None:
         self._rx_requested_at = t
         self.requests_sent += 1
-        self._send(self.mav.mission_request_int_encode(self._rx_peer[0], self._rx_peer[1], seq, MAV_MISSION_TYPE_MISSION))
+        self._send(self.mav.mission_request_int_encode(self._rx_peer[0], self._rx_peer[1], seq, self.mission_type))
 
     def handle(self, msg: object, t: float) -> bool:
-        """Take a MISSION_* message (True if it was one); ``t`` is autopilot time."""
+        """Take a MISSION_* message of this store's mission type (True if taken); ``t`` is autopilot time."""
         mtype = msg.get_type()  # type: ignore[attr-defined]
-        if not mtype.startswith("MISSION_") or getattr(msg, "mission_type", 0) != MAV_MISSION_TYPE_MISSION:
-            return mtype.startswith("MISSION_")
+        if not mtype.startswith("MISSION_") or getattr(msg, "mission_type", 0) != self.mission_type:
+            return False
         peer = (msg.get_srcSystem(), msg.get_srcComponent())  # type: ignore[attr-defined]
         if mtype == "MISSION_COUNT":
             if msg.count > self.max_items:  # type: ignore[attr-defined]
@@ -92,14 +105,14 @@ class SimMission:
         elif mtype == "MISSION_ITEM_INT":
             self._on_item(msg, peer, t)
         elif mtype == "MISSION_REQUEST_LIST":
-            self._send(self.mav.mission_count_encode(peer[0], peer[1], len(self.items), MAV_MISSION_TYPE_MISSION))
+            self._send(self.mav.mission_count_encode(peer[0], peer[1], len(self.items), self.mission_type))
         elif mtype in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             seq = int(msg.seq)  # type: ignore[attr-defined]
             if 0 <= seq < len(self.items):
                 it = self.items[seq]
                 self._send(self.mav.mission_item_int_encode(
                     peer[0], peer[1], seq, it.frame, it.command, int(seq == self.current), it.autocontinue,
-                    *it.params, int(round(it.lat * 1e7)), int(round(it.lon * 1e7)), it.alt, MAV_MISSION_TYPE_MISSION))
+                    *it.params, int(round(it.lat * 1e7)), int(round(it.lon * 1e7)), it.alt, self.mission_type))
             else:
                 self._ack(mavlink2.MAV_MISSION_INVALID_SEQUENCE, peer)
         elif mtype == "MISSION_CLEAR_ALL":
@@ -126,7 +139,7 @@ class SimMission:
         error = None
         if msg.frame not in FRAMES:  # type: ignore[attr-defined]
             error = mavlink2.MAV_MISSION_UNSUPPORTED_FRAME
-        elif seq > 0 and msg.command not in FLYABLE:  # type: ignore[attr-defined]
+        elif (seq > 0 or not self.home_item) and msg.command not in self.commands:  # type: ignore[attr-defined]
             error = mavlink2.MAV_MISSION_UNSUPPORTED
         elif not -90.0 <= lat <= 90.0:
             error = mavlink2.MAV_MISSION_INVALID_PARAM5_X

@@ -13,7 +13,6 @@ from asv_sampling.mavlink.boat_sim import MODE_AUTO, BoatSimConfig, BoatSimServe
 from asv_sampling.mavlink.client import MavlinkClient, ModeChangeRefused, mavlink
 from asv_sampling.mavlink.mission import (
     MissionItem,
-    MissionLink,
     MissionUploadError,
     upload_waypoints,
     waypoint_items,
@@ -51,6 +50,7 @@ def test_upload_wpl_file_and_fly_it_in_auto(boat, tmp_path) -> None:
     write_wpl(tmp_path / "boat0.waypoints", [enu_to_geodetic(x, y, LAT0, LON0) for x, y in square], (LAT0, LON0))
     home, wps = read_wpl(tmp_path / "boat0.waypoints")
     link = upload_waypoints(c, wps, home)
+    assert link is c.mission()  # one MissionLink per client
     stored = srv.sim.mission.items
     assert len(stored) == len(wps) + 1 and srv.sim.mission.uploads == 1
     for it, (lat, lon) in zip(stored[1:], wps, strict=True):
@@ -80,7 +80,7 @@ def test_upload_wpl_file_and_fly_it_in_auto(boat, tmp_path) -> None:
 @pytest.mark.timeout(60)
 def test_upload_survives_lost_messages_and_reports_refusals(boat) -> None:
     srv, c = boat
-    link = MissionLink(c)
+    link = c.mission()
     # the vehicle loses every other request's answer: drop the first copy of items 1 and 3 on their way in
     dropped: set[int] = set()
     handle = srv.sim.mission.handle
@@ -110,7 +110,7 @@ def test_silent_vehicle_is_a_clear_error(boat) -> None:
     srv, c = boat
     srv.sim.mission.handle = lambda msg, t: True  # swallows everything
     with pytest.raises(MissionUploadError, match="no MISSION_REQUEST for item 0 after MISSION_COUNT"):
-        MissionLink(c).upload(waypoint_items([(LAT0, LON0)]), item_timeout_s=0.2, retries=2)
+        c.mission().upload(waypoint_items([(LAT0, LON0)]), item_timeout_s=0.2, retries=2)
 
 
 @pytest.mark.timeout(90)

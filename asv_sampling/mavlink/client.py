@@ -120,6 +120,7 @@ class MavlinkClient:
         self._link_listeners: list[Callable[[bool], None]] = []
         self._last_hb = -1e9
         self._streams_requested_at: float | None = None
+        self._mission: Any = None
 
     # ----- plumbing --------------------------------------------------------------------------------
     def add_listener(self, fn: Callable[[Any], None]) -> None:
@@ -136,6 +137,10 @@ class MavlinkClient:
 
     def _send(self, fn_name: str, *args: Any) -> bool:
         return self._link.send(fn_name, *args)
+
+    def send_message(self, fn_name: str, *args: Any) -> bool:
+        """Send one message by its pymavlink ``<name>_send`` method (protocol modules such as ``mission``)."""
+        return self._send(fn_name, *args)
 
     @property
     def target_system(self) -> int:
@@ -425,3 +430,20 @@ class MavlinkClient:
     def hold(self, timeout_s: float = 5.0) -> None:
         self._targets.clear()
         self.set_mode(MODE_HOLD, timeout_s=timeout_s)
+
+    # ----- missions (mavlink.mission) ----------------------------------------------------------------------
+    def mission(self) -> Any:
+        """This vehicle's :class:`~asv_sampling.mavlink.mission.MissionLink` (mission/fence upload, AUTO progress)."""
+        if self._mission is None:
+            from .mission import MissionLink
+
+            self._mission = MissionLink(self)
+        return self._mission
+
+    def upload_mission(self, waypoints: Any, home: tuple[float, float] | None = None, **kw: Any) -> Any:
+        """Upload (lat, lon) waypoints as the AUTO mission (item 0 = home); returns the MissionLink."""
+        from .mission import waypoint_items
+
+        link = self.mission()
+        link.upload(waypoint_items(waypoints, home), **kw)
+        return link

@@ -25,7 +25,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .client import MavlinkError, mavlink
+from .errors import MavlinkError
+from .protocol import mavlink
 
 MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE = 0, 1
 
@@ -82,7 +83,7 @@ def fence_items(area: Any) -> list[MissionItem]:
 
 
 class MissionLink:
-    """The mission side of one :class:`~asv_sampling.mavlink.client.MavlinkClient` (one per client).
+    """The mission side of one :class:`~asv_sampling.mavlink.client.MavlinkClient` (``client.mission()``).
 
     It listens to the client's messages (its I/O thread) and sends through the client's link, so it needs no
     socket of its own. ``reached`` lists MISSION_ITEM_REACHED seqs in arrival order; ``current`` the last
@@ -124,7 +125,7 @@ class MissionLink:
         return self.client.cfg.target_system, self.client.cfg.target_component
 
     def _send(self, fn_name: str, *args: Any) -> None:
-        if not self.client._send(fn_name, *args):  # noqa: SLF001 - the client's one link, shared on purpose
+        if not self.client.send_message(fn_name, *args):
             raise MissionUploadError(f"could not write to {self.client.cfg.connection}")
 
     def _send_item(self, seq: int, item: MissionItem) -> None:
@@ -223,6 +224,4 @@ class MissionLink:
 def upload_waypoints(client: Any, waypoints: Sequence[tuple[float, float]], home: tuple[float, float] | None = None,
                      **kw: Any) -> MissionLink:
     """Upload a survey's (lat, lon) waypoints as a mission (item 0 = home) and return the client's MissionLink."""
-    link = MissionLink(client)
-    link.upload(waypoint_items(waypoints, home), **kw)
-    return link
+    return client.upload_mission(waypoints, home, **kw)

@@ -76,3 +76,13 @@ def test_help_and_bad_truth_exit_cleanly(ros_env, tmp_path):
     out = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.sensor_sim", "--ros-args", "-p",
                           f"truth:={tmp_path}/none.tif"], capture_output=True, text=True, timeout=60, env=ros_env)
     assert out.returncode == 2 and "truth file does not exist" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_shipped_params_file_matches_the_declared_defaults(tmp_path, monkeypatch):
+    """config/sensor_sim.yaml equals the code's defaults, and its node key reaches a namespaced sensor_sim."""
+    from rosharness import check_shipped_params
+
+    from asv_sampling.nodes.sensor_sim import SPECS
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
+    check_shipped_params(tmp_path, "sensor_sim.yaml", "/**/sensor_sim", SPECS, "sensor_sim", ("noise_std", 0.5), "/boat2")

@@ -18,6 +18,7 @@
     link_timeout: 3.0                  # s without a vehicle heartbeat = link lost
     heartbeat_rate: 1.0                # GCS heartbeats per autopilot second
     telemetry_rate: 5.0                # GLOBAL_POSITION_INT per autopilot second
-    resend_period: 1.0                 # autopilot s between target re-sends
+    progress_timeout: 30.0             # autopilot s without progress to the target: re-issue once, then "stuck"
+    end_action: loiter                 # when planner/status is done/failed: loiter (GUIDED at the last target) | rtl | hold
     signing_key_file: ""               # MAVLink 2 signing key ('' = none)
-    hold_on_exit: true                 # HOLD when the node stops
+    hold_on_exit: true                 # HOLD when the node stops before the mission is over

@@ -13,7 +13,7 @@ import pytest
 
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
-from asv_sampling.mavlink.boat_sim import MODE_HOLD, BoatSimConfig, BoatSimServer
+from asv_sampling.mavlink.boat_sim import MODE_GUIDED, MODE_HOLD, BoatSimConfig, BoatSimServer
 from asv_sampling.procs import stop_process
 
 rclpy = pytest.importorskip("rclpy")
@@ -34,7 +34,7 @@ def field() -> Grid:
 
 
 class Harness(Probe):
-    """Test-side node: publishes /scoremap and waypoints, collects pose and vehicle_state of boat0."""
+    """Test-side node: publishes /scoremap, waypoints and planner/status; collects boat0's pose, fix, state, arrivals."""
 
     def __init__(self, monkeypatch, env: dict[str, str]) -> None:
         from geometry_msgs.msg import PoseStamped
@@ -48,16 +48,23 @@ class Harness(Probe):
         self.map_pub = self.node.create_publisher(Float64MultiArray, "/scoremap", latched)
         self.map_pub.publish(grid_to_msg(field(), version=1))
         self.wp_pub = self.node.create_publisher(PoseStamped, "/boat0/waypoint", latched)
+        self.status_pub = self.node.create_publisher(String, "/boat0/planner/status", latched)
         self.poses: list[tuple[float, float, float]] = []
         self.fixes: list = []
+        self.reached: list[tuple[float, float]] = []
         self.state: dict = {}
         self.node.create_subscription(PoseStamped, "/boat0/pose", self._on_pose, 10)
         self.node.create_subscription(NavSatFix, "/boat0/fix", self.fixes.append, 10)
         self.node.create_subscription(String, "/boat0/vehicle_state", self._on_state, latched)
+        self.node.create_subscription(PoseStamped, "/boat0/waypoint_reached", self._on_reached, latched)
 
     def _on_pose(self, m) -> None:
         assert m.header.frame_id == "map"
         self.poses.append((time.monotonic(), m.pose.position.x, m.pose.position.y))
+
+    def _on_reached(self, m) -> None:
+        assert m.header.frame_id == "map" and (m.header.stamp.sec or m.header.stamp.nanosec)
+        self.reached.append((m.pose.position.x, m.pose.position.y))
 
     def _on_state(self, m) -> None:
         self.state = json.loads(m.data)
@@ -67,6 +74,11 @@ class Harness(Probe):
 
     def waypoint(self, x: float, y: float) -> None:
         self.wp_pub.publish(map_pose(x, y))
+
+    def planner_state(self, state: str) -> None:
+        from std_msgs.msg import String
+
+        self.status_pub.publish(String(data=json.dumps({"state": state, "visited": []})))
 
 
 @pytest.fixture
@@ -82,52 +94,102 @@ def start_bridge(env, tmp_path, port: int, *params: str) -> subprocess.Popen:
                       "fence_margin:=1.0", *params, ns="/boat0")
 
 
-@pytest.mark.timeout(60)
-def test_waypoint_reaches_sim_pose_returns_fence_refuses(harness, ros_env, tmp_path) -> None:
-    wire: list = []
-    start_lat, start_lon = enu_to_geodetic(12.5, 12.5, LAT0, LON0)
+def sim_at(x: float, y: float, wire: list, boot_until: float | None = None, **kw) -> BoatSimServer:
+    lat, lon = enu_to_geodetic(x, y, LAT0, LON0)
+    cfg = dict(lat=lat, lon=lon, speedup=10.0, init_s=1.0, mode_change_s=2.0, gps_fix_s=4.0, ready_s=6.0,
+               cruise_speed=3.0)
+    cfg.update(kw)
     srv = BoatSimServer(
-        BoatSimConfig(lat=start_lat, lon=start_lon, speedup=10.0, init_s=1.0, mode_change_s=2.0, gps_fix_s=4.0,
-                      ready_s=6.0, cruise_speed=3.0),
-        tcp_port=0,
+        BoatSimConfig(**cfg), tcp_port=0,
         on_receive=lambda t, m: wire.append(m) if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" else None,
-    ).start()
+    )
+    srv.sim.boot_until = boot_until
+    return srv.start()
+
+
+def bridge_log(tmp_path) -> str:
+    return (tmp_path / "mavlink_bridge.log").read_text()
+
+
+@pytest.mark.timeout(90)
+def test_waypoint_reached_once_fence_refuses_loiter_at_end(harness, ros_env, tmp_path) -> None:
+    wire: list = []
+    # Rover defaults (WP_RADIUS 2, LOIT_RADIUS 2); EKF held at first; no GCS failsafe, to see the mode at exit.
+    srv = sim_at(12.5, 12.5, wire, boot_until=5.0, fs_gcs_enable=0)
     proc = start_bridge(ros_env, tmp_path, srv.port)
     h = harness
     try:
+        # Before its EKF has a position the vehicle streams lat = lon = 0: seen, and none of it became a pose.
+        h.spin_until(lambda: "GLOBAL_POSITION_INT 0, 0" in bridge_log(tmp_path), 30.0, "the pre-EKF zero position")
+        h.spin_for(0.5)
+        assert not h.poses and not h.fixes
+        srv.sim.boot_until = None
         h.spin_until(lambda: h.state.get("armed") and h.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
-        # Telemetry comes back as a map-frame pose at the boat's start (12.5, 12.5).
         h.spin_until(lambda: len(h.poses) > 3, 10.0, "poses")
-        _, x, y = h.poses[-1]
-        assert abs(x - 12.5) < 0.05 and abs(y - 12.5) < 0.05
-        assert h.fixes and abs(h.fixes[-1].latitude - start_lat) < 1e-6
+        assert all(abs(x - 12.5) < 0.05 and abs(y - 12.5) < 0.05 for _, x, y in h.poses)
+        assert all(abs(f.latitude - LAT0) < 0.01 for f in h.fixes)
+        h.spin_until(lambda: h.state.get("wp_radius") == 2.0 and h.state.get("loit_radius") == 2.0, 10.0,
+                     "WP_RADIUS and LOIT_RADIUS read from the vehicle")
 
         goal = (42.5, 27.5)  # a navigable cell centre
         h.waypoint(*goal)
         glat, glon = enu_to_geodetic(*goal, LAT0, LON0)
-        h.spin_until(lambda: any(abs(m.lat_int - glat * 1e7) <= 1 and abs(m.lon_int - glon * 1e7) <= 1
-                                 for m in wire), 5.0, "the target on the wire")
-        assert all(m.type_mask == 0x0DF8 and m.coordinate_frame == 6 for m in wire)
-        h.spin_until(lambda: math.hypot(h.poses[-1][1] - goal[0], h.poses[-1][2] - goal[1]) < 3.5, 20.0,
-                     "the boat at the goal in the map frame")
-        h.spin_until(lambda: h.state.get("at_target") is True, 5.0, "at_target in vehicle_state")
+        h.spin_until(lambda: h.reached, 30.0, "waypoint_reached")
+        assert h.reached == [goal]  # the map target itself, as the planner sent it
+        h.spin_until(lambda: h.state.get("reached") is True, 5.0, "reached in vehicle_state")
+        assert len(srv.sim.arrivals) == 1 and srv.sim.arrivals[0][1] <= 2.0  # declared within WP_RADIUS
+        assert len(wire) == 1 and abs(wire[0].lat_int - glat * 1e7) <= 1 and abs(wire[0].lon_int - glon * 1e7) <= 1
+        assert wire[0].type_mask == 0x0DF8 and wire[0].coordinate_frame == 6
 
-        # Outside the (margin-shrunk) bounds, and on the island: refused, never on the wire.
+        # Outside the (margin-shrunk) bounds, and on the island: refused, never on the wire. The same waypoint
+        # again is not re-sent either (it would move Rover's loiter point to the boat), nor is anything re-sent
+        # while the boat loiters: exactly one target on the wire.
         for bad in ((59.5, 30.0), (-3.0, 10.0), (32.5, 32.5)):
             refused = h.state.get("waypoints_refused", 0)
             h.waypoint(*bad)
             h.spin_until(lambda r=refused: h.state.get("waypoints_refused", 0) > r, 5.0, f"refusal of {bad}")
-        n_before = len(wire)
-        h.spin_for(1.0)  # re-sends of the last good target continue, nothing else
-        assert len(wire) > n_before
-        assert all(abs(m.lat_int - glat * 1e7) <= 1 and abs(m.lon_int - glon * 1e7) <= 1 for m in wire[-5:])
+        h.waypoint(*goal)
+        t_sim = srv.sim_time()
+        h.spin_until(lambda: srv.sim_time() > t_sim + 5.0, 10.0, "5 autopilot s of loitering")
+        assert len(wire) == 1 and h.reached == [goal]
         assert srv.sim.target is not None and abs(srv.sim.target[0] - glat) < 2e-7
+
+        h.planner_state("done")  # end_action loiter (default): stays in GUIDED, nothing sent
+        h.spin_until(lambda: h.state.get("end_action_done") is True, 10.0, "end_action done")
+        assert h.state["mission"] == "done" and h.state["mode"] == "GUIDED" and len(wire) == 1
     finally:
         rc = stop_process(proc)
         srv_mode = srv.sim.mode
         srv.stop()
     assert rc == 0
-    assert srv_mode == MODE_HOLD  # clean SIGINT put the boat in HOLD
+    assert srv_mode == MODE_GUIDED  # loiter: no HOLD at exit, which would set the boat adrift
+    log = bridge_log(tmp_path)
+    assert "listener failed" not in log and "Traceback" not in log
+    assert "link closed: mission done, end_action loiter done; boat left in GUIDED" in log
+
+
+@pytest.mark.timeout(90)
+def test_end_action_hold_drifts_and_exit_says_so(harness, ros_env, tmp_path) -> None:
+    wire: list = []
+    srv = sim_at(27.5, 27.5, wire, drift_speed=0.5, drift_dir_deg=0.0)  # 0.5 m/s northwards
+    proc = start_bridge(ros_env, tmp_path, srv.port, "end_action:=hold")
+    h = harness
+    try:
+        h.spin_until(lambda: h.state.get("armed") and h.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
+        h.waypoint(37.5, 27.5)
+        h.spin_until(lambda: h.reached, 30.0, "waypoint_reached")
+        h.planner_state("failed")
+        h.spin_until(lambda: h.state.get("end_action_done") is True, 10.0, "end_action done")
+        assert srv.sim.mode == MODE_HOLD
+        y0 = h.poses[-1][2]
+        h.spin_until(lambda: h.poses[-1][2] > y0 + 2.0, 20.0, "the boat drifting north in HOLD (motors off)")
+    finally:
+        rc = stop_process(proc)
+        srv.stop()
+    assert rc == 0
+    log = bridge_log(tmp_path)
+    assert "end_action hold: HOLD confirmed" in log
+    assert "link closed: mission failed, end_action hold done; boat left in HOLD" in log
 
 
 def test_help_and_bad_parameter(ros_env) -> None:

@@ -40,9 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cruise-speed", type=float, default=2.0, help="CRUISE_SPEED m/s (default 2)")
     p.add_argument("--turn-rate", type=float, default=90.0, help="max turn rate deg/s (default 90)")
     p.add_argument("--accel", type=float, default=1.0, help="max acceleration m/s^2 (default 1)")
-    p.add_argument("--wp-radius", type=float, default=0.5,
-                   help="WP_RADIUS m (default 0.5: below the planners' arrival radius, as required of real boats; "
-                        "Rover's own default is 2)")
+    p.add_argument("--wp-radius", type=float, default=2.0, help="WP_RADIUS m (default 2, Rover's default)")
+    p.add_argument("--loit-radius", type=float, default=2.0, help="LOIT_RADIUS m (default 2, Rover's default)")
+    p.add_argument("--guid-options", type=int, default=0,
+                   help="GUID_OPTIONS bitmask (default 0; 64: S-curves, adds the 'past the finish line' arrival)")
+    p.add_argument("--drift-speed", type=float, default=0.0,
+                   help="wind + current pushing the boat, m/s (default 0); felt most in HOLD, motors off")
+    p.add_argument("--drift-dir", type=float, default=90.0, help="direction the drift pushes towards, deg (default 90)")
     p.add_argument("--ready-time", type=float, default=10.0, help="autopilot s until EKF/home ready (SITL ~40)")
     p.add_argument("--gps-fix-time", type=float, default=None, help="autopilot s until 3D fix (default 0.6*ready)")
     p.add_argument("--mode-change-time", type=float, default=None, help="mode changes refused before (default 3)")
@@ -86,7 +90,8 @@ def _configs(args: argparse.Namespace) -> list[tuple[BoatSimConfig, int]]:
         cfg = BoatSimConfig(
             lat=lat, lon=lon, heading_deg=args.heading, sysid=args.sysid + i * args.sysid_step, speedup=args.speedup,
             cruise_speed=args.cruise_speed, turn_rate_dps=args.turn_rate, accel_max=args.accel,
-            wp_radius=args.wp_radius, init_s=init, mode_change_s=mode_change, gps_fix_s=gps, ready_s=ready,
+            wp_radius=args.wp_radius, loit_radius=args.loit_radius, guid_options=args.guid_options,
+            drift_speed=args.drift_speed, drift_dir_deg=args.drift_dir, init_s=init, mode_change_s=mode_change, gps_fix_s=gps, ready_s=ready,
             junk=not args.no_junk, flicker=not args.no_flicker, fs_gcs_enable=args.fs_gcs_enable,
             fs_gcs_timeout=fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
             default_stream_hz=args.stream_hz, tick_hz=args.tick_hz, signing_key=key,

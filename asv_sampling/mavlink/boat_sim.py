@@ -16,10 +16,23 @@ failsafe.cpp and AP_Arming behaviour:
 * SET_POSITION_TARGET_GLOBAL_INT: silently ignored outside GUIDED (like Rover); ignored with
   "Ignoring SET_POSITION_TARGET_GLOBAL_INT; set ACC_IGNORE in mask" when acceleration is not ignored; a target
   is stored in GUIDED and echoed in POSITION_TARGET_GLOBAL_INT, and the boat drives to it only when armed
-  (Rover keeps a disarmed boat's motors off). On arrival (within WP_RADIUS) MISSION_ITEM_REACHED(0) and the
-  boat holds there (boats loiter at the destination).
+  (Rover keeps a disarmed boat's motors off).
+* Arrival and loiter as Rover's GUIDED (mode_guided.cpp, AR_WPNav.cpp, mode_loiter.cpp): a target starts a
+  leg whose shaped target moves from the boat's stopping point to the destination at CRUISE_SPEED (position
+  controller input shaping, GUID_OPTIONS 0); the destination is reached once the shaped target is there and the
+  boat is within WP_RADIUS (default 2, as Rover; with GUID_OPTIONS bit 6, S-curves, also once past the finish
+  line through the destination). Then MISSION_ITEM_REACHED(0), once per target, and the boat loiters at its
+  stopping point (not at the target): inside LOIT_RADIUS it lets itself drift, outside it drives back at
+  LOIT_SPEED_GAIN x (distance - LOIT_RADIUS). POSITION_TARGET_GLOBAL_INT and NAV_CONTROLLER_OUTPUT report the
+  destination while driving and the loiter point while loitering. Entering GUIDED starts a loiter too.
+* The re-send effect: a target sent while loitering starts a new leg from where the boat is, so a target the
+  boat is already within WP_RADIUS of counts as reached at once and the loiter point moves to the boat.
+* HOLD stops the motors: the boat coasts to a stop and drifts with ``drift_speed`` (wind and current).
+* Before the EKF has a position (``ready_s``) GLOBAL_POSITION_INT carries lat = lon = 0, as ArduPilot sends it.
+* PARAM_REQUEST_READ / PARAM_SET of WP_RADIUS, LOIT_RADIUS, LOIT_SPEED_GAIN, GUID_OPTIONS, CRUISE_SPEED
+  (PARAM_VALUE, REAL32); other names are ignored, as ArduPilot ignores unknown parameters.
 * Streams GLOBAL_POSITION_INT, GPS_RAW_INT, SYS_STATUS, HOME_POSITION, GPS_GLOBAL_ORIGIN, EKF_STATUS_REPORT,
-  ATTITUDE, VFR_HUD, POSITION_TARGET_GLOBAL_INT at rates set by MAV_CMD_SET_MESSAGE_INTERVAL (or the legacy
+  ATTITUDE, VFR_HUD, POSITION_TARGET_GLOBAL_INT, NAV_CONTROLLER_OUTPUT at rates set by MAV_CMD_SET_MESSAGE_INTERVAL (or the legacy
   REQUEST_DATA_STREAM), one-shot MAV_CMD_REQUEST_MESSAGE and MAV_CMD_GET_HOME_POSITION.
 * GCS failsafe: only once a heartbeat from SYSID_MYGCS was seen; silent for FS_GCS_TIMEOUT, then after
   FS_TIMEOUT "GCS Failsafe" and FS_ACTION (Hold), not while in HOLD or RTL; "GCS Failsafe Cleared" after.
@@ -66,11 +79,11 @@ LOCATION_SCALING_FACTOR = 0.011131884502145034  # ArduPilot: metres per 1e-7 deg
 
 STREAM_IDS = {
     "SYS_STATUS": 1, "GPS_RAW_INT": 24, "ATTITUDE": 30, "GLOBAL_POSITION_INT": 33, "GPS_GLOBAL_ORIGIN": 49,
-    "VFR_HUD": 74, "POSITION_TARGET_GLOBAL_INT": 87, "EKF_STATUS_REPORT": 193, "HOME_POSITION": 242,
+    "NAV_CONTROLLER_OUTPUT": 62, "VFR_HUD": 74, "POSITION_TARGET_GLOBAL_INT": 87, "EKF_STATUS_REPORT": 193, "HOME_POSITION": 242,
 }
 # Legacy REQUEST_DATA_STREAM groups, as ArduPilot maps them.
 DATA_STREAMS = {
-    2: (1, 24, 87),  # EXTENDED_STATUS
+    2: (1, 24, 62, 87),  # EXTENDED_STATUS
     6: (33,),  # POSITION
     10: (30,),  # EXTRA1
     11: (74,),  # EXTRA2
@@ -98,7 +111,12 @@ class BoatSimConfig:
     cruise_speed: float = 2.0  # CRUISE_SPEED, m/s
     turn_rate_dps: float = 90.0  # ATC_STR_RAT_MAX, deg/s
     accel_max: float = 1.0  # ATC_ACCEL_MAX, m/s^2
-    wp_radius: float = 2.0  # WP_RADIUS, m
+    wp_radius: float = 2.0  # WP_RADIUS, m (Rover's default; SITL's rover.parm sets 3)
+    loit_radius: float = 2.0  # LOIT_RADIUS, m
+    loit_speed_gain: float = 0.5  # LOIT_SPEED_GAIN
+    guid_options: int = 0  # GUID_OPTIONS: bit 6 (64) S-curves, which add the "past the finish line" arrival
+    drift_speed: float = 0.0  # wind + current pushing the boat, m/s (SITL motorboat.parm: SIM_WIND_SPD 3)
+    drift_dir_deg: float = 90.0  # direction the drift pushes towards, degrees from north
     init_s: float = 2.0  # INITIALISING phase
     mode_change_s: float = 3.0  # mode changes refused before this
     gps_fix_s: float = 6.0  # 3D fix from this time
@@ -127,7 +145,8 @@ class BoatSimConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise bad(name, "must be a positive number")
-        for name in ("init_s", "mode_change_s", "gps_fix_s", "ready_s", "fs_timeout", "default_stream_hz"):
+        for name in ("init_s", "mode_change_s", "gps_fix_s", "ready_s", "fs_timeout", "default_stream_hz",
+                     "loit_radius", "loit_speed_gain", "drift_speed"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise bad(name, "must be a number >= 0")
@@ -137,6 +156,10 @@ class BoatSimConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and 1 <= v <= 255):
                 raise bad(name, "must be an integer 1..255")
+        if not math.isfinite(self.drift_dir_deg):
+            raise bad("drift_dir_deg", "must be a finite angle in degrees")
+        if not (isinstance(self.guid_options, int) and self.guid_options >= 0):
+            raise bad("guid_options", "must be an integer bitmask >= 0")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise bad("signing_key", "must be 32 bytes")
         return self
@@ -172,8 +195,14 @@ class BoatSim:
         self.heading = cfg.heading_deg % 360.0
         self.speed = 0.0
         self.turn_rate = 0.0
-        self.target: tuple[float, float] | None = None
-        self.reached = False
+        self.target: tuple[float, float] | None = None  # GUIDED destination (None: none sent since GUIDED)
+        self.reached = False  # the destination was reached (MISSION_ITEM_REACHED sent): loitering
+        self.loiter_point: tuple[float, float] | None = None  # where GUIDED (or RTL) loiters, when it does
+        self.shaped: tuple[float, float] | None = None  # the input-shaped target moving towards the destination
+        self.leg_origin: tuple[float, float] | None = None  # the leg's start: the finish line's reference
+        self.arrivals: list[tuple[float, float]] = []  # (autopilot s, metres from the destination) per arrival
+        self.params = {"WP_RADIUS": "wp_radius", "LOIT_RADIUS": "loit_radius", "LOIT_SPEED_GAIN": "loit_speed_gain",
+                       "GUID_OPTIONS": "guid_options", "CRUISE_SPEED": "cruise_speed"}
         self.home: tuple[float, float, float] | None = None
         self.last_gcs_heartbeat: float | None = None
         self.fs_bits_since: float | None = None
@@ -257,11 +286,9 @@ class BoatSim:
             return False
         old = self.mode
         self.mode = mode
-        if mode != MODE_GUIDED:
-            self.target = None
-            self.reached = False
-        if mode == MODE_GUIDED and old != MODE_GUIDED:
-            self.target = None  # Rover's guided mode starts by stopping at the current position
+        self.target, self.reached, self.shaped, self.loiter_point = None, False, None, None
+        if mode == MODE_GUIDED:
+            self._start_loiter()  # Rover's GUIDED, for a boat, starts loitering at the stopping point
         LOG.info("boat %d mode %s -> %s (%s)", self.cfg.sysid, ROVER_MODES.get(old), ROVER_MODES.get(mode), reason)
         return True
 
@@ -301,6 +328,10 @@ class BoatSim:
                 del self.received[:-1000]
                 self._handle_position_target(msg)
             return
+        if mtype in ("PARAM_REQUEST_READ", "PARAM_SET"):
+            if self._for_me(msg):
+                self._param(msg)
+            return
         if mtype == "SET_MODE":
             if self._for_me(msg):
                 ok = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and self.set_mode(
@@ -319,6 +350,21 @@ class BoatSim:
                 )
                 for mid in ids:
                     self._set_interval(mid, 1.0 / msg.req_message_rate if msg.start_stop and msg.req_message_rate > 0 else -1)
+
+    def _param(self, msg) -> None:
+        """PARAM_REQUEST_READ / PARAM_SET by name: PARAM_VALUE back; unknown names are ignored (like ArduPilot)."""
+        pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        name = pid.rstrip("\x00")
+        field = self.params.get(name)
+        if field is None:
+            return
+        if msg.get_type() == "PARAM_SET":
+            v = float(msg.param_value)
+            if math.isfinite(v) and v >= 0:
+                setattr(self.cfg, field, int(v) if field == "guid_options" else v)
+        names = list(self.params)
+        self.send(self.mav.param_value_encode(name.encode(), float(getattr(self.cfg, field)),
+                                              mavlink2.MAV_PARAM_TYPE_REAL32, len(names), names.index(name)))
 
     def ack(self, command: int, result: int, msg) -> None:
         self.send(self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
@@ -382,9 +428,33 @@ class BoatSim:
         lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             return
-        if self.target is None or abs(lat - self.target[0]) > 1e-7 or abs(lon - self.target[1]) > 1e-7:
-            self.reached = False
+        if self.target is None or self.reached:
+            # AR_WPNav: not active (loitering) -> the new leg starts at the stopping point, i.e. where the boat is
+            start = self.stopping_point()
+            self.shaped, self.leg_origin = start, start
+        else:
+            self.leg_origin = self.target  # en route: origin = the previous destination, the shaping carries on
         self.target = (lat, lon)
+        self.reached = False
+        self.loiter_point = None
+
+    def stopping_point(self) -> tuple[float, float]:
+        """AR_WPNav::get_stopping_location: the current position plus the braking distance along the motion."""
+        d = self.speed * self.speed / (2.0 * self.cfg.accel_max)
+        return _offset(self.lat, self.lon, d, self.heading) if d > 0 else (self.lat, self.lon)
+
+    def _start_loiter(self) -> None:
+        self.loiter_point = self.stopping_point()
+
+    def _arrived(self, goal: tuple[float, float], dist: float) -> bool:
+        """Rover's reached_destination for the current leg (input shaping, or S-curves with the finish line)."""
+        if self.shaped is None or ap_distance_bearing(*self.shaped, *goal)[0] > 0.01:
+            return False
+        if dist <= self.cfg.wp_radius:
+            return True
+        if self.cfg.guid_options & 64 and self.leg_origin is not None:
+            return _line_proportion(self.leg_origin, goal, (self.lat, self.lon)) >= 1.0
+        return False
 
     # ----- outgoing -------------------------------------------------------------------------------------
     def base_mode(self) -> int:
@@ -419,6 +489,8 @@ class BoatSim:
         hdg_rad = math.radians(self.heading)
         vn, ve = self.speed * math.cos(hdg_rad), self.speed * math.sin(hdg_rad)
         if mid == 33:
+            if self.boot_t < self.cfg.ready_s:  # no EKF position yet: ArduPilot sends zeros
+                lat7 = lon7 = 0
             m_ = m.global_position_int_encode(self.time_boot_ms, lat7, lon7, alt_mm, 0, int(round(vn * 100)),
                                               int(round(ve * 100)), 0, int(round(self.heading * 100)) % 36000)
         elif mid == 24:
@@ -450,10 +522,18 @@ class BoatSim:
             hl, hn, ha = self.home
             m_ = m.gps_global_origin_encode(int(round(hl * 1e7)), int(round(hn * 1e7)), int(round(ha * 1000)),
                                             int(self.t * 1e6))
-        elif mid == 87:
-            if self.mode != MODE_GUIDED or self.target is None:
+        elif mid == 62:
+            dest = self.destination()
+            if self.mode not in AUTOPILOT_MODES or dest is None:
                 return False
-            tl, tn = self.target
+            dist, bearing = ap_distance_bearing(self.lat, self.lon, *dest)
+            m_ = m.nav_controller_output_encode(0.0, 0.0, int(bearing), int(bearing), min(int(dist), 65535), 0.0,
+                                                0.0, 0.0)
+        elif mid == 87:
+            dest = self.destination()
+            if self.mode != MODE_GUIDED or dest is None:
+                return False
+            tl, tn = dest
             m_ = m.position_target_global_int_encode(
                 self.time_boot_ms, mavlink2.MAV_FRAME_GLOBAL, 0xFDF8,
                 int(round(tl * 1e7)), int(round(tn * 1e7)), self.cfg.alt, 0, 0, 0, 0, 0, 0, 0, 0)
@@ -461,6 +541,14 @@ class BoatSim:
             return False
         self.send(m_)
         return True
+
+    def destination(self) -> tuple[float, float] | None:
+        """What Rover reports as its desired location: the destination while driving, else the loiter point."""
+        if self.mode in (MODE_GUIDED, MODE_RTL) and self.target is not None and not self.reached:
+            return self.target
+        if self.mode == MODE_RTL and self.home is not None and self.loiter_point is None:
+            return (self.home[0], self.home[1])
+        return self.loiter_point if self.mode in (MODE_GUIDED, MODE_RTL) else None
 
     # ----- time -----------------------------------------------------------------------------------------
     def advance(self, t_new: float) -> None:
@@ -528,40 +616,85 @@ class BoatSim:
 
     def _physics(self, dt: float) -> None:
         c = self.cfg
-        goal: tuple[float, float] | None = None
-        if self.armed and self.mode == MODE_GUIDED and self.target is not None:
-            goal = self.target
-        elif self.armed and self.mode == MODE_RTL and self.home is not None:
-            goal = (self.home[0], self.home[1])
         want_speed, want_turn = 0.0, 0.0
-        if goal is not None:
-            dist, bearing = ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])
-            if dist <= c.wp_radius:
-                if not self.reached:
-                    self.reached = True
-                    if self.mode == MODE_GUIDED:
-                        self.send(self.mav.mission_item_reached_encode(0))
-                    else:
-                        self.statustext(mavlink2.MAV_SEVERITY_INFO, "Reached destination")
-            elif not self.reached or dist > 2.0 * c.wp_radius:  # loiter: drive back if pushed off
-                self.reached = False
-                err = _wrap180(bearing - self.heading)
-                want_turn = max(-c.turn_rate_dps, min(c.turn_rate_dps, 2.0 * err))
-                # slow down for sharp turns and to stop at the destination
-                want_speed = min(c.cruise_speed, math.sqrt(2.0 * c.accel_max * max(dist - 0.5 * c.wp_radius, 0.0)))
-                want_speed *= max(0.1, math.cos(math.radians(min(abs(err), 90.0))))
+        if self.armed and self.mode in (MODE_GUIDED, MODE_RTL):
+            if self.mode == MODE_RTL and self.target is None and self.home is not None and not self.reached:
+                self.target = (self.home[0], self.home[1])
+                self.shaped = self.leg_origin = self.stopping_point()
+            if self.target is not None and not self.reached:
+                want_speed, want_turn = self._drive(dt)
+            elif self.loiter_point is not None:
+                want_speed, want_turn = self._loiter()
         dv = max(-c.accel_max * dt, min(c.accel_max * dt, want_speed - self.speed))
-        self.speed = max(0.0, self.speed + dv)
+        self.speed = max(0.0, self.speed + dv)  # HOLD / disarmed: motors off, the boat coasts to a stop
         self.turn_rate = want_turn
         self.heading = (self.heading + want_turn * dt) % 360.0
-        if self.speed > 0:
+        h, dh = math.radians(self.heading), math.radians(c.drift_dir_deg)
+        north = self.speed * math.cos(h) + c.drift_speed * math.cos(dh)
+        east = self.speed * math.sin(h) + c.drift_speed * math.sin(dh)
+        if north or east:
             phi = math.radians(self.lat)
             s2 = math.sin(phi) ** 2
             n = WGS84_A / math.sqrt(1 - WGS84_E2 * s2)
             m = WGS84_A * (1 - WGS84_E2) / (1 - WGS84_E2 * s2) ** 1.5
-            h = math.radians(self.heading)
-            self.lat += math.degrees(self.speed * dt * math.cos(h) / m)
-            self.lon += math.degrees(self.speed * dt * math.sin(h) / (n * math.cos(phi)))
+            self.lat += math.degrees(north * dt / m)
+            self.lon += math.degrees(east * dt / (n * math.cos(phi)))
+
+    def _drive(self, dt: float) -> tuple[float, float]:
+        """One step towards the destination; on arrival MISSION_ITEM_REACHED (GUIDED) and a loiter."""
+        c = self.cfg
+        goal = self.target
+        assert goal is not None
+        if self.shaped is None:
+            self.shaped = self.stopping_point()
+        ds, bs = ap_distance_bearing(*self.shaped, *goal)
+        self.shaped = goal if ds <= c.cruise_speed * dt else _offset(*self.shaped, c.cruise_speed * dt, bs)
+        dist, bearing = ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])
+        if self._arrived(goal, dist):
+            self.reached = True
+            self.arrivals.append((self.t, dist))
+            if self.mode == MODE_GUIDED:
+                self.send(self.mav.mission_item_reached_encode(0))
+            else:
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, "Reached destination")
+            self._start_loiter()
+            return self._loiter()
+        err = _wrap180(bearing - self.heading)
+        want_turn = max(-c.turn_rate_dps, min(c.turn_rate_dps, 2.0 * err))
+        # slow down for sharp turns and to stop at the destination
+        want_speed = min(c.cruise_speed, math.sqrt(2.0 * c.accel_max * max(dist - 0.25 * c.wp_radius, 0.0)))
+        want_speed *= max(0.1, math.cos(math.radians(min(abs(err), 90.0))))
+        return want_speed, want_turn
+
+    def _loiter(self) -> tuple[float, float]:
+        """ModeLoiter::update: inside LOIT_RADIUS slow to a stop and drift; outside, drive back proportionally."""
+        c = self.cfg
+        assert self.loiter_point is not None
+        dist, bearing = ap_distance_bearing(self.lat, self.lon, *self.loiter_point)
+        if dist <= c.loit_radius:
+            return 0.0, 0.0
+        err = _wrap180(bearing - self.heading)
+        want_speed = min((dist - c.loit_radius) * c.loit_speed_gain, c.cruise_speed)
+        want_speed *= 1.0 - min(abs(err) / 90.0, 1.0) * 0.5
+        return want_speed, max(-c.turn_rate_dps, min(c.turn_rate_dps, 2.0 * err))
+
+
+def _offset(lat: float, lon: float, dist: float, bearing_deg: float) -> tuple[float, float]:
+    """ArduPilot's Location::offset_bearing (flat earth, its own scaling)."""
+    b = math.radians(bearing_deg)
+    dlat = dist * math.cos(b) / LOCATION_SCALING_FACTOR * 1e-7
+    scale = max(0.01, math.cos(math.radians(lat)))
+    dlon = dist * math.sin(b) / LOCATION_SCALING_FACTOR / scale * 1e-7
+    return lat + dlat, lon + dlon
+
+
+def _line_proportion(p1: tuple[float, float], p2: tuple[float, float], here: tuple[float, float]) -> float:
+    """Location::line_path_proportion: how far along p1 -> p2 ``here`` is (>= 1: past the finish line at p2)."""
+    d1, b1 = ap_distance_bearing(*p1, *p2)
+    d2, b2 = ap_distance_bearing(*p1, *here)
+    if d1 * d1 < 0.001:
+        return 1.0
+    return d2 * math.cos(math.radians(b2 - b1)) / d1
 
 
 # ---------------------------------------------------------------------------------------------------------

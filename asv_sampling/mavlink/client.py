@@ -10,8 +10,12 @@ Why it is shaped this way (ArduPilot behaviour it must live with):
 * Commands are refused early after boot ("Flight mode change failed", "PreArm: ..."): ``wait_ready`` waits
   for a 3D fix, home and an EKF good for absolute position; ``set_mode``/``arm`` retry with bounded timeouts
   and raise specific exceptions carrying the STATUSTEXTs the vehicle sent.
-* Rover silently drops position targets outside GUIDED and those not ignoring acceleration (``targets``).
-* Link loss (no vehicle heartbeat for ``link_timeout_s``) is reported and the connection re-opened.
+* Rover silently drops position targets outside GUIDED and those not ignoring acceleration, declares arrival
+  itself (MISSION_ITEM_REACHED, within its WP_RADIUS) and then loiters where it stopped; a re-sent target
+  moves that loiter point to the boat. So targets are never re-sent periodically, only when the autopilot
+  lost them, and WP_RADIUS / LOIT_RADIUS are read (PARAM_REQUEST_READ) on every link session (``targets``).
+* Link loss (no vehicle heartbeat for ``link_timeout_s``) is reported and the connection re-opened; every link
+  state change is an INFO (or WARNING) log line: lost, reconnecting (with the reason), reconnected, ready.
 
 The parts, one concept a module: ``link`` (connection strings, signing keys, the pymavlink connection),
 ``vehicle`` (what the vehicle reported: a handler table per message type, the boot rule, link liveness),
@@ -80,8 +84,9 @@ class ClientConfig:
     reconnect: bool = True
     reconnect_period_s: float = 1.0
     position_rate_hz: float = 5.0  # GLOBAL_POSITION_INT, autopilot time
-    status_rate_hz: float = 2.0  # GPS_RAW_INT, EKF_STATUS_REPORT, SYS_STATUS, POSITION_TARGET_GLOBAL_INT
-    resend_period_s: float = 1.0  # of autopilot time
+    status_rate_hz: float = 2.0  # GPS_RAW_INT, EKF_STATUS_REPORT, SYS_STATUS, POSITION_TARGET_GLOBAL_INT, NAV_...
+    progress_timeout_s: float = 30.0  # autopilot s without progress towards the target: re-issue, then stuck
+    progress_min_m: float = 0.5  # what counts as progress
     arrival_radius: float = 3.0
     signing_key_file: str | None = None
     signing_link_id: int = 1
@@ -89,7 +94,7 @@ class ClientConfig:
 
     def validate(self) -> ClientConfig:
         for name in ("heartbeat_hz", "link_timeout_s", "reconnect_period_s", "position_rate_hz", "status_rate_hz",
-                     "resend_period_s", "arrival_radius"):
+                     "progress_timeout_s", "progress_min_m", "arrival_radius"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"mavlink client option {name} must be a positive number, got {v!r}")
@@ -113,13 +118,17 @@ class MavlinkClient:
         self._link = Link(self.cfg.connection, self.cfg.baud, self.cfg.source_system, self.cfg.source_component,
                           self._key, self.cfg.signing_link_id)
         self._vehicle = Vehicle(self.cfg, self._on_link)
-        self._targets = targets.Targets(self.cfg, self._send)
+        self._targets = targets.Targets(self.cfg, self._send, self._on_reached)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._listeners: list[Callable[[Any], None]] = []
         self._link_listeners: list[Callable[[bool], None]] = []
+        self._arrival_listeners: list[Callable[[tuple[float, float, float], str], None]] = []
         self._last_hb = -1e9
         self._streams_requested_at: float | None = None
+        self._params_requested_at: float | None = None
+        self._reconnect_failures = 0
+        self._last_reconnect_reason = ""
 
     # ----- plumbing --------------------------------------------------------------------------------
     def add_listener(self, fn: Callable[[Any], None]) -> None:
@@ -129,6 +138,17 @@ class MavlinkClient:
     def add_link_listener(self, fn: Callable[[bool], None]) -> None:
         """Called from the I/O thread when the link goes up (True) or down (False)."""
         self._link_listeners.append(fn)
+
+    def add_arrival_listener(self, fn: Callable[[tuple[float, float, float], str], None]) -> None:
+        """Called from the I/O thread, once per target, with (target, how) when the autopilot declares arrival."""
+        self._arrival_listeners.append(fn)
+
+    def _on_reached(self, target: tuple[float, float, float], how: str) -> None:
+        for fn in self._arrival_listeners:
+            try:
+                fn(target, how)
+            except Exception:  # noqa: BLE001 - a listener's bug must not kill the link
+                LOG.exception("arrival listener failed")
 
     def _open(self) -> None:
         self._link.open()
@@ -166,14 +186,26 @@ class MavlinkClient:
             )
         return self._vehicle.state
 
-    def close(self, hold: bool = True, timeout_s: float = 5.0) -> None:
-        """Stop: put the boat in HOLD (if linked and not already there), stop heartbeats, close the port."""
+    def close(self, hold: bool = True, timeout_s: float = 5.0) -> str:
+        """Stop: put the boat in HOLD (if asked), stop heartbeats, close the port; what happened, in words."""
+        outcome = "HOLD not requested"
         try:
-            if hold and self._thread is not None and self.state().link_up and self.state().mode not in (None, MODE_HOLD):
+            st = self.state()
+            if not hold:
+                pass
+            elif self._thread is None or not st.link_up:
+                outcome = "HOLD not sent: the link is down"
+            elif st.mode == MODE_HOLD:
+                outcome = "boat already in HOLD"
+            elif st.mode is None:
+                outcome = "HOLD not sent: the vehicle is still initialising"
+            else:
                 self._targets.clear()
                 try:
                     self.set_mode(MODE_HOLD, timeout_s=timeout_s, retries=1)
+                    outcome = "boat in HOLD (confirmed by its heartbeat)"
                 except MavlinkError as e:
+                    outcome = f"HOLD failed: {e}"
                     LOG.warning("HOLD on close failed: %s", e)
         finally:
             self._stop.set()
@@ -181,6 +213,7 @@ class MavlinkClient:
                 self._thread.join(3.0)
                 self._thread = None
             self._link.close()
+        return outcome
 
     def __enter__(self) -> MavlinkClient:
         return self
@@ -207,9 +240,10 @@ class MavlinkClient:
                     continue
                 try:
                     self._open()
-                    LOG.info("re-opened %s", self.cfg.connection)
+                    LOG.info("reconnecting: re-opened %s, waiting for the vehicle's heartbeat", self.cfg.connection)
+                    self._reconnect_failures, self._last_reconnect_reason = 0, ""
                 except MavlinkError as e:
-                    LOG.debug("reconnect failed: %s", e)
+                    self._reconnect_failed(str(e))
                     next_open = now + self.cfg.reconnect_period_s
                     continue
             got = self._pump()
@@ -235,25 +269,45 @@ class MavlinkClient:
         return got
 
     def _dispatch(self, msg: Any) -> None:
-        if not self._vehicle.handle(msg, time.monotonic()):
+        now = time.monotonic()
+        if not self._vehicle.handle(msg, now):
             return
+        mtype = msg.get_type()
+        if mtype == "POSITION_TARGET_GLOBAL_INT":
+            self._targets.on_echo(self._vehicle.state, now, self._vehicle.autopilot_second())
+        elif mtype == "MISSION_ITEM_REACHED":
+            self._targets.on_mission_item_reached(int(msg.seq), self._vehicle.state)
+        elif mtype == "NAV_CONTROLLER_OUTPUT":
+            self._targets.on_nav_output(int(msg.wp_dist), self._vehicle.state)
         for fn in self._listeners:
             try:
                 fn(msg)
             except Exception:  # noqa: BLE001 - a listener's bug must not kill the link
                 LOG.exception("listener failed on %s", msg.get_type())
 
+    def _reconnect_failed(self, reason: str) -> None:
+        """INFO on the first failure and whenever the reason changes, then every 30th: visible, not a flood."""
+        self._reconnect_failures += 1
+        if reason != self._last_reconnect_reason or self._reconnect_failures % 30 == 1:
+            LOG.info("reconnecting to %s: %s (attempt %d, again every %g s)", self.cfg.connection, reason,
+                     self._reconnect_failures, self.cfg.reconnect_period_s)
+        self._last_reconnect_reason = reason
+
     def _on_link(self, up: bool) -> None:
         """From the I/O thread, when the vehicle's heartbeat starts or stops."""
         if up:
-            LOG.info("link up: %s (system %d)", self.cfg.connection, self.cfg.target_system)
+            again = self._vehicle.state.reconnects > 0
+            LOG.info("link %s: %s (system %d)", "re-established" if again else "up", self.cfg.connection,
+                     self.cfg.target_system)
             self._request_streams()
+            self._params_requested_at = None
         else:
             LOG.warning("link lost: no heartbeat from system %d for %.1f s on %s", self.cfg.target_system,
                         self.cfg.link_timeout_s, self.cfg.connection)
         for fn in self._link_listeners:
             fn(up)
         if not up and self.cfg.reconnect and self.cfg.connection.startswith(("tcp:", "udpout:")):
+            LOG.info("reconnecting to %s: closing the connection to re-open it", self.cfg.connection)
             self._link.close()
 
     def _maintain(self, now: float) -> None:
@@ -266,13 +320,18 @@ class MavlinkClient:
             self._streams_requested_at is None or now - self._streams_requested_at > 2.0
         ):
             self._request_streams()
-        self._targets.maintain(now, st.mode, aps)
+        if st.wp_radius is None and (self._params_requested_at is None or now - self._params_requested_at > 2.0 * aps):
+            self._params_requested_at = now
+            for name in (b"WP_RADIUS", b"LOIT_RADIUS"):
+                self._send("param_request_read_send", self.cfg.target_system, self.cfg.target_component, name, -1)
+        self._targets.maintain(now, st, aps)
 
     def _request_streams(self) -> None:
         self._streams_requested_at = time.monotonic()
         rates = {"GLOBAL_POSITION_INT": self.cfg.position_rate_hz, "GPS_RAW_INT": self.cfg.status_rate_hz,
                  "EKF_STATUS_REPORT": self.cfg.status_rate_hz, "SYS_STATUS": self.cfg.status_rate_hz,
-                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "HOME_POSITION": 0.5}
+                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz,
+                 "HOME_POSITION": 0.5}
         for name, hz in rates.items():
             self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)
 
@@ -303,6 +362,7 @@ class MavlinkClient:
         while True:
             st = self.state()
             if st.ready:
+                LOG.info("vehicle ready: 3D fix (%d satellites), home set, EKF good", st.satellites)
                 return st
             now = time.monotonic()
             if now >= deadline:
@@ -389,11 +449,26 @@ class MavlinkClient:
         why = targets.refusal(lat, lon, self.state(), require_armed, self.cfg.connection)
         if why is not None:
             raise TargetRejected(why)
-        if not self._targets.set(lat, lon, alt, time.monotonic(), self._vehicle.autopilot_second()):
+        if not self._targets.set(lat, lon, alt, time.monotonic()):
             raise TargetRejected(f"could not write to {self.cfg.connection}")
 
     def clear_target(self) -> None:
         self._targets.clear()
+
+    def target_status(self) -> targets.TargetStatus:
+        """The current target: echoed, reached (and how), stuck, re-sends."""
+        return self._targets.status
+
+    def wait_reached(self, timeout_s: float) -> targets.TargetStatus:
+        """Block until the autopilot declares arrival at the current target; TargetRejected on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            ts = self._targets.status
+            if ts.reached:
+                return ts
+            self._vehicle.wait_change(0.05)
+        raise TargetRejected(f"the autopilot did not declare arrival within {timeout_s:g} s "
+                             f"(distance {self.distance_to_target()})", self.statustexts()[-3:])
 
     def wait_target_echo(self, timeout_s: float = 5.0) -> None:
         """Confirm the vehicle took the target (POSITION_TARGET_GLOBAL_INT echo within 2e-7 degrees)."""

@@ -9,7 +9,11 @@ handler updates the snapshot under ``cond`` and wakes the threads waiting on it.
 * the link is up from the first vehicle heartbeat and lost after ``link_timeout_s`` without one;
 * one autopilot second, in wall seconds, is the median of the vehicle's 1 Hz heartbeat intervals (a SITL
   speedup makes it shorter), so periodic work can follow the autopilot's clock;
-* MAVLink 2 STATUSTEXT chunks are joined into one text.
+* MAVLink 2 STATUSTEXT chunks are joined into one text;
+* a GLOBAL_POSITION_INT is a position only once the EKF has one: ArduPilot streams lat = lon = 0 before that,
+  so a zero position, or one before home / the EKF origin is known or the EKF reports an absolute horizontal
+  position, leaves ``lat``/``lon`` as they were and ``position_valid`` False;
+* WP_RADIUS and LOIT_RADIUS come from PARAM_VALUE (the client asks for them): arrival is the autopilot's.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ class VehicleState:
     vel_north: float = 0.0
     vel_east: float = 0.0
     position_stamp: float | None = None  # monotonic wall time of the last GLOBAL_POSITION_INT
+    position_valid: bool = False  # the last GLOBAL_POSITION_INT was a real position (not the pre-EKF zeros)
     time_boot_ms: int | None = None
     fix_type: int = 0
     satellites: int = 0
@@ -61,6 +66,9 @@ class VehicleState:
     last_statustext: str = ""
     target: tuple[float, float] | None = None
     target_echo: tuple[float, float] | None = None
+    wp_dist: int | None = None  # NAV_CONTROLLER_OUTPUT: metres to the autopilot's destination (whole, truncated)
+    wp_radius: float | None = None  # the autopilot's WP_RADIUS (PARAM_VALUE)
+    loit_radius: float | None = None  # the autopilot's LOIT_RADIUS (PARAM_VALUE)
     reconnects: int = 0
     bad_signatures: int = 0
     junk_bytes: int = 0
@@ -134,6 +142,8 @@ class Vehicle:
             "GPS_GLOBAL_ORIGIN": self._on_origin,
             "COMMAND_ACK": self._on_ack,
             "POSITION_TARGET_GLOBAL_INT": self._on_target_echo,
+            "NAV_CONTROLLER_OUTPUT": self._on_nav_output,
+            "PARAM_VALUE": self._on_param_value,
         }
 
     # ----- reading -------------------------------------------------------------------------------------
@@ -303,9 +313,17 @@ class Vehicle:
         return "".join(self._chunks.pop((src, tid)))
 
     def _on_position(self, msg: Any, now: float) -> None:
+        st = self.state
+        has_abs = st.ekf_flags is not None and bool(st.ekf_flags & EKF_POS_HORIZ_ABS)
+        if (msg.lat == 0 and msg.lon == 0) or not (st.home is not None or has_abs):
+            if st.position_valid or st.position_stamp is None:
+                LOG.info("no position from the vehicle yet (EKF not ready: GLOBAL_POSITION_INT %d, %d)",
+                         msg.lat, msg.lon)
+            self._update(position_stamp=now, position_valid=False, time_boot_ms=msg.time_boot_ms)
+            return
         self._update(lat=msg.lat * 1e-7, lon=msg.lon * 1e-7, alt=msg.alt * 1e-3,
                      heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0, vel_north=msg.vx / 100.0,
-                     vel_east=msg.vy / 100.0, position_stamp=now, time_boot_ms=msg.time_boot_ms)
+                     vel_east=msg.vy / 100.0, position_stamp=now, position_valid=True, time_boot_ms=msg.time_boot_ms)
 
     def _on_gps(self, msg: Any, now: float) -> None:
         self._update(fix_type=msg.fix_type, satellites=msg.satellites_visible)
@@ -328,3 +346,14 @@ class Vehicle:
 
     def _on_target_echo(self, msg: Any, now: float) -> None:
         self._update(target_echo=(msg.lat_int * 1e-7, msg.lon_int * 1e-7))
+
+    def _on_nav_output(self, msg: Any, now: float) -> None:
+        self._update(wp_dist=int(msg.wp_dist))
+
+    def _on_param_value(self, msg: Any, now: float) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+        field = {"WP_RADIUS": "wp_radius", "LOIT_RADIUS": "loit_radius"}.get(name.rstrip("\x00"))
+        if field is not None:
+            if getattr(self.state, field) != float(msg.param_value):
+                LOG.info("vehicle %s = %g", name.rstrip("\x00"), msg.param_value)
+            self._update(**{field: float(msg.param_value)})

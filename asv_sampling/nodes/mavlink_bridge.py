@@ -7,14 +7,24 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
 - subscribes ``waypoint`` (PoseStamped, map frame, reliable TRANSIENT_LOCAL depth 1) and ``/scoremap``
   (fence and, unless ``geo_origin`` is set, the geodetic origin);
 - publishes ``pose`` (PoseStamped, map frame, reliable depth 10, stamped with the node clock) on every
-  GLOBAL_POSITION_INT, ``fix`` (NavSatFix) and ``vehicle_state`` (String JSON: mode, armed, link_up,
-  last_statustext, ready, ...; TRANSIENT_LOCAL depth 1) on change and at 1 Hz.
+  GLOBAL_POSITION_INT that is a real position (none from the lat = lon = 0 ArduPilot streams before its EKF has
+  one), ``fix`` (NavSatFix, likewise) and ``vehicle_state`` (String JSON: mode, armed, link_up, last_statustext,
+  ready, reached, stuck, ...; TRANSIENT_LOCAL depth 1) on change and at 1 Hz;
+- publishes ``waypoint_reached`` (PoseStamped, map frame, stamped, reliable TRANSIENT_LOCAL depth 1): the map
+  target the autopilot declared arrival at (MISSION_ITEM_REACHED, or NAV_CONTROLLER_OUTPUT within its
+  WP_RADIUS), once per target. Rover loiters where it stopped, up to about WP_RADIUS + LOIT_RADIUS from the
+  target, so this, not a distance, is how the planner learns the boat got there;
+- subscribes ``planner/status`` (String JSON, latched): once its ``state`` is ``done`` or ``failed`` the mission
+  is over and ``end_action`` runs: ``loiter`` (default) keeps the boat in GUIDED on its last target, where Rover
+  loiters (and leaves it so at exit), ``rtl`` switches to RTL, ``hold`` to HOLD (motors off: the boat drifts).
 - never forwards a waypoint outside the survey fence: the grid bounds shrunk by ``fence_margin`` and the
   non-navigable cells; a refused waypoint is logged and the last good target kept.
 - with ``auto_arm`` it waits for the vehicle to be ready, sets GUIDED and arms, once per link session (after a
   reboot or reconnect); it does not fight an operator who later switches mode: targets are only sent while the
   vehicle is in GUIDED and armed. Without ``auto_arm`` the operator puts the boat in GUIDED and arms it.
-- the MAVLink I/O and this supervision run in their own threads; SIGINT puts the boat in HOLD and exits.
+- targets go to the autopilot once; they are re-sent only when it lost them (``mavlink/targets.py``).
+- the MAVLink I/O and this supervision run in their own threads; SIGINT before the mission is over puts the boat
+  in HOLD (``hold_on_exit``) and exits; the last log line says what was really done.
 """
 
 from __future__ import annotations
@@ -38,11 +48,13 @@ from asv_sampling.core.geodesy import enu_to_geodetic, geodetic_to_enu, parse_la
 from asv_sampling.core.grid import Grid
 from asv_sampling.mavlink.client import (
     MODE_GUIDED,
+    MODE_HOLD,
     ClientConfig,
     MavlinkClient,
     MavlinkError,
     parse_connection,
 )
+from asv_sampling.mavlink.targets import same_point
 
 from . import conversions, topics
 from .params import (
@@ -70,6 +82,15 @@ def _byte_id(lo: int) -> Validator:
     return check
 
 
+END_ACTIONS = ("loiter", "rtl", "hold")
+
+
+def _end_action(value: Any) -> str:
+    if value not in END_ACTIONS:
+        raise ValueError(f"must be one of {', '.join(END_ACTIONS)}, got {value!r}")
+    return value
+
+
 SPECS = (
     ParamSpec("boat_index", 0, "this boat's index (logs and vehicle_state)", non_negative_int),
     ParamSpec("connection", "tcp:127.0.0.1:5760", "pymavlink connection: tcp:H:P, udpin:H:P, udpout:H:P, DEV,BAUD",
@@ -93,10 +114,12 @@ SPECS = (
     ParamSpec("heartbeat_rate", 1.0, "GCS heartbeats per second of autopilot time", positive, read_only=True),
     ParamSpec("telemetry_rate", 5.0, "GLOBAL_POSITION_INT per second of autopilot time (pose rate)", positive,
               read_only=True),
-    ParamSpec("resend_period", 1.0, "autopilot seconds between re-sends of the current target", positive,
-              read_only=True),
+    ParamSpec("progress_timeout", 30.0, "autopilot s without progress towards the target: re-issue it once, then "
+              "report the boat stuck", positive, read_only=True),
+    ParamSpec("end_action", "loiter", "when planner/status says done/failed: loiter (GUIDED at the last target), "
+              "rtl or hold (motors off, the boat drifts)", parsed_by(_end_action), read_only=True),
     ParamSpec("signing_key_file", "", "MAVLink 2 signing key file ('' = no signing)", None, read_only=True),
-    ParamSpec("hold_on_exit", True, "put the boat in HOLD when the node stops"),
+    ParamSpec("hold_on_exit", True, "put the boat in HOLD when the node stops before the mission is over"),
     ParamSpec("resume_after_failsafe", True,
               "with auto_arm: re-engage (GUIDED, arm) once the vehicle reports 'GCS Failsafe Cleared'"),
 )
@@ -126,11 +149,15 @@ class MavlinkBridge(Node):
         super().__init__(NAME)
         self.p = declare_specs(self, SPECS, on_change=self._on_param)
         self._lock = threading.Lock()
+        self._send_lock = threading.Lock()  # one _try_send at a time (ROS callbacks and the supervisor both call it)
         self._geo = parse_lat_lon(self.p["geo_origin"])
         self._geo_from_param = self._geo is not None
         self._grid: Grid | None = None
         self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
         self._sent: tuple[float, float] | None = None  # map target last handed to the client
+        self._sent_geo: tuple[float, float] | None = None  # ... and its latitude/longitude
+        self._mission_over: str | None = None  # planner/status state 'done' or 'failed', once seen
+        self._end_done = False  # end_action carried out
         self._refused = 0
         self._engaged_session = False
         self._stop = threading.Event()
@@ -145,7 +172,7 @@ class MavlinkBridge(Node):
                 source_component=self.p["source_component"], target_system=self.p["target_system"],
                 target_component=self.p["target_component"], heartbeat_hz=self.p["heartbeat_rate"],
                 link_timeout_s=self.p["link_timeout"], position_rate_hz=self.p["telemetry_rate"],
-                resend_period_s=self.p["resend_period"], arrival_radius=self.p["arrival_radius"],
+                progress_timeout_s=self.p["progress_timeout"], arrival_radius=self.p["arrival_radius"],
                 signing_key_file=self.p["signing_key_file"] or None,
             )
             self.client = MavlinkClient(cfg)
@@ -154,7 +181,9 @@ class MavlinkBridge(Node):
         self._pose_pub = self.create_publisher(PoseStamped, topics.POSE, topics.pose_qos())
         self._fix_pub = self.create_publisher(NavSatFix, topics.FIX, topics.pose_qos())  # a stream, like the pose
         self._state_pub = self.create_publisher(String, topics.VEHICLE_STATE, topics.latched_qos())
+        self._reached_pub = self.create_publisher(PoseStamped, topics.WAYPOINT_REACHED, topics.latched_qos())
         self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos())
+        self.create_subscription(String, topics.STATUS, self._on_planner_status, topics.latched_qos())
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
         self._vehicle_handlers: dict[str, Callable[[Any], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
@@ -163,6 +192,7 @@ class MavlinkBridge(Node):
         }
         self.client.add_listener(self._on_mavlink)
         self.client.add_link_listener(self._on_link)
+        self.client.add_arrival_listener(self._on_arrival)
         self._thread = threading.Thread(target=self._supervise, name="mavlink_supervisor", daemon=True)
         self._thread.start()
 
@@ -215,6 +245,8 @@ class MavlinkBridge(Node):
             self._refuse(f"waypoint ({x:.2f}, {y:.2f}) outside the survey fence: {why}")
             return
         with self._lock:
+            if self._sent == (x, y) and self._pending is None:
+                return  # the autopilot has it: sending it again would move its loiter point to the boat
             self._pending = (x, y)
         self._try_send()
 
@@ -240,6 +272,10 @@ class MavlinkBridge(Node):
     # ----- to the vehicle ----------------------------------------------------------------------------------
     def _try_send(self) -> None:
         """Forward the pending target if the vehicle will act on it (GUIDED and armed)."""
+        with self._send_lock:
+            self._try_send_locked()
+
+    def _try_send_locked(self) -> None:
         with self._lock:
             pending, geo, grid = self._pending, self._geo, self._grid
         if pending is None or geo is None or grid is None:
@@ -251,7 +287,7 @@ class MavlinkBridge(Node):
                          f"{self.fence_violation(grid, *pending)}")
             return
         st = self.client.state()
-        if not (st.link_up and st.mode == MODE_GUIDED and st.armed):
+        if not (st.link_up and st.mode == MODE_GUIDED and st.armed) or self._ended_away():
             return
         lat, lon = enu_to_geodetic(pending[0], pending[1], geo[0], geo[1])
         try:
@@ -262,7 +298,7 @@ class MavlinkBridge(Node):
         with self._lock:
             if self._pending == pending:
                 self._pending = None
-            self._sent = pending
+            self._sent, self._sent_geo = pending, (lat, lon)
         self.get_logger().info(f"target ({pending[0]:.2f}, {pending[1]:.2f}) m -> ({lat:.7f}, {lon:.7f})")
 
     def _on_link(self, up: bool) -> None:
@@ -286,7 +322,10 @@ class MavlinkBridge(Node):
             st = self.client.state()
             with self._lock:
                 engaged = self._engaged_session
-            if st.link_up and not engaged and self.p["auto_arm"]:
+            if st.link_up and not engaged and self._ended_away():
+                with self._lock:
+                    self._engaged_session = True  # the mission is over and the boat was sent away: leave it
+            elif st.link_up and not engaged and self.p["auto_arm"]:
                 try:
                     self.client.engage(ready_timeout_s=self.p["ready_timeout"],
                                        mode_timeout_s=self.p["command_timeout"],
@@ -301,38 +340,117 @@ class MavlinkBridge(Node):
                 with self._lock:
                     self._engaged_session = True  # operator-driven: nothing to do but wait for GUIDED
             self._try_send()
+            with self._lock:
+                end_due = self._mission_over is not None and not self._end_done
+            if end_due and st.link_up:
+                self._apply_end_action()
             self._publish_state()
             self._stop.wait(0.05)
+
+    def _ended_away(self) -> bool:
+        """The mission is over and end_action took the boat out of GUIDED (rtl, hold): no more engaging."""
+        with self._lock:
+            return self._end_done and self.p["end_action"] != "loiter"
+
+    def _on_planner_status(self, msg: String) -> None:
+        try:
+            state = json.loads(msg.data).get("state")
+        except (ValueError, AttributeError):
+            self.get_logger().warning(f"planner/status is not a JSON object: {msg.data[:80]!r}; ignored")
+            return
+        if state not in ("done", "failed"):
+            return
+        with self._lock:
+            first = self._mission_over is None
+            if first:
+                self._mission_over = state
+        if first:
+            self.get_logger().info(f"planner/status: mission {state}; end_action {self.p['end_action']}")
+
+    def _apply_end_action(self) -> None:
+        """From the supervisor: the mission is over; loiter at the last target, RTL or HOLD (retried if refused)."""
+        action, log = self.p["end_action"], self.get_logger()
+        with self._lock:
+            over, sent = self._mission_over, self._sent
+        try:
+            if action == "loiter":
+                where = "no target was ever sent" if sent is None else f"last target ({sent[0]:.2f}, {sent[1]:.2f})"
+                log.info(f"mission {over}: end_action loiter: the boat stays in GUIDED, {where}; Rover loiters "
+                         "within LOIT_RADIUS of where it stopped")
+            else:
+                self.client.clear_target()
+                self.client.set_mode("RTL" if action == "rtl" else MODE_HOLD,
+                                     timeout_s=self.p["command_timeout"], retries=max(1, self.p["command_retries"]))
+                log.info(f"mission {over}: end_action {action}: " + (
+                    "RTL confirmed, the boat returns home and loiters there" if action == "rtl"
+                    else "HOLD confirmed: motors off, the boat drifts with wind and current"))
+        except MavlinkError as exc:
+            log.error(f"mission {over}: end_action {action} failed: {exc}; retrying")
+            self._stop.wait(1.0)
+            return
+        with self._lock:
+            self._end_done = True
+        self._publish_state(force=True)
 
     # ----- from the vehicle ----------------------------------------------------------------------------
     def _on_mavlink(self, msg: Any) -> None:
         """Every vehicle message, from the client's I/O thread."""
-        if self._stop.is_set():
+        if self._closing():
             return  # shutting down: the ROS context may already be gone
         handler = self._vehicle_handlers.get(msg.get_type())
         if handler is not None:
-            handler(msg)
+            try:
+                handler(msg)
+            except Exception:
+                if self._closing():
+                    return  # the context went away meanwhile: nothing to publish to
+                raise
+
+    def _closing(self) -> bool:
+        return self._stop.is_set() or not self.context.ok()
+
+    def _publish(self, pub: Any, msg: Any) -> None:
+        """Publish unless shutting down (SIGINT shuts the ROS context down before ``close`` runs)."""
+        if self._closing():
+            return
+        try:
+            pub.publish(msg)
+        except Exception:
+            if not self._closing():
+                raise
+
+    def _on_arrival(self, target: tuple[float, float, float], how: str) -> None:
+        """From the I/O thread: the autopilot declared arrival; tell the planner at which map target."""
+        with self._lock:
+            sent, sent_geo = self._sent, self._sent_geo
+        if sent is None or not same_point(sent_geo, target) or self._closing():
+            return
+        self.get_logger().info(f"autopilot declared arrival at target ({sent[0]:.2f}, {sent[1]:.2f}) ({how})")
+        self._publish(self._reached_pub, conversions.pose_stamped(sent[0], sent[1], self.get_clock().now().to_msg()))
+        self._publish_state(force=True)
 
     def _on_position(self, msg: Any) -> None:
         """GLOBAL_POSITION_INT -> fix, and the map-frame pose once the geodetic origin is known."""
         with self._lock:
             geo = self._geo
+        st = self.client.state()
+        if not st.position_valid:
+            return  # the lat = lon = 0 ArduPilot sends before its EKF has a position, or no home/EKF yet
         stamp = self.get_clock().now().to_msg()
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         fix = NavSatFix()
         fix.header.stamp = stamp
         fix.header.frame_id = "gps"
-        st = self.client.state()
         fix.status.status = NavSatStatus.STATUS_FIX if st.fix_type >= 3 else NavSatStatus.STATUS_NO_FIX
         fix.status.service = NavSatStatus.SERVICE_GPS
         fix.latitude, fix.longitude, fix.altitude = lat, lon, msg.alt * 1e-3
         fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
-        self._fix_pub.publish(fix)
+        self._publish(self._fix_pub, fix)
         if geo is None:
             return
         x, y = geodetic_to_enu(lat, lon, geo[0], geo[1])
         yaw = 0.0 if msg.hdg == 65535 else math.pi / 2.0 - math.radians(msg.hdg / 100.0)
-        self._pose_pub.publish(conversions.pose_stamped(x, y, stamp, yaw))
+        self._publish(self._pose_pub, conversions.pose_stamped(x, y, stamp, yaw))
 
     def _on_statustext(self, msg: Any) -> None:
         if "GCS Failsafe Cleared" in str(msg.text) and self.p["auto_arm"] and self.p["resume_after_failsafe"]:
@@ -351,8 +469,10 @@ class MavlinkBridge(Node):
 
     def state_dict(self) -> dict:
         st = self.client.state()
+        ts = self.client.target_status()
         with self._lock:
             sent, pending, refused = self._sent, self._pending, self._refused
+            over, end_done = self._mission_over, self._end_done
         d = self.client.distance_to_target()
         return {
             "boat_index": self.p["boat_index"], "mode": st.mode_name, "armed": st.armed, "link_up": st.link_up,
@@ -360,7 +480,10 @@ class MavlinkBridge(Node):
             "ekf_ok": st.ekf_ok, "target": None if sent is None else [round(sent[0], 3), round(sent[1], 3)],
             "pending": pending is not None, "distance_to_target": None if d is None else round(d, 2),
             "at_target": d is not None and d <= float(self.p["arrival_radius"]),
-            "waypoints_refused": refused, "reconnects": st.reconnects,
+            "waypoints_refused": refused, "reconnects": st.reconnects, "position_valid": st.position_valid,
+            "reached": ts.reached, "reached_by": ts.reached_by, "stuck": ts.stuck, "target_resends": ts.resends,
+            "last_resend": ts.last_resend, "wp_radius": st.wp_radius, "loit_radius": st.loit_radius,
+            "mission": over, "end_action": self.p["end_action"], "end_action_done": end_done,
         }
 
     def _publish_state(self, force: bool = False) -> None:
@@ -376,7 +499,7 @@ class MavlinkBridge(Node):
                 return
             self._last_state_json, self._last_state_pub = text, now
         try:
-            self._state_pub.publish(String(data=text))
+            self._publish(self._state_pub, String(data=text))
         except Exception:  # noqa: BLE001 - publisher destroyed at shutdown
             pass
 
@@ -391,8 +514,20 @@ class MavlinkBridge(Node):
         plain.setFormatter(logging.Formatter(f"[{NAME} boat {self.p['boat_index']}] %(message)s"))
         mlog.addHandler(plain)
         try:
-            self.client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
-            mlog.info("link closed" + (" (boat in HOLD)" if self.p["hold_on_exit"] else ""))
+            with self._lock:
+                over, end_done = self._mission_over, self._end_done
+            st = self.client.state()
+            if over is not None and end_done:
+                # The mission is over and end_action decided where the boat stays: a HOLD now would set it adrift.
+                outcome = self.client.close(hold=False, timeout_s=3.0)
+                outcome = (f"mission {over}, end_action {self.p['end_action']} done; boat left in {st.mode_name}"
+                           + (" loitering at its last target (once our heartbeat stops, the vehicle's GCS failsafe, "
+                              "if FS_GCS_ENABLE, applies FS_ACTION)" if st.mode == MODE_GUIDED else ""))
+            else:
+                outcome = self.client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
+                if over is None:
+                    outcome += " (stopped before the mission was over)"
+            mlog.info(f"link closed: {outcome}")
         finally:
             mlog.removeHandler(plain)
 

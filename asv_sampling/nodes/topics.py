@@ -31,6 +31,7 @@ VISITS_OUT = "visits_out"
 VISITS_IN = "visits_in"
 FIX = "fix"
 VEHICLE_STATE = "vehicle_state"
+WAYPOINT_REACHED = "waypoint_reached"  # PoseStamped, latched: the target the autopilot declared reached
 
 POSE_DEPTH = 10
 VISITS_DEPTH = 50

@@ -7,6 +7,7 @@ without failing them. Timeouts below are bounds on waiting for an event, never w
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import subprocess
@@ -30,6 +31,7 @@ from asv_sampling.mavlink.client import (
     mavlink,
     parse_connection,
 )
+from asv_sampling.mavlink.protocol import mavutil
 
 LAT0, LON0 = 43.7, 7.42
 
@@ -274,3 +276,130 @@ def test_cli_serves_and_stops_cleanly(tmp_path) -> None:
     finally:
         proc.send_signal(2)
         assert proc.wait(10) == 0
+
+
+# ----- arrival, loiter and re-sends as Rover does them (mode_guided.cpp, AR_WPNav.cpp, mode_loiter.cpp) -----------
+def engaged(srv: BoatSimServer, **kw) -> MavlinkClient:
+    c = MavlinkClient(srv.connection_string, **kw)
+    c.connect(5.0)
+    c.engage(ready_timeout_s=10.0)
+    return c
+
+
+def sim_distance(a: tuple[float, float], b: tuple[float, float]) -> float:
+    x, y = geodetic_to_enu(a[0], a[1], b[0], b[1])
+    return math.hypot(x, y)
+
+
+@pytest.mark.timeout(40)
+def test_arrival_is_declared_within_wp_radius_then_loiter_without_resends(server) -> None:
+    srv = server(fast_cfg(drift_speed=0.3, drift_dir_deg=45.0))  # Rover's WP_RADIUS 2, LOIT_RADIUS 2; some wind
+    c = engaged(srv)
+    try:
+        wait_until(lambda: c.state().wp_radius == 2.0 and c.state().loit_radius == 2.0, 5.0, "WP/LOIT_RADIUS read")
+        target = enu_to_geodetic(30.0, 10.0, LAT0, LON0)
+        c.set_target(*target)
+        ts = c.wait_reached(20.0)
+        assert ts.reached_by in ("MISSION_ITEM_REACHED", "NAV_CONTROLLER_OUTPUT") and ts.confirmed
+        wait_until(lambda: srv.sim.arrivals, 5.0, "the autopilot's arrival")  # NAV_CONTROLLER_OUTPUT may be first
+        assert len(srv.sim.arrivals) == 1 and srv.sim.arrivals[0][1] <= 2.0  # the autopilot's own rule
+        # The boat loiters at its stopping point, not at the target, and drifts freely inside LOIT_RADIUS.
+        wait_until(lambda: srv.sim.loiter_point is not None, 5.0, "loiter")
+        loiter = srv.sim.loiter_point
+        assert sim_distance(loiter, target) > 0.05
+        t0, worst = srv.sim.t, 0.0
+        while srv.sim.t < t0 + 20.0:  # 20 autopilot s of loitering in the wind
+            worst = max(worst, sim_distance((srv.sim.lat, srv.sim.lon), loiter))
+            time.sleep(0.02)
+        assert 0.5 < worst < 2.0 + 1.0, worst  # pushed about, brought back past LOIT_RADIUS
+        assert len(srv.sim.received) == 1  # the target went out once: no periodic re-sends
+        assert c.target_status().resends == 0
+    finally:
+        c.close()
+
+
+@pytest.mark.timeout(40)
+def test_a_resent_target_counts_as_reached_at_once_and_moves_the_loiter_point(server) -> None:
+    srv = server(fast_cfg(drift_speed=0.3, drift_dir_deg=90.0))  # a cross-wind
+    c = engaged(srv)
+    try:
+        target = enu_to_geodetic(0.0, 20.0, LAT0, LON0)
+        c.set_target(*target)
+        c.wait_reached(20.0)
+        first = srv.sim.loiter_point
+        def drifted() -> bool:  # motors idle, pushed off the loiter point, still within WP_RADIUS of the target
+            here = (srv.sim.lat, srv.sim.lon)
+            return srv.sim.speed < 0.05 and sim_distance(here, first) > 1.0 and sim_distance(here, target) < 1.8
+
+        wait_until(drifted, 10.0, "drift inside LOIT_RADIUS")
+        here, t_send = (srv.sim.lat, srv.sim.lon), srv.sim.t
+        # What a periodic re-send does on real Rover: the new leg starts where the boat is, within WP_RADIUS of
+        # the target, so it is reached at once and the loiter point follows the boat.
+        c._send("set_position_target_global_int_send", 0, 1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                POSITION_TYPE_MASK, int(round(target[0] * 1e7)), int(round(target[1] * 1e7)), 0.0,
+                0, 0, 0, 0, 0, 0, 0, 0)
+        wait_until(lambda: len(srv.sim.arrivals) == 2, 5.0, "the re-sent target reached")
+        assert srv.sim.arrivals[1][0] - t_send < 2.0  # autopilot s: at once
+        # Re-anchored at the boat's stopping point, not at the target: re-sending never brings the boat closer.
+        assert sim_distance(srv.sim.loiter_point, target) > 0.5
+        assert sim_distance(srv.sim.loiter_point, here) < 2.0
+    finally:
+        c.close()
+
+
+@pytest.mark.timeout(30)
+def test_no_position_before_the_ekf_has_one(server) -> None:
+    srv = server(boot_until=5.0)  # ready_s 6: streams flow, the EKF has no position
+    c = MavlinkClient(srv.connection_string)
+    try:
+        c.connect(5.0)
+        wait_until(lambda: c.state().position_stamp is not None, 5.0, "GLOBAL_POSITION_INT")
+        st = c.state()
+        assert not st.position_valid and st.lat is None and st.lon is None  # the lat = lon = 0 was not taken
+        srv.sim.boot_until = None
+        wait_until(lambda: c.state().position_valid, 10.0, "a real position")
+        assert abs(c.state().lat - LAT0) < 1e-6 and abs(c.state().lon - LON0) < 1e-6
+    finally:
+        c.close()
+
+
+@pytest.mark.timeout(40)
+def test_resent_only_when_the_autopilot_lost_the_target(server) -> None:
+    srv = server()
+    c = engaged(srv)
+    other = mavutil.mavlink_connection(srv.connection_string, source_system=254, source_component=190)
+    try:
+        target = enu_to_geodetic(60.0, 0.0, LAT0, LON0)
+        c.set_target(*target)
+        c.wait_target_echo(5.0)
+        # Another ground station redirects the boat: the echo names its point, so the target is sent again.
+        elsewhere = enu_to_geodetic(0.0, 60.0, LAT0, LON0)
+        other.mav.set_position_target_global_int_send(0, 1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                      POSITION_TYPE_MASK, int(elsewhere[0] * 1e7),
+                                                      int(elsewhere[1] * 1e7), 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        wait_until(lambda: c.target_status().resends >= 1, 10.0, "a re-send after the foreign target")
+        assert "reports target" in c.target_status().last_resend
+        wait_until(lambda: srv.sim.target is not None and abs(srv.sim.target[0] - target[0]) < 2e-7, 5.0, "ours back")
+        # A mode change drops the target (GUIDED restarts with a loiter): back in GUIDED, it is sent again.
+        n = c.target_status().resends
+        c.set_mode("HOLD")
+        c.set_mode("GUIDED")
+        wait_until(lambda: c.target_status().resends > n, 5.0, "a re-send after GUIDED re-entry")
+        assert "back in GUIDED" in c.target_status().last_resend
+        wait_until(lambda: srv.sim.target is not None and abs(srv.sim.target[0] - target[0]) < 2e-7, 5.0, "ours again")
+    finally:
+        other.close()
+        c.close()
+
+
+@pytest.mark.timeout(40)
+def test_watchdog_reissues_once_then_reports_stuck(server) -> None:
+    srv = server(fast_cfg(cruise_speed=1.0, drift_speed=1.5, drift_dir_deg=180.0))  # a current stronger than the boat
+    c = engaged(srv, progress_timeout_s=3.0)
+    try:
+        c.set_target(*enu_to_geodetic(0.0, 40.0, LAT0, LON0))  # straight into the current
+        wait_until(lambda: c.target_status().stuck, 20.0, "stuck")
+        ts = c.target_status()
+        assert ts.resends == 1 and "no progress" in ts.last_resend and not ts.reached
+    finally:
+        c.close()

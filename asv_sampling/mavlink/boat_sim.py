@@ -438,10 +438,19 @@ class BoatSim:
         self.reached = False
         self.loiter_point = None
 
+    def ground_velocity(self) -> tuple[float, float]:
+        """(north, east) m/s over ground: the boat's own speed plus the drift (wind and current)."""
+        h, dh = math.radians(self.heading), math.radians(self.cfg.drift_dir_deg)
+        return (self.speed * math.cos(h) + self.cfg.drift_speed * math.cos(dh),
+                self.speed * math.sin(h) + self.cfg.drift_speed * math.sin(dh))
+
     def stopping_point(self) -> tuple[float, float]:
-        """AR_WPNav::get_stopping_location: the current position plus the braking distance along the motion."""
-        d = self.speed * self.speed / (2.0 * self.cfg.accel_max)
-        return _offset(self.lat, self.lon, d, self.heading) if d > 0 else (self.lat, self.lon)
+        """AR_WPNav::get_stopping_location: the position plus the braking distance along the *ground* velocity
+        (drift included), so each new loiter point of a drifting boat lies downwind of it."""
+        north, east = self.ground_velocity()
+        v = math.hypot(north, east)
+        d = v * v / (2.0 * self.cfg.accel_max)
+        return _offset(self.lat, self.lon, d, math.degrees(math.atan2(east, north))) if d > 0 else (self.lat, self.lon)
 
     def _start_loiter(self) -> None:
         self.loiter_point = self.stopping_point()
@@ -629,9 +638,7 @@ class BoatSim:
         self.speed = max(0.0, self.speed + dv)  # HOLD / disarmed: motors off, the boat coasts to a stop
         self.turn_rate = want_turn
         self.heading = (self.heading + want_turn * dt) % 360.0
-        h, dh = math.radians(self.heading), math.radians(c.drift_dir_deg)
-        north = self.speed * math.cos(h) + c.drift_speed * math.cos(dh)
-        east = self.speed * math.sin(h) + c.drift_speed * math.sin(dh)
+        north, east = self.ground_velocity()
         if north or east:
             phi = math.radians(self.lat)
             s2 = math.sin(phi) ** 2

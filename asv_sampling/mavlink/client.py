@@ -330,7 +330,7 @@ class MavlinkClient:
         self._streams_requested_at = time.monotonic()
         rates = {"GLOBAL_POSITION_INT": self.cfg.position_rate_hz, "GPS_RAW_INT": self.cfg.status_rate_hz,
                  "EKF_STATUS_REPORT": self.cfg.status_rate_hz, "SYS_STATUS": self.cfg.status_rate_hz,
-                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz,
+                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz / 2,
                  "HOME_POSITION": 0.5}
         for name, hz in rates.items():
             self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)

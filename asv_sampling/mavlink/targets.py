@@ -14,8 +14,9 @@ ArduPilot behaviour, and they change together (read from Rover's mode_guided.cpp
   within WP_RADIUS of counts as reached at once and moves the loiter point to the boat. Periodic re-sends make
   the boat follow its own drift. Targets are therefore sent again only when the autopilot lost them: it left and
   re-entered GUIDED, the link came back (the bridge re-sends), or, before arrival, its POSITION_TARGET_GLOBAL_INT
-  names another point for longer than ``ECHO_GRACE`` autopilot seconds. After arrival the echo is the loiter
-  point, and that is expected.
+  names another point for longer than ``ECHO_GRACE`` autopilot seconds, doubling the wait after each such
+  re-send (a ground station reading a backlog of old telemetry must not flood the link). After arrival the
+  echo is the loiter point, and that is expected.
 * A per-target progress watchdog: no progress of ``progress_min_m`` towards the target for ``progress_timeout_s``
   autopilot seconds (GUIDED, armed, not arrived) re-issues the target once; as long as there is still none after
   as long again, the boat is reported stuck.
@@ -110,6 +111,7 @@ class Targets:
         self._best: float | None = None
         self._progress_at = 0.0
         self._reissued = False
+        self._echo_resends = 0  # re-sends of the current target for a differing echo (the backoff's exponent)
         self.sent_count = 0
 
     @property
@@ -135,6 +137,7 @@ class Targets:
             else:
                 self._status = TargetStatus(target)
             self._sent_at = now
+            self._echo_resends = 0
             self._guided = True  # only sent in GUIDED (``refusal``): not a re-entry for ``maintain``
             self._restart_watchdog(now)
         return self._write(*target)
@@ -168,7 +171,9 @@ class Targets:
                                                 cur.resends, cur.last_resend)
                 return
             lost = (not cur.reached and st.mode == MODE_GUIDED and st.armed
-                    and now - self._sent_at > ECHO_GRACE * autopilot_second)
+                    and now - self._sent_at > ECHO_GRACE * autopilot_second * 2 ** min(self._echo_resends, 6))
+            if lost:
+                self._echo_resends += 1
         if lost:
             echo = st.target_echo
             self.resend(f"the vehicle reports target ({echo[0]:.7f}, {echo[1]:.7f}) instead", now)

@@ -1,0 +1,212 @@
+"""fleet_mission against real ArduPilot Rover SITL (motorboat), when a build is there.
+
+Runs when ``ARDUPILOT_SITL`` points at an ``ardurover`` binary; ``ARDUPILOT_DEFAULTS`` gives its parameter files
+(comma-separated, default ``<ardupilot>/Tools/autotest/default_params/rover.parm,motorboat.parm`` next to the
+binary's tree). Skipped, with that reason, otherwise: CI cannot build ArduPilot, and the always-run tests use the
+project's boat simulator, which reproduces what these scenarios taught (arrival and loiter, the re-send effect,
+the pre-EKF zero position, HOLD drift).
+
+Each SITL instance I runs in its own scratch folder with ``--model motorboat --defaults ... -I I --home
+LAT,LON,0,0 --speedup S`` and serves MAVLink on tcp:127.0.0.1:5760 + 10 I; homes are the boats' start cells.
+The mission clock runs at the same rate as SITL (``time_scale`` = ``speedup``). Stock parameters: wind and waves
+on (motorboat.parm: SIM_WIND_SPD 3, SIM_WAVE_ENABLE 1), WP_RADIUS 3 (rover.parm).
+
+Options (environment): ``ARDUPILOT_SITL_SPEEDUP`` (default 4), ``ARDUPILOT_SITL_INSTANCE`` (first instance
+number, default 0), ``ARDUPILOT_SITL_FAULT_AFTER`` (wall seconds after the mission starts before the kill or
+stop, default 60). Each test prints one ``SITL scenario`` line: exit code, wall time, steps, team reward.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+SITL = os.environ.get("ARDUPILOT_SITL", "")
+if not (SITL and os.path.isfile(SITL) and os.access(SITL, os.X_OK)):
+    pytest.skip("ARDUPILOT_SITL does not point at an executable ardurover binary "
+                f"({SITL or 'unset'}): real-SITL scenarios skipped", allow_module_level=True)
+
+
+def _defaults() -> str:
+    given = os.environ.get("ARDUPILOT_DEFAULTS", "")
+    if given:
+        files = given.split(",")
+    else:  # <ardupilot>/build/sitl/bin/ardurover -> <ardupilot>/Tools/autotest/default_params
+        params = Path(SITL).resolve().parents[3] / "Tools" / "autotest" / "default_params"
+        files = [str(params / "rover.parm"), str(params / "motorboat.parm")]
+    missing = [f for f in files if not os.path.isfile(f)]
+    if missing:
+        pytest.skip(f"ARDUPILOT_DEFAULTS: parameter file(s) not found: {missing}", allow_module_level=True)
+    return ",".join(files)
+
+
+DEFAULTS = _defaults()
+SPEEDUP = float(os.environ.get("ARDUPILOT_SITL_SPEEDUP", "4"))
+I0 = int(os.environ.get("ARDUPILOT_SITL_INSTANCE", "0"))
+FAULT_AFTER = float(os.environ.get("ARDUPILOT_SITL_FAULT_AFTER", "60"))
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return True
+        except OSError:
+            return False
+
+
+def fleet_yaml(tmp_path: Path, n_boats: int, horizon: int, time_limit: float) -> Path:
+    cfg = tmp_path / "fleet.yaml"
+    boats = ", ".join(f"{{name: boat{i}}}" for i in range(n_boats))
+    cfg.write_text(
+        "field: fields/demo_bay.npz\n"
+        f"n_boats: {n_boats}\n"
+        f"horizon: {horizon}\n"
+        "seed: 0\n"
+        "start: corners\n"
+        f"time_limit: {time_limit}\n"
+        "comms: {comm_range: 0.2}\n"
+        f"sim: {{time_scale: {SPEEDUP}}}\n"
+        f"boats: [{boats}]\n"
+    )
+    return cfg
+
+
+def start_cells_geodetic(cfg: Path) -> list[tuple[float, float]]:
+    """Each boat's start cell centre as latitude/longitude: the SITL homes."""
+    from asv_sampling.core.geodesy import enu_to_geodetic
+    from asv_sampling.fleet.description import load_field, load_fleet, with_starts
+
+    fleet = load_fleet(cfg)
+    grid = load_field(fleet)
+    assert grid.geo_origin is not None, "the field needs a geodetic origin for SITL homes"
+    fleet = with_starts(fleet, grid)
+    out = []
+    for b in fleet.boats:
+        x, y = grid.cell_center(b.start)
+        out.append(enu_to_geodetic(x, y, grid.geo_origin[0], grid.geo_origin[1]))
+    return out
+
+
+class Sitl:
+    """ardurover instances, one scratch folder and process group each; stopped (SIGCONT first) at the end."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.tmp = tmp_path
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, homes: list[tuple[float, float]]) -> list[str]:
+        conns = []
+        for k, (lat, lon) in enumerate(homes):
+            inst = I0 + k
+            port = 5760 + 10 * inst
+            if not _port_free(port):
+                pytest.fail(f"SITL instance {inst}: tcp port {port} is in use (set ARDUPILOT_SITL_INSTANCE)")
+            run = self.tmp / f"sitl{inst}"
+            run.mkdir()
+            log = open(run / "sitl.log", "w")  # noqa: SIM115 - the child owns it
+            self.procs.append(subprocess.Popen(
+                [SITL, "--model", "motorboat", "--defaults", DEFAULTS, f"-I{inst}", "--home",
+                 f"{lat:.8f},{lon:.8f},0,0", "--speedup", repr(SPEEDUP)],
+                cwd=run, stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
+            conns.append(f"tcp:127.0.0.1:{port}")
+        return conns
+
+    def stop(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGCONT)
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in self.procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    s = Sitl(tmp_path)
+    yield s
+    s.stop()
+
+
+def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: int, time_limit: float = 900.0,
+                fault: tuple[int, str] | None = None) -> tuple[int, dict, float, str]:
+    """SITL for each boat, then fleet_mission --autopilot mavlink; ``fault`` = (boat, 'kill' | 'stop')."""
+    cfg = fleet_yaml(tmp_path, n_boats, horizon, time_limit)
+    conns = sitl.start(start_cells_geodetic(cfg))
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "asv_sampling.cli.fleet_mission", "--config", str(cfg), "--autopilot", "mavlink",
+         "--connections", ";".join(conns), "--no-bag", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    timers = []
+    if fault is not None:
+        boat, what = fault
+        victim = sitl.procs[boat]
+        if what == "kill":
+            timers.append(threading.Timer(FAULT_AFTER, lambda: os.killpg(victim.pid, signal.SIGKILL)))
+        else:
+            timers.append(threading.Timer(FAULT_AFTER, lambda: os.killpg(victim.pid, signal.SIGSTOP)))
+            timers.append(threading.Timer(FAULT_AFTER + 10.0, lambda: os.killpg(victim.pid, signal.SIGCONT)))
+        for t in timers:
+            t.start()
+    try:
+        text, _ = proc.communicate(timeout=time_limit + 300)
+    finally:
+        for t in timers:
+            t.cancel()
+        if proc.poll() is None:
+            proc.kill()
+    wall = time.monotonic() - t0
+    (tmp_path / "fleet_mission.out").write_text(text)
+    report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else {}
+    steps = [len(b["visited"]) - 1 for b in report.get("boats", [])]
+    print(f"SITL scenario {n_boats} boat(s), horizon {horizon}, fault {fault}: exit {proc.returncode}, "
+          f"wall {wall:.0f} s, steps {steps}, team reward {report.get('team', {}).get('discounted_reward')}")
+    return proc.returncode, report, wall, text
+
+
+@pytest.mark.timeout(1200)
+def test_one_boat(tmp_path, ros_env, sitl) -> None:
+    rc, report, _, text = run_mission(tmp_path, ros_env, sitl, 1, 8)
+    assert rc == 0, text[-3000:]
+    assert report["complete"] and len(report["boats"][0]["visited"]) == 9
+
+
+@pytest.mark.timeout(1500)
+def test_three_boats_stock_parameters_twenty_samples(tmp_path, ros_env, sitl) -> None:
+    rc, report, _, text = run_mission(tmp_path, ros_env, sitl, 3, 20)
+    assert rc == 0, text[-3000:]
+    assert [len(b["visited"]) - 1 for b in report["boats"]] == [20, 20, 20]
+
+
+@pytest.mark.timeout(1500)
+def test_killed_autopilot_others_complete_report_says_why(tmp_path, ros_env, sitl) -> None:
+    rc, report, _, text = run_mission(tmp_path, ros_env, sitl, 3, 20, fault=(1, "kill"))
+    boats = report["boats"]
+    assert len(boats[0]["visited"]) - 1 == 20 and len(boats[2]["visited"]) - 1 == 20, text[-3000:]
+    b1 = boats[1]
+    assert b1["failed"] or b1["state"] not in ("done", None), b1
+    assert b1["reason"], b1  # which boat, why (and the report's failure time)
+    assert "boat1" in text
+
+
+@pytest.mark.timeout(1500)
+def test_stopped_autopilot_rejoins_and_completes(tmp_path, ros_env, sitl) -> None:
+    rc, report, _, text = run_mission(tmp_path, ros_env, sitl, 3, 20, fault=(1, "stop"))
+    assert rc == 0, text[-3000:]
+    assert [len(b["visited"]) - 1 for b in report["boats"]] == [20, 20, 20]
+    assert not any(b["failed"] for b in report["boats"])

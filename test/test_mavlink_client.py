@@ -403,3 +403,39 @@ def test_watchdog_reissues_once_then_reports_stuck(server) -> None:
         assert ts.resends == 1 and "no progress" in ts.last_resend and not ts.reached
     finally:
         c.close()
+
+
+@pytest.mark.timeout(60)
+def test_stalled_autopilot_rejoins_without_a_resend(tmp_path) -> None:
+    """SIGSTOP / SIGCONT of the simulator process: the link is lost and re-established, the vehicle kept GUIDED and
+    its target, so nothing is re-sent (a re-send to a loitering boat would move its loiter point)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.Popen([sys.executable, "-m", "asv_sampling.cli.mavlink_boat_sim", "--port", "0", "--speedup",
+                             "10", "--ready-time", "6", "--lat", str(LAT0), "--lon", str(LON0)],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert "listening on tcp:" in line, line
+        c = MavlinkClient(line.strip().rsplit(" ", 1)[-1], link_timeout_s=1.0, reconnect_period_s=0.2)
+        links: list[bool] = []
+        c.add_link_listener(links.append)
+        try:
+            c.connect(5.0)
+            c.engage(ready_timeout_s=20.0)
+            target = enu_to_geodetic(0.0, 60.0, LAT0, LON0)
+            c.set_target(*target)
+            c.wait_target_echo(5.0)
+            sent = c.target_sent_count
+            proc.send_signal(19)  # SIGSTOP
+            wait_until(lambda: not c.state().link_up, 10.0, "link loss")
+            proc.send_signal(18)  # SIGCONT
+            wait_until(lambda: c.state().link_up and c.state().mode == MODE_GUIDED, 10.0, "link back, GUIDED")
+            c.wait_reached(30.0)
+            assert links[:2] == [True, False] and links[-1] is True
+            assert c.target_sent_count == sent and c.target_status().resends == 0
+        finally:
+            c.close()
+    finally:
+        proc.send_signal(18)
+        proc.send_signal(2)
+        assert proc.wait(10) == 0

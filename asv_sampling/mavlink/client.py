@@ -84,7 +84,7 @@ class ClientConfig:
     reconnect: bool = True
     reconnect_period_s: float = 1.0
     position_rate_hz: float = 5.0  # GLOBAL_POSITION_INT, autopilot time
-    status_rate_hz: float = 2.0  # GPS_RAW_INT, EKF_STATUS_REPORT, SYS_STATUS, POSITION_TARGET_GLOBAL_INT, NAV_...
+    status_rate_hz: float = 1.0  # GPS_RAW_INT, EKF_STATUS_REPORT, SYS_STATUS, POSITION_TARGET_GLOBAL_INT, NAV_...
     progress_timeout_s: float = 30.0  # autopilot s without progress towards the target: re-issue, then stuck
     progress_min_m: float = 0.5  # what counts as progress
     arrival_radius: float = 3.0
@@ -128,6 +128,8 @@ class MavlinkClient:
         self._streams_requested_at: float | None = None
         self._params_requested_at: float | None = None
         self._reconnect_failures = 0
+        self._full_passes = 0
+        self._backlog_warned = -1e9
         self._last_reconnect_reason = ""
 
     # ----- plumbing --------------------------------------------------------------------------------
@@ -258,14 +260,24 @@ class MavlinkClient:
                 self._link.wait_readable(0.01)
 
     def _pump(self) -> bool:
-        """Read and dispatch everything available (at most 200 messages a pass); True if anything came."""
+        """Read and dispatch everything available (at most 200 messages a pass); True if anything came.
+
+        Passes that all end full mean the telemetry arrives faster than it is read: what the client believes
+        (position, target echo) is old, and says so (WARNING, at most every 10 s)."""
         got = False
         for _ in range(200):
             msg = self._link.recv()
             if msg is None:
+                self._full_passes = 0
                 return got
             got = True
             self._dispatch(msg)
+        self._full_passes += 1
+        now = time.monotonic()
+        if self._full_passes >= 5 and now - self._backlog_warned > 10.0:
+            self._backlog_warned = now
+            LOG.warning("telemetry backlog on %s: messages arrive faster than they are read (machine overloaded? "
+                        "lower the stream rates): position and target echo are late", self.cfg.connection)
         return got
 
     def _dispatch(self, msg: Any) -> None:
@@ -330,7 +342,7 @@ class MavlinkClient:
         self._streams_requested_at = time.monotonic()
         rates = {"GLOBAL_POSITION_INT": self.cfg.position_rate_hz, "GPS_RAW_INT": self.cfg.status_rate_hz,
                  "EKF_STATUS_REPORT": self.cfg.status_rate_hz, "SYS_STATUS": self.cfg.status_rate_hz,
-                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz / 2,
+                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz,
                  "HOME_POSITION": 0.5}
         for name, hz in rates.items():
             self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)

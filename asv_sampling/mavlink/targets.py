@@ -13,8 +13,8 @@ ArduPilot behaviour, and they change together (read from Rover's mode_guided.cpp
 * A target sent while the boat loiters starts a new leg from where the boat is: re-sending a target the boat is
   within WP_RADIUS of counts as reached at once and moves the loiter point to the boat. Periodic re-sends make
   the boat follow its own drift. Targets are therefore sent again only when the autopilot lost them: it left and
-  re-entered GUIDED, the link came back (the bridge re-sends), or, before arrival, its POSITION_TARGET_GLOBAL_INT
-  names another point for longer than ``ECHO_GRACE`` autopilot seconds, doubling the wait after each such
+  re-entered GUIDED (a rebooted vehicle comes back in another mode first), or, before arrival, its
+  POSITION_TARGET_GLOBAL_INT names another point for longer than ``ECHO_GRACE`` autopilot seconds, doubling the wait after each such
   re-send (a ground station reading a backlog of old telemetry must not flood the link). After arrival the
   echo is the loiter point, and that is expected.
 * A per-target progress watchdog: no progress of ``progress_min_m`` towards the target for ``progress_timeout_s``
@@ -43,7 +43,7 @@ LOG = logging.getLogger("asv_sampling.mavlink")
 
 Target = tuple[float, float, float]  # lat, lon degrees; alt metres (relative to home)
 ECHO_TOLERANCE_DEG = 2e-7  # the echo is in 1e-7 degree integers: one step of rounding either way
-ECHO_GRACE = 3.0  # autopilot s a differing echo is tolerated after a send (the echo streams at 2 Hz)
+ECHO_GRACE = 3.0  # autopilot s a differing echo is tolerated after a send (the echo streams at 1 Hz)
 REACHED_BY_MESSAGE, REACHED_BY_DISTANCE = "MISSION_ITEM_REACHED", "NAV_CONTROLLER_OUTPUT"
 
 
@@ -107,7 +107,7 @@ class Targets:
         self._lock = threading.Lock()
         self._status = TargetStatus()
         self._sent_at = 0.0
-        self._guided = False
+        self._last_mode: int | None = None  # the last mode heard (a link loss in between is not a mode change)
         self._best: float | None = None
         self._progress_at = 0.0
         self._reissued = False
@@ -138,7 +138,7 @@ class Targets:
                 self._status = TargetStatus(target)
             self._sent_at = now
             self._echo_resends = 0
-            self._guided = True  # only sent in GUIDED (``refusal``): not a re-entry for ``maintain``
+            self._last_mode = MODE_GUIDED  # only sent in GUIDED (``refusal``): not a re-entry for ``maintain``
             self._restart_watchdog(now)
         return self._write(*target)
 
@@ -170,7 +170,8 @@ class Targets:
                     self._status = TargetStatus(cur.target, True, cur.reached, cur.reached_by, cur.stuck,
                                                 cur.resends, cur.last_resend)
                 return
-            lost = (not cur.reached and st.mode == MODE_GUIDED and st.armed
+            # _last_mode is maintain's: a GUIDED re-entry it has not handled yet is its re-send, not this one's
+            lost = (not cur.reached and st.mode == MODE_GUIDED and st.armed and self._last_mode == MODE_GUIDED
                     and now - self._sent_at > ECHO_GRACE * autopilot_second * 2 ** min(self._echo_resends, 6))
             if lost:
                 self._echo_resends += 1
@@ -223,13 +224,18 @@ class Targets:
 
     # ----- periodic (I/O thread) --------------------------------------------------------------------------
     def maintain(self, now: float, st: VehicleState, autopilot_second: float) -> None:
-        """Re-send after the vehicle re-entered GUIDED; run the progress watchdog."""
-        guided = st.link_up and st.mode == MODE_GUIDED
-        entered = guided and not self._guided
-        self._guided = guided
+        """Re-send after the vehicle re-entered GUIDED; run the progress watchdog.
+
+        A link that drops and comes back with the vehicle still in GUIDED is no mode change: the target is still
+        there if the echo says so, and the echo rule re-sends it if not (before arrival; after it the boat loiters
+        where it arrived, as it should)."""
+        entered = False
+        if st.link_up and st.mode is not None:
+            entered = st.mode == MODE_GUIDED and self._last_mode != MODE_GUIDED
+            self._last_mode = st.mode
         if self.current is None:
             return
-        if entered and self._sent_at:
+        if entered:
             self.resend("the vehicle is back in GUIDED (a mode change drops the target)", now)
             with self._lock:
                 self._restart_watchdog(now)

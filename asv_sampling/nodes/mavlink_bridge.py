@@ -22,7 +22,8 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
 - with ``auto_arm`` it waits for the vehicle to be ready, sets GUIDED and arms, once per link session (after a
   reboot or reconnect); it does not fight an operator who later switches mode: targets are only sent while the
   vehicle is in GUIDED and armed. Without ``auto_arm`` the operator puts the boat in GUIDED and arms it.
-- targets go to the autopilot once; they are re-sent only when it lost them (``mavlink/targets.py``).
+- targets go to the autopilot once; they are re-sent only when it lost them (``mavlink/targets.py``), also
+  after a reconnect.
 - the MAVLink I/O and this supervision run in their own threads; SIGINT before the mission is over puts the boat
   in HOLD (``hold_on_exit``) and exits; the last log line says what was really done.
 """
@@ -461,11 +462,13 @@ class MavlinkBridge(Node):
         self._publish_state()
 
     def _new_session(self) -> None:
-        """The vehicle must be engaged again (link lost, failsafe): forget the engagement, queue the last target."""
+        """The vehicle must be engaged again (link lost, failsafe): forget the engagement.
+
+        The last target is not queued again: the client re-sends it only if the autopilot lost it (a GUIDED
+        re-entry, a differing echo); a re-send to a boat loitering at it would move its loiter point to the boat.
+        """
         with self._lock:
             self._engaged_session = False
-            if self._sent is not None and self._pending is None:
-                self._pending = self._sent
 
     def state_dict(self) -> dict:
         st = self.client.state()

@@ -439,3 +439,25 @@ def test_stalled_autopilot_rejoins_without_a_resend(tmp_path) -> None:
         proc.send_signal(18)
         proc.send_signal(2)
         assert proc.wait(10) == 0
+
+
+@pytest.mark.timeout(40)
+def test_rtl_drives_home_and_loiters_there_hold_drifts(server) -> None:
+    srv = server(fast_cfg(drift_speed=0.3, drift_dir_deg=90.0))
+    c = engaged(srv)
+    try:
+        c.set_target(*enu_to_geodetic(25.0, 0.0, LAT0, LON0))
+        c.wait_reached(20.0)
+        c.set_mode("RTL")  # end_action rtl
+        wait_until(lambda: "Reached destination" in c.statustexts(), 20.0, "RTL at home")
+        t0, worst = srv.sim.t, 0.0
+        while srv.sim.t < t0 + 40.0:  # loitering at home holds the boat there against the wind (HOLD: 12 m off)
+            worst = max(worst, sim_distance((srv.sim.lat, srv.sim.lon), (LAT0, LON0)))
+            time.sleep(0.02)
+        assert worst < 7.0, worst
+        c.set_mode("HOLD")  # end_action hold: motors off, the cross-wind takes the boat away
+        t1, x1 = srv.sim.t, geodetic_to_enu(srv.sim.lat, srv.sim.lon, LAT0, LON0)[0]
+        wait_until(lambda: srv.sim.t > t1 + 20.0, 20.0, "20 autopilot s in HOLD")
+        assert geodetic_to_enu(srv.sim.lat, srv.sim.lon, LAT0, LON0)[0] - x1 > 0.3 * 20.0 * 0.8
+    finally:
+        c.close()

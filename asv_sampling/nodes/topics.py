@@ -32,7 +32,7 @@ VISITS_IN = "visits_in"
 FIX = "fix"
 VEHICLE_STATE = "vehicle_state"
 SENSOR = "sensor"  # sensor_msgs/Temperature: the measured value at the boat (nodes/sensor_sim.py, docs/FIELDS.md)
-WAYPOINT_REACHED = "waypoint_reached"  # geometry_msgs/PoseStamped: the waypoint the autopilot says it reached
+WAYPOINT_REACHED = "waypoint_reached"  # PoseStamped, latched: the target the autopilot declared reached
 
 POSE_DEPTH = 10
 SENSOR_DEPTH = 10

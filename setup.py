@@ -18,6 +18,7 @@ EXECUTABLES = {
     "kinematic_sim": "asv_sampling.nodes.kinematic_sim:main",
     "sim_clock": "asv_sampling.nodes.sim_clock:main",
     "mavlink_bridge": "asv_sampling.nodes.mavlink_bridge:main",
+    "mission_recorder": "asv_sampling.nodes.mission_recorder:main",
 }
 
 setup(

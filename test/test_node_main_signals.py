@@ -91,3 +91,64 @@ def test_plain_import_leaves_sigint_alone() -> None:
     import asv_sampling.nodes as nodes
 
     assert signal.getsignal(signal.SIGINT) is not nodes.quiet_sigint
+
+
+DOUBLE = textwrap.dedent(
+    """
+    import sys, time
+    from asv_sampling.nodes.params import node_main
+
+    JUNK = [{"i": [i]} for i in range(200000)]  # some garbage: interpreter finalization takes a while, as a node's
+
+    def factory():
+        from rclpy.node import Node
+
+        class Probe(Node):
+            def __init__(self):
+                super().__init__("double_sigint_probe")
+                self.create_timer(0.05, self.tick)
+                self.told = False
+
+            def tick(self):
+                if not self.told:
+                    self.told = True
+                    print("ready", flush=True)
+
+            def close(self):
+                time.sleep(0.15)  # a node's own clean-up (final status, journal) takes time too
+
+        return Probe()
+
+    sys.exit(node_main(None, "double_sigint_probe", "probe", (), factory))
+    """
+)
+GAPS = (0.0, 0.002, 0.01, 0.03, 0.06, 0.1, 0.15, 0.22, 0.3, 0.45, 0.6, 0.9, 1.3)
+
+
+@pytest.mark.timeout(120)
+def test_a_second_sigint_at_any_moment_of_the_clean_up_still_exits_0(ros_env, tmp_path: Path) -> None:
+    """Terminal Ctrl-C under ``ros2 launch``: the process group gets SIGINT and launch forwards another; whatever
+    the gap between the two (during the spin's end, close(), rclpy shutdown or interpreter finalization), exit 0."""
+    import time
+
+    script = tmp_path / "double.py"
+    script.write_text(DOUBLE)
+    procs = [subprocess.Popen([sys.executable, str(script)], env=ros_env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in GAPS]
+    try:
+        for p in procs:
+            assert p.stdout.readline().strip() == "ready", p.stderr.read()
+        for p, gap in zip(procs, GAPS, strict=True):
+            p.send_signal(signal.SIGINT)
+            time.sleep(gap)  # the gap under test, not a wait for a condition
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = {gap: p.wait(60) for p, gap in zip(procs, GAPS, strict=True)}
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert all(c == 0 for c in codes.values()), codes
+    for p in procs:
+        err = p.stderr.read()
+        assert "Traceback" not in err, err

@@ -18,7 +18,8 @@ import threading
 from typing import Any
 
 NODE_EXECUTABLES = frozenset(
-    {"planner", "scoremap_publisher", "comms_emulator", "kinematic_sim", "sim_clock", "mavlink_bridge"}
+    {"planner", "scoremap_publisher", "comms_emulator", "kinematic_sim", "sim_clock", "mavlink_bridge",
+     "mission_recorder"}
 )
 
 

@@ -39,15 +39,60 @@ class ParamError(ValueError):
     """A parameter value is invalid; the message names the node, parameter and value."""
 
 
+Bounds = tuple[float, float]
+INT_MAX = 2**63 - 1
+
+
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: name, default (its type fixes the ROS type), description, optional validator."""
+    """One parameter: name, default (its type fixes the ROS type), description, optional validator.
+
+    ``bounds`` = (lo, hi), closed, declared as the parameter's IntegerRange / FloatingPointRange so that
+    ``ros2 param describe`` shows it; by default the validator's own (``positive``, ``in_range(0, 1)``, ...).
+    The validator stays the judge (it also refuses what a closed range cannot say, e.g. ``> 0``).
+    """
 
     name: str
     default: Any
     description: str
     validator: Validator | None = None
     read_only: bool = False
+    bounds: Bounds | None = None
+
+    @property
+    def declared_bounds(self) -> Bounds | None:
+        return self.bounds if self.bounds is not None else bounds_of(self.validator)
+
+
+def bounds_of(validator: Validator | None) -> Bounds | None:
+    """The closed (lo, hi) a validator enforces, if it says (validators made by :func:`bounded`)."""
+    return getattr(validator, "bounds", None)
+
+
+def bounded(lo: float, hi: float) -> Callable[[Validator], Validator]:
+    """Decorator: the validator enforces (at least) the closed range [lo, hi]; declared as the ROS range."""
+
+    def wrap(fn: Validator) -> Validator:
+        fn.bounds = (lo, hi)  # type: ignore[attr-defined]
+        return fn
+
+    return wrap
+
+
+def range_descriptor(default: Any, bounds: Bounds | None) -> dict[str, Any]:
+    """ParameterDescriptor keyword arguments declaring ``bounds`` for a parameter of ``default``'s type."""
+    if bounds is None or isinstance(default, bool):
+        return {}
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange
+
+    lo, hi = bounds
+    if isinstance(default, int):
+        lo_i = -INT_MAX - 1 if lo == -math.inf else int(math.ceil(lo))
+        hi_i = INT_MAX if hi == math.inf else int(math.floor(hi))
+        return {"integer_range": [IntegerRange(from_value=lo_i, to_value=hi_i, step=1)]}
+    if isinstance(default, float):
+        return {"floating_point_range": [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]}
+    return {}
 
 
 class _Registry:
@@ -106,6 +151,7 @@ def declare_validated(
     *,
     read_only: bool = False,
     on_change: OnChange | None = None,
+    bounds: Bounds | None = None,
 ) -> Any:
     """Declare ``name`` with a description and validator; return its (override-aware) value.
 
@@ -119,7 +165,8 @@ def declare_validated(
     reg = _registry(node)
     reg.validators[name] = validator
     reg.hooks[name] = on_change
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    rng = range_descriptor(default, bounds if bounds is not None else bounds_of(validator))
+    descriptor = ParameterDescriptor(description=description, read_only=read_only, **rng)
     reg.declaring = True
     try:
         param = node.declare_parameter(name, default, descriptor)
@@ -144,7 +191,8 @@ def declare_specs(node: Any, specs: Sequence[ParamSpec], on_change: OnChange | N
     """Declare every spec (same ``on_change`` for all); return {name: value}."""
     return {
         s.name: declare_validated(
-            node, s.name, s.default, s.description, s.validator, read_only=s.read_only, on_change=on_change
+            node, s.name, s.default, s.description, s.validator, read_only=s.read_only, on_change=on_change,
+            bounds=s.bounds,
         )
         for s in specs
     }
@@ -157,20 +205,24 @@ def _number(value: Any) -> float | None:
     return float(value)
 
 
+@bounded(0.0, math.inf)
 def positive(value: Any) -> str | None:
     v = _number(value)
     return None if v is not None and math.isfinite(v) and v > 0 else "must be a finite number > 0"
 
 
+@bounded(0.0, math.inf)
 def non_negative(value: Any) -> str | None:
     v = _number(value)
     return None if v is not None and math.isfinite(v) and v >= 0 else "must be a finite number >= 0"
 
 
+@bounded(1, math.inf)
 def positive_int(value: Any) -> str | None:
     return None if isinstance(value, int) and not isinstance(value, bool) and value > 0 else "must be an integer > 0"
 
 
+@bounded(0, math.inf)
 def non_negative_int(value: Any) -> str | None:
     ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
     return None if ok else "must be an integer >= 0"
@@ -179,6 +231,7 @@ def non_negative_int(value: Any) -> str | None:
 def in_range(lo: float, hi: float) -> Validator:
     """Closed interval [lo, hi]."""
 
+    @bounded(lo, hi)
     def check(value: Any) -> str | None:
         v = _number(value)
         return None if v is not None and lo <= v <= hi else f"must be a number in [{lo}, {hi}]"
@@ -201,6 +254,9 @@ def all_of(*validators: Validator) -> Validator:
                 return reason
         return None
 
+    ranges = [b for b in map(bounds_of, validators) if b is not None]
+    if ranges:  # every bound holds: their intersection
+        check.bounds = (max(b[0] for b in ranges), min(b[1] for b in ranges))  # type: ignore[attr-defined]
     return check
 
 
@@ -257,6 +313,23 @@ def node_main(
         return _run_node(argv, prog, factory, domain_errors)
     except KeyboardInterrupt:
         return 0  # interrupted before rclpy's handlers were in place, or a second Ctrl-C during clean-up
+    finally:
+        ignore_sigint()  # also through interpreter finalization, which would reset SIGINT to "kill"
+
+
+def ignore_sigint() -> None:
+    """From clean-up on, SIGINT is ignored: we are already stopping, and a second Ctrl-C must not kill us.
+
+    Why: a terminal Ctrl-C reaches every node through its process group and ``ros2 launch`` forwards another SIGINT
+    a moment later. Python resets a handled SIGINT to the default action (terminate, exit -2) during interpreter
+    finalization, which takes seconds on a loaded machine; an ignored SIGINT stays ignored. SIGTERM still ends the
+    process (launch escalates to it if the clean-up hangs).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _restore_sigint() -> None:
@@ -300,13 +373,30 @@ def _run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except Exception:
-        if rclpy.ok():
+        if not _stopping(rclpy):
             raise  # a real failure: keep its traceback
         code = 0  # a signal shut the context down under us (e.g. mid-construction): a clean stop
     finally:
+        ignore_sigint()
         _close(node, rclpy)
-        rclpy.try_shutdown()
+        rclpy.try_shutdown()  # restores the SIGINT handler rclpy found: ignore_sigint again in node_main
     return code
+
+
+def _stopping(rclpy: Any, grace: float = 0.5) -> bool:
+    """True when the context is shut down now or within ``grace`` seconds.
+
+    Why the grace: a SIGINT can break an rcl call (seen: ``take_message`` raising "Unable to convert call
+    argument") a moment before rclpy's signal handling has shut the context down; a real bug leaves it alive.
+    """
+    import time
+
+    end = time.monotonic() + grace
+    while rclpy.ok():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.02)
+    return True
 
 
 def _close(node: Any, rclpy: Any) -> None:

@@ -148,7 +148,7 @@ def test_a_second_sigint_at_any_moment_of_the_clean_up_still_exits_0(ros_env, tm
         for p in procs:
             if p.poll() is None:
                 p.kill()
-    assert all(c == 0 for c in codes.values()), codes
+    assert all(c == 0 for c in codes.values()), {gap: c for gap, c in codes.items() if c != 0}
     for p in procs:
         err = p.stderr.read()
         assert "Traceback" not in err, err

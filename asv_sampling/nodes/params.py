@@ -39,6 +39,10 @@ class ParamError(ValueError):
     """A parameter value is invalid; the message names the node, parameter and value."""
 
 
+class NodeStartError(RuntimeError):
+    """The node cannot start (e.g. an autostart lifecycle transition was refused); the message says why."""
+
+
 Bounds = tuple[float, float]
 INT_MAX = 2**63 - 1
 
@@ -350,7 +354,7 @@ def _run_node(
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    errors = (ParamError, *domain_errors)
+    errors = (ParamError, NodeStartError, *domain_errors)
     try:
         rclpy.init(args=argv)
     except Exception as exc:  # noqa: BLE001 - rcl reports malformed --ros-args as a bare RCLError
@@ -363,7 +367,7 @@ def _run_node(
         try:
             node = factory()
         except errors as exc:
-            print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
+            print(f"{prog}: error: {_without_prefix(str(exc), prog)}", file=sys.stderr, flush=True)
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -381,6 +385,11 @@ def _run_node(
         _close(node, rclpy)
         rclpy.try_shutdown()  # restores the SIGINT handler rclpy found: ignore_sigint again in node_main
     return code
+
+
+def _without_prefix(message: str, prog: str) -> str:
+    """``planner: parameter ...`` -> ``parameter ...``: node_main already prints ``planner: error:``."""
+    return message[len(prog) + 2:] if message.startswith(f"{prog}: ") else message
 
 
 def _stopping(rclpy: Any, grace: float = 0.5) -> bool:

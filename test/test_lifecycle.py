@@ -1,0 +1,203 @@
+"""ManagedNode (nodes/lifecycle.py) and /diagnostics, driven from another process over the lifecycle_msgs services.
+
+A probe node in its own process loads a file on configure (refusing a bad one with its reason, staying
+unconfigured), publishes a counter while active, holds while inactive and releases on cleanup; this test process
+drives ``change_state`` / ``get_state`` over real DDS and reads /diagnostics.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+PROBE = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+    from asv_sampling.nodes.diagnostics import Health
+    from asv_sampling.nodes.lifecycle import ManagedNode
+    from asv_sampling.nodes.params import ParamSpec, node_main
+    from std_msgs.msg import Int32
+
+    SPECS = (ParamSpec("path", "", "a file holding an integer"),)
+
+    class Probe(ManagedNode):
+        def __init__(self):
+            super().__init__("lc_probe", SPECS)
+            self.value = None
+            self.timer = None
+            self.pub = self.create_publisher(Int32, "lc_probe/count", 10)
+            self.autostart()
+
+        def load(self):
+            text = Path(self.params["path"]).read_text()
+            try:
+                self.value = int(text)
+            except ValueError:
+                raise ValueError(f"{self.params['path']}: not an integer: {text.strip()!r}") from None
+
+        def start(self):
+            self.timer = self.create_timer(0.05, self.tick)
+
+        def tick(self):
+            self.value += 1
+            self.pub.publish(Int32(data=self.value))
+
+        def hold(self):
+            self.destroy_timer(self.timer)
+            self.timer = None
+
+        def release(self):
+            self.value = None
+
+        def health(self):
+            return Health("ok", "counting" if self.timer else "holding", {"value": self.value})
+
+    sys.exit(node_main(None, "lc_probe", "probe", SPECS, Probe))
+    """
+)
+
+
+class Driver:
+    """This test's own rclpy node: lifecycle clients, a parameter client, /diagnostics and the counter."""
+
+    def __init__(self, env: dict, monkeypatch) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from std_msgs.msg import Int32
+
+        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
+            monkeypatch.setenv(k, env[k])
+        self.rclpy = rclpy
+        self.ctx = Context()
+        rclpy.init(args=[], context=self.ctx)
+        self.node = Node("lc_driver", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.change = self.node.create_client(ChangeState, "/lc_probe/change_state")
+        self.get = self.node.create_client(GetState, "/lc_probe/get_state")
+        self.setp = self.node.create_client(SetParameters, "/lc_probe/set_parameters")
+        self.counts: list[int] = []
+        self.diags: list = []
+        self.node.create_subscription(Int32, "/lc_probe/count", lambda m: self.counts.append(m.data), 10)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      lambda m: self.diags.extend(s for s in m.status if s.name == "/lc_probe"), 10)
+
+    def until(self, cond, what: str, timeout: float = 60.0) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < end, f"timed out waiting for {what}"
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def call(self, client, request):
+        self.until(lambda: client.service_is_ready(), f"service {client.srv_name}")
+        fut = client.call_async(request)
+        self.until(fut.done, f"reply of {client.srv_name}")
+        return fut.result()
+
+    def transition(self, label: str) -> bool:
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        ids = {"configure": Transition.TRANSITION_CONFIGURE, "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP}
+        return bool(self.call(self.change, ChangeState.Request(transition=Transition(id=ids[label]))).success)
+
+    def state(self) -> str:
+        from lifecycle_msgs.srv import GetState
+
+        return self.call(self.get, GetState.Request()).current_state.label
+
+    def set_path(self, path: Path) -> None:
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        p = Parameter(name="path", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(path)))
+        assert self.call(self.setp, SetParameters.Request(parameters=[p])).results[0].successful
+
+    def diag(self, lifecycle: str):
+        """The next /diagnostics status of the probe whose lifecycle value is ``lifecycle``."""
+        self.diags.clear()
+        self.until(lambda: any(_values(s).get("lifecycle") == lifecycle for s in self.diags),
+                   f"/diagnostics saying {lifecycle}")
+        return next(s for s in self.diags if _values(s).get("lifecycle") == lifecycle)
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+@pytest.mark.timeout(120)
+def test_lifecycle_transitions_over_services_and_diagnostics(ros_env, tmp_path, monkeypatch) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    script = tmp_path / "probe.py"
+    script.write_text(PROBE)
+    bad, good = tmp_path / "bad.txt", tmp_path / "good.txt"
+    bad.write_text("eleven\n")
+    good.write_text("100\n")
+    log = open(tmp_path / "probe.log", "w")  # noqa: SIM115 - the child owns it
+    proc = subprocess.Popen([sys.executable, str(script), "--ros-args", "-p", "autostart:=false",
+                             "-p", f"path:={bad}"], env=ros_env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    d = Driver(ros_env, monkeypatch)
+    try:
+        assert d.state() == "unconfigured"
+        s = d.diag("unconfigured")
+        assert s.level == DiagnosticStatus.WARN and s.hardware_id == "fleet"
+        # a bad file: configure refused with the reason, the node stays unconfigured and alive
+        assert not d.transition("configure")
+        assert d.state() == "unconfigured" and proc.poll() is None
+        s = d.diag("unconfigured")
+        assert s.level == DiagnosticStatus.ERROR and "not an integer: 'eleven'" in s.message
+        d.set_path(good)
+        assert d.transition("configure") and d.state() == "inactive"
+        assert d.transition("activate") and d.state() == "active"
+        d.until(lambda: len(d.counts) >= 3, "the counter while active")
+        assert d.counts[0] == 101
+        s = d.diag("active")
+        assert s.level == DiagnosticStatus.OK and s.message == "active: counting" and int(_values(s)["value"]) > 100
+        assert d.transition("deactivate") and d.state() == "inactive"
+        s = d.diag("inactive")  # a whole diagnostics period later: the counter held meanwhile
+        held = list(d.counts)
+        d.diag("inactive")
+        assert d.counts == held and s.message == "inactive: holding"
+        assert d.transition("activate")  # resumes from the held value
+        n = len(d.counts)
+        d.until(lambda: len(d.counts) > n, "the counter after resume")
+        assert d.counts[n] == held[-1] + 1
+        assert d.transition("deactivate") and d.transition("cleanup") and d.state() == "unconfigured"
+        assert _values(d.diag("unconfigured")).get("value") is None  # released: no values while unconfigured
+    finally:
+        d.close()
+        proc.send_signal(2)
+        code = proc.wait(30)
+    assert code == 0, (tmp_path / "probe.log").read_text()
+
+
+@pytest.mark.timeout(60)
+def test_autostart_with_a_bad_file_exits_2_with_the_reason_once(ros_env, tmp_path) -> None:
+    script = tmp_path / "probe.py"
+    script.write_text(PROBE)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("x")
+    r = subprocess.run([sys.executable, str(script), "--ros-args", "-p", f"path:={bad}"], env=ros_env,
+                       capture_output=True, text=True, timeout=45)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"lc_probe: error: configure refused: {bad}: not an integer: 'x'" in r.stderr
+    assert r.stderr.count("lc_probe: error:") == 1

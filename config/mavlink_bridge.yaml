@@ -1,7 +1,6 @@
-# Defaults of the mavlink_bridge node (one per boat, namespace /boatN).
+# Defaults of the mavlink_bridge node (one per boat, namespace /boatN); boat_index is per boat: pass it with -p.
 /**:
   ros__parameters:
-    boat_index: 0
     connection: "tcp:127.0.0.1:5760"   # SITL instance I: tcp:127.0.0.1:<5760+10*I>; radio: "/dev/ttyUSB0,57600"
     source_system: 255                 # our sysid as a GCS: must equal the vehicle's SYSID_MYGCS
     source_component: 190              # MAV_COMP_ID_MISSIONPLANNER

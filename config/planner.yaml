@@ -1,8 +1,10 @@
-# planner defaults, one node per boat in namespace /boatN
-# (ros2 run asv_sampling planner --ros-args -r __ns:=/boat0 -p boat_index:=0 --params-file this.yaml).
+# planner defaults shared by every boat, one node per boat in namespace /boatN. No boat_index here: it is the
+# per-boat value (RNG stream default_rng([seed, boat_index]) and tie-breaking), given after this file so it wins:
+#   ros2 run asv_sampling planner --ros-args -r __ns:=/boat1 \
+#     --params-file $(ros2 pkg prefix asv_sampling)/share/asv_sampling/config/planner.yaml -p boat_index:=1
+# (a later --params-file beats an earlier -p, so a shared file holding boat_index would win over -p given first.)
 /**/planner:
   ros__parameters:
-    boat_index: 0              # RNG stream default_rng([seed, boat_index]) and tie-breaking; set per boat
     theta_file: ""             # θ YAML; "" = config/theta_default.yaml
     horizon: 100               # samples after the start cell
     comm_period: 10            # broadcast own visits every k samples (0 = never)

@@ -121,17 +121,19 @@ def check_shipped_params(
     changed: tuple[str, Any],
     namespace: str | None = None,
 ) -> None:
-    """``config/<config_file>`` under ``node_key`` equals the specs' defaults, and a changed value reaches a node.
+    """``config/<config_file>`` under ``node_key`` equals the specs' defaults (less the per-boat ones), and a changed
+    value reaches a node.
 
     The node is made in a private context (no graph traffic: domain base + 39, ROS_LOG_DIR set by the caller).
     """
     import yaml
 
-    from asv_sampling.nodes.params import declare_specs
+    from asv_sampling.nodes.params import PER_BOAT, declare_specs
     from asv_sampling.paths import share_path
 
     doc = yaml.safe_load(share_path("config", config_file).read_text())
-    assert doc[node_key]["ros__parameters"] == {s.name: s.default for s in specs}
+    # per-boat values (boat_index) are never in a shared file: they are passed last, per boat
+    assert doc[node_key]["ros__parameters"] == {s.name: s.default for s in specs if s.name not in PER_BOAT}
     key, value = changed
     doc[node_key]["ros__parameters"][key] = value
     path = tmp_path / f"changed_{config_file}"

@@ -33,6 +33,9 @@ Validator = Callable[[Any], "str | None"]
 OnChange = Callable[[str, Any], None]
 
 _REGISTRY_ATTR = "_asv_validated_params"
+# Parameters whose value differs per boat: never in a shared params file (config/*.yaml), always passed last
+# (``-p boat_index:=1`` after ``--params-file``; fleet_mission and the launch put them after any shared file).
+PER_BOAT = ("boat_index",)
 
 
 class ParamError(ValueError):

@@ -16,7 +16,9 @@ What it does, from the topics alone:
   and a stalled autopilot is a wall-clock event. A lost boat heard again *rejoins* and its samples count. A boat
   never heard becomes lost only after ``STARTUP_DEADLINE`` wall seconds (DDS discovery on busy cores is slow).
 - the end: every boat finished (planner ``done`` / ``failed``) or lost with nothing else running, the time limit
-  (wall seconds after the clock started), or a stop request. Boats still lost at the end count as failed.
+  (wall seconds after the clock started), an operator's ``/fleet/abort`` (std_srvs/Trigger), or a stop request.
+  Boats still lost at the end count as failed. When the mission ends its owner stops the planners; the bridges
+  put their boats in HOLD as they stop.
 - the report: ``report.json`` (+ ``paths.png``, ``rewards.png``), with the *real* start cells (each boat's first
   sampled cell; the configured one only for a boat that never sampled).
 """
@@ -40,6 +42,7 @@ FINAL_SETTLE = 1.5  # wall seconds to collect the last status / comms stats afte
 STARTUP_DEADLINE = 30.0  # wall seconds after the clock starts within which every boat must be heard once
 PROGRESS_PERIOD = 10.0  # wall seconds between progress lines
 LOST_AFTER = 10.0  # default wall seconds without a pose after which a boat counts as lost
+ABORT_SERVICE = "/fleet/abort"  # std_srvs/Trigger: an operator ends the mission now
 
 # topic -> (type, latched?) ; latched topics are TRANSIENT_LOCAL per docs/ARCHITECTURE.md
 GLOBAL_TOPICS = {
@@ -143,6 +146,13 @@ class MissionJudge:
         self.sim_now: float | None = None
         self.t_clock0: float | None = None
         self._last_progress = 0.0
+        self.aborted = ""  # why the mission was aborted ('' = it was not)
+
+    def request_abort(self, why: str) -> None:
+        """End the mission at the next step (end_reason 'aborted: <why>'), e.g. on /fleet/abort."""
+        if not self.aborted:
+            self.aborted = why
+            self.log(f"aborting the mission: {why}")
 
     def log(self, text: str) -> None:
         self._log(f"{self.prefix}: {text}")
@@ -197,6 +207,8 @@ class MissionJudge:
     def end_reason(self, now: float) -> str | None:
         """Why the mission is over now (None: not over). 'all boats finished' is refined by :meth:`outcome`."""
         watches = list(self.boats.values())
+        if self.aborted:
+            return f"aborted: {self.aborted}"
         if all(w.finished or w.lost for w in watches):
             return "all boats finished"
         if self.t_clock0 is not None and now - self.t_clock0 > self.fleet.time_limit:
@@ -282,6 +294,18 @@ class MissionRecorder(MissionJudge):
                 qos = best_effort  # the bridge's QoS is its own; best-effort volatile matches any publisher
             node.create_subscription(msg_class(msgtype), topic, lambda data, t=topic: self._on_raw(t, data), qos,
                                      raw=True)
+        from std_srvs.srv import Trigger
+
+        self.abort_service = node.create_service(Trigger, ABORT_SERVICE, self._on_abort)
+
+    def _on_abort(self, request: Any, response: Any) -> Any:
+        """/fleet/abort (std_srvs/Trigger): end the mission now; the owner stops every planner (bridges HOLD)."""
+        if self.t_clock0 is None:
+            response.success, response.message = False, "the mission has not started yet"
+            return response
+        self.request_abort("operator request on /fleet/abort")
+        response.success, response.message = True, "mission aborted: planners stop, boats hold; report follows"
+        return response
 
     # --- topics ------------------------------------------------------------------------------------------------
     def _on_raw(self, topic: str, data: bytes) -> None:

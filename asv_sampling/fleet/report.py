@@ -156,7 +156,8 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     ax.set_xlabel("column (east)")
     ax.set_ylabel("row (north)")
     ax.set_title(f"fleet paths: team discounted reward {report['team']['discounted_reward']:.2f}")
-    ax.legend(loc="upper right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     p1 = out_dir / "paths.png"
     fig.savefig(p1, dpi=110)
@@ -173,7 +174,8 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
             a1.plot(np.arange(len(cr)), np.cumsum(cr), "-", color=colours(i % 10), lw=1, label=b["name"])
     a1.set_xlabel("sample index t")
     a1.set_ylabel("cumulative discounted reward")
-    a1.legend(fontsize=8)
+    if a1.get_legend_handles_labels()[0]:
+        a1.legend(fontsize=8)
     a1.grid(alpha=0.3)
     times = [(float(t), float(c)) for b, cr in zip(boats, credits, strict=True)
              for t, c in zip(b["sampled_at"], cr, strict=False)]
@@ -188,7 +190,8 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     a2.set_xlabel("mission time (s)")
     a2.set_ylabel("cumulative discounted reward")
     a2.grid(alpha=0.3)
-    a2.legend(fontsize=8)
+    if a2.get_legend_handles_labels()[0]:
+        a2.legend(fontsize=8)
     fig.tight_layout()
     p2 = out_dir / "rewards.png"
     fig.savefig(p2, dpi=110)
@@ -196,7 +199,7 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     return [p1, p2]
 
 
-def summary_line(report: Mapping[str, Any]) -> str:
+def summary_line(report: Mapping[str, Any], prog: str = "fleet_mission") -> str:
     """One human line for the terminal."""
     team = report["team"]
     steps = [max(0, len(b["visited"]) - 1) for b in report["boats"]]
@@ -204,7 +207,7 @@ def summary_line(report: Mapping[str, Any]) -> str:
     wall = report.get("wall_time_s")
     wall_s = f", wall {wall:.1f} s" if isinstance(wall, int | float) and math.isfinite(wall) else ""
     return (
-        f"fleet_mission {state}: {len(steps)} boats, steps {steps}, team discounted reward "
+        f"{prog} {state}: {len(steps)} boats, steps {steps}, team discounted reward "
         f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}), overlap {team['overlap']:.3f}, "
         f"{team['messages']} messages / {team['bytes']} bytes{wall_s}"
     )

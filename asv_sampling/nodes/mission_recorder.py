@@ -20,7 +20,8 @@ from typing import Any
 
 from rclpy.node import Node
 
-from .params import ParamSpec, declare_specs, node_main, non_negative_int, one_of
+from .diagnostics import Diagnostics, Health
+from .params import ParamSpec, declare_specs, node_main, non_negative, non_negative_int, one_of
 
 NAME = "mission_recorder"
 SUMMARY = ("Record a fleet mission (bag), start its clock when the graph is ready, end it when every planner is "
@@ -34,7 +35,11 @@ SPECS = (
               "hold a mission yet", read_only=True),
     ParamSpec("storage", "sqlite3", "bag storage: sqlite3 | mcap", one_of("sqlite3", "mcap"), read_only=True),
     ParamSpec("record", True, "write the rosbag2 bag", read_only=True),
+    ParamSpec("ready_timeout", 0.0, "wall seconds to wait for the whole graph before giving up (0 = wait as long "
+              "as it takes: under ros2 launch a slow start is not an error; what is missing is logged every 15 s)",
+              non_negative, read_only=True),
 )
+WAITING_LOG_PERIOD = 15.0  # wall seconds between "still waiting for ..." lines
 
 
 class RecorderSetupError(ValueError):
@@ -84,13 +89,30 @@ class MissionRecorderNode(Node):
         self.settle_until = 0.0
         self.report: dict[str, Any] | None = None
         self.exit_code: int | None = None
-        self._last_missing = ""
+        self.ready_timeout = float(p["ready_timeout"])
+        self._last_waiting_log = self.t0
         self.get_logger().info(f"{fleet.n_boats} boats from {fleet.source}; report in {self.out}; waiting for the "
                                "graph")
         self.timer = self.create_timer(0.1, self._tick)
+        self.diagnostics = Diagnostics(self, self._health, hardware_id="fleet")
+
+    def _health(self) -> Health:
+        """/diagnostics: the mission phase, each boat's samples and liveness."""
+        boats = self.rec.boats.values()
+        values: dict[str, Any] = {"phase": self.phase, "mission_time_s": self.rec.sim_now or 0.0}
+        for w in boats:
+            live = "failed" if w.failed else "lost" if w.lost else "heard" if w.pose_count else "not yet heard"
+            values[f"{w.name}.samples"] = w.status.get("samples", 0)
+            values[f"{w.name}.state"] = f"{w.state}, {live}"
+        lost = [w.name for w in boats if w.lost and not w.finished]
+        if self.phase == "done":
+            return Health("ok" if self.complete else "warn", f"mission over: {self.end_reason}", values)
+        if lost:
+            return Health("warn", f"{self.phase}: lost {', '.join(lost)}", values)
+        return Health("ok", self.phase, values)
 
     def _tick(self) -> None:
-        from ..fleet.recorder import FINAL_SETTLE, READY_TIMEOUT
+        from ..fleet.recorder import FINAL_SETTLE
 
         now = time.monotonic()
         if self.phase == "waiting":
@@ -100,10 +122,14 @@ class MissionRecorderNode(Node):
                 self.phase = "mission"
                 self.end_reason = "interrupted"
                 self.get_logger().info(f"graph ready after {now - self.t0:.1f} s; clock started")
-            elif now - self.t0 > READY_TIMEOUT:
-                self.end_reason = f"not ready after {READY_TIMEOUT:.0f} s: missing {', '.join(missing[:6])}"
+            elif self.ready_timeout and now - self.t0 > self.ready_timeout:
+                self.end_reason = f"not ready after {self.ready_timeout:.0f} s: missing {', '.join(missing[:6])}"
                 self.get_logger().error(self.end_reason)
                 self._finish()
+            elif now - self._last_waiting_log > WAITING_LOG_PERIOD:
+                self._last_waiting_log = now
+                more = f" and {len(missing) - 4} more" if len(missing) > 4 else ""
+                self.get_logger().info(f"waiting {now - self.t0:.0f} s for: {', '.join(missing[:4])}{more}")
         elif self.phase == "mission":
             reason = self.rec.step(now)
             if reason is not None:
@@ -129,7 +155,7 @@ class MissionRecorderNode(Node):
         self.rec.write(self.report, self.out)
         self.phase = "done"
         log = self.get_logger()
-        log.info(summary_line(self.report))
+        log.info(summary_line(self.report, NAME))
         for name, why in self.report["failures"].items():
             log.warning(f"{name} failed: {why}")
         log.info(f"report {self.out / 'report.json'}")

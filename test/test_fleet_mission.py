@@ -193,3 +193,57 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
         assert len(b["visited"]) == len(b["sampled_at"])
     assert (out / "bag" / "metadata.yaml").exists() and (out / "paths.png").exists()
     assert all(c is not None for c in report["exit_codes"].values())  # every child was stopped and reaped
+
+
+@pytest.mark.timeout(150)
+def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_file, monkeypatch):
+    """``ros2 service call /fleet/abort std_srvs/srv/Trigger``: the mission ends now, every process stops cleanly,
+    the report says why; fleet_mission exits 1 (not complete)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
+    out = tmp_path / "out"
+    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
+    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--boats", "2",
+                                                            "--no-bag", "--out", str(out)],
+                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
+        monkeypatch.setenv(k, ros_env[k])
+    ctx = Context()
+    rclpy.init(args=[], context=ctx)
+    node = Node("abort_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    latest: dict = {}
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(String, "/boat0/planner/status", lambda m: latest.update(json.loads(m.data)), latched)
+    abort = node.create_client(Trigger, "/fleet/abort")
+    try:
+        end = time.monotonic() + 90
+        while latest.get("samples", 0) < 4 or not abort.service_is_ready():
+            assert proc.poll() is None, (tmp_path / "fleet_mission.log").read_text()
+            assert time.monotonic() < end, "boat0 never reached 4 samples"
+            ex.spin_once(timeout_sec=0.1)
+        fut = abort.call_async(Trigger.Request())
+        while not fut.done():
+            assert time.monotonic() < end, "no reply from /fleet/abort"
+            ex.spin_once(timeout_sec=0.1)
+        assert fut.result().success, fut.result().message
+        code = proc.wait(60)
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_process(proc)
+    text = (tmp_path / "fleet_mission.log").read_text()
+    assert code == 1, text
+    report = json.loads((out / "report.json").read_text())
+    assert report["end_reason"] == "aborted: operator request on /fleet/abort" and not report["complete"]
+    assert not report["interrupted"] and 4 <= len(report["boats"][0]["visited"]) < 301
+    assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]

@@ -283,7 +283,7 @@ class MissionRecorder(MissionJudge):
         self._String = msg_class("std_msgs/msg/String")
         self._Clock = msg_class("rosgraph_msgs/msg/Clock")
         self.topics = mission_topics(fleet)
-        latched = latched_qos()
+        latched = latched_qos(100)  # a reader depth of 1 drops waypoints/statuses when the spin lags (load)
         volatile = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         for topic, (msgtype, is_latched) in self.topics.items():

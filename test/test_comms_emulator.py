@@ -268,7 +268,7 @@ def test_bad_parameter_refused_old_value_kept(harness, ros_env, tmp_path):
             return call(setc, SetParameters.Request(parameters=[Parameter(name=name, value=val)])).results[0]
 
         bad = set_double("loss_probability", 1.5)
-        assert not bad.successful and "loss_probability" in bad.reason and "[0" in bad.reason
+        assert not bad.successful and "loss_probability out of range Min: 0.0, Max: 1.0" in bad.reason  # declared range
         bad = call(setc, SetParameters.Request(parameters=[Parameter(
             name="roster", value=ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
                                                 string_array_value=["boat0", "boat0"]))])).results[0]

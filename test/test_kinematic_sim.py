@@ -156,7 +156,7 @@ def test_bad_parameter_refused_and_bad_waypoint_ignored(probe, ros_env, tmp_path
 
         val = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-3.0)
         res = call(setc, SetParameters.Request(parameters=[Parameter(name="max_speed", value=val)])).results[0]
-        assert not res.successful and "max_speed" in res.reason and "> 0" in res.reason
+        assert not res.successful and "max_speed out of range Min: 0.0" in res.reason  # the declared range
         assert call(getc, GetParameters.Request(names=["max_speed"])).values[0].double_value == 2.0
         # a waypoint in another frame is refused: the boat stays put
         probe.spin_until(lambda: probe.node.count_subscribers("/boat0/waypoint") >= 1, 10, "waypoint match")

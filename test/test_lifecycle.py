@@ -201,3 +201,40 @@ def test_autostart_with_a_bad_file_exits_2_with_the_reason_once(ros_env, tmp_pat
     assert r.returncode == 2, r.stdout + r.stderr
     assert f"lc_probe: error: configure refused: {bad}: not an integer: 'x'" in r.stderr
     assert r.stderr.count("lc_probe: error:") == 1
+
+
+@pytest.mark.timeout(90)
+def test_comms_emulator_diagnostics_say_who_is_heard(ros_env, tmp_path, monkeypatch) -> None:
+    """/diagnostics of a real node: the emulator warns about a rostered boat it does not hear, until it does."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import PoseStamped
+
+    log = open(tmp_path / "emu.log", "w")  # noqa: SIM115 - the child owns it
+    proc = subprocess.Popen([sys.executable, "-m", "asv_sampling.nodes.comms_emulator", "--ros-args",
+                             "-p", "roster:=[boat0, boat1]"], env=ros_env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    d = Driver(ros_env, monkeypatch)
+    seen: list = []
+    d.node.create_subscription(DiagnosticArray, "/diagnostics",
+                               lambda m: seen.extend(s for s in m.status if s.name == "/comms_emulator"), 10)
+    pose_pub = d.node.create_publisher(PoseStamped, "/boat0/pose", 10)
+    try:
+        d.until(lambda: bool(seen), "the emulator's /diagnostics")
+        s = seen[-1]
+        assert s.level == DiagnosticStatus.WARN and "not hearing boat0, boat1" in s.message
+        assert s.hardware_id == "fleet" and _values(s)["sent_messages"] == "0" and _values(s)["alive"] == "none"
+
+        def heard_boat0() -> bool:
+            msg = PoseStamped()
+            msg.header.frame_id = "map"
+            msg.header.stamp = d.node.get_clock().now().to_msg()
+            pose_pub.publish(msg)
+            return bool(seen) and _values(seen[-1])["alive"] == "boat0"
+
+        d.until(heard_boat0, "boat0 heard in /diagnostics")
+        assert seen[-1].level == DiagnosticStatus.WARN and seen[-1].message == "relaying; not hearing boat1"
+    finally:
+        d.close()
+        proc.send_signal(2)
+        code = proc.wait(30)
+    assert code == 0, (tmp_path / "emu.log").read_text()

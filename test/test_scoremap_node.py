@@ -65,6 +65,8 @@ def test_declare_validated_refuses_bad_values_and_keeps_old(ctx):
     assert declare_validated(node, "radius", 2.0, "metres", positive, on_change=lambda n, v: seen.append((n, v))) == 2.0
     assert node.describe_parameter("radius").description == "metres"
     res = node.set_parameters([Parameter("radius", value=-1.0)])[0]
+    assert not res.successful and "radius out of range Min: 0.0" in res.reason  # the declared range
+    res = node.set_parameters([Parameter("radius", value=0.0)])[0]  # in the range, refused by the validator
     assert not res.successful and "radius" in res.reason and "> 0" in res.reason
     assert node.get_parameter("radius").value == 2.0 and seen == []
     assert node.set_parameters([Parameter("radius", value=3.5)])[0].successful
@@ -229,7 +231,7 @@ def test_scoremap_reaches_late_subscriber_exactly_and_follows_the_file(tmp_path,
 
         # parameters: a bad value is refused with the reason, a good one republishes
         res = late.set("resolution", -1.0)
-        assert not res.successful and ">= 0" in res.reason
+        assert not res.successful and "resolution out of range Min: 0.0" in res.reason
         res = late.set("scoremap_file", str(tmp_path / "missing.npz"))
         assert not res.successful and "missing.npz" in res.reason
         res = late.set("loader_options", "{no_such_option: 1}")

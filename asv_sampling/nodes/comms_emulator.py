@@ -56,6 +56,7 @@ from ..core.grid import Grid
 from ..core.radio import COUNTERS, RadioModel, RadioSettings
 from . import topics
 from .conversions import bytes_msg, msg_bytes, msg_to_grid, pose_xy
+from .diagnostics import Diagnostics, Health
 from .params import (
     ParamSpec,
     declare_specs,
@@ -136,6 +137,17 @@ class CommsEmulator(Node):
         self._steady = steady
         self._marker_timer: Timer | None = None
         self._start_marker_timer()
+        self.diagnostics = Diagnostics(self, self._health, hardware_id="fleet")
+
+    def _health(self) -> Health:
+        """/diagnostics: deliveries, drops by cause, who is heard (a rostered boat not heard: WARN)."""
+        st = self.stats()
+        silent = [n for n in self._links if n not in st["alive"]]
+        values = {**st["totals"], "alive": ", ".join(st["alive"]) or "none",
+                  "range_m": "unlimited" if st["range_m"] is None else st["range_m"]}
+        if silent:
+            return Health("warn", f"relaying; not hearing {', '.join(silent)}", values)
+        return Health("ok", f"relaying for {len(st['alive'])} boats", values)
 
     # --- configuration --------------------------------------------------------------------------------------
     def _settings(self) -> RadioSettings:

@@ -4,8 +4,8 @@ Why a node: under ``ros2 launch`` nothing else decides when the mission starts a
 :class:`~asv_sampling.fleet.recorder.MissionRecorder` that fleet_mission runs in-process: it records the rosbag2
 bag, opens the clock gate when the graph is ready (sim_clock holds mission time at 0 until then), follows boat
 liveness (lost / rejoined), and when every planner is done or failed it writes ``report.json``, ``paths.png`` and
-``rewards.png`` into ``out_dir`` and exits (0: complete; 1: not complete). The launch file shuts the whole launch
-down when it exits. A SIGINT (Ctrl-C) still writes a partial report (``end_reason: interrupted``).
+``rewards.png`` into ``out_dir`` and exits 0 (whether the mission was complete is in the report and the log). The
+launch file shuts the whole launch down when it exits. A SIGINT (Ctrl-C) still writes a partial report (``end_reason: interrupted``).
 
 It reads the same fleet YAML (``fleet_file``, ``boats``) as the launch, so it knows the roster, the expected
 graph and the start cells. It runs on the wall clock (never ``use_sim_time``): readiness, liveness and the time
@@ -159,7 +159,9 @@ class MissionRecorderNode(Node):
         for name, why in self.report["failures"].items():
             log.warning(f"{name} failed: {why}")
         log.info(f"report {self.out / 'report.json'}")
-        self.exit_code = 0 if self.complete else 1
+        if not self.complete:
+            log.warning(f"mission not complete: {self.end_reason}")
+        self.exit_code = 0  # the report is written: the recorder did its job (completeness is in the report)
 
     def close(self) -> None:
         """Stopped (Ctrl-C / launch shutdown) before the end: a partial report all the same."""

@@ -175,3 +175,18 @@ def test_recorder_node_report_equals_fleet_missions_at_range_0(ros_env, tmp_path
         assert got["team"][key] == ref["team"][key], key
     assert (out / "paths.png").stat().st_size > 1000 and (out / "rewards.png").stat().st_size > 1000
     assert (out / "bag" / "metadata.yaml").exists() and got["bag_messages"]["/boat1/pose"] > 15
+
+
+@pytest.mark.timeout(60)
+def test_recorder_node_refuses_a_bad_fleet_or_a_used_out_dir_in_one_line(ros_env, tmp_path) -> None:
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "report.json").write_text("{}")
+    for params, words in ((["fleet_file:=/nonexistent/fleet.yaml"], "/nonexistent/fleet.yaml: cannot read fleet file"),
+                          ([f"out_dir:={used}"], "already holds a mission")):
+        args = [a for p in params for a in ("-p", p)]
+        r = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mission_recorder", "--ros-args", *args],
+                           env=ros_env, capture_output=True, text=True, timeout=45, cwd=tmp_path)
+        assert r.returncode == 2, r.stdout + r.stderr
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith("mission_recorder: error: ") and words in lines[0], r.stderr

@@ -19,15 +19,8 @@ import yaml
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import evaluate_paths
-from asv_sampling.fleet.description import (
-    FleetConfigError,
-    build_processes,
-    fleet_from_dict,
-    launch_entries,
-    load_field,
-    load_fleet,
-    with_starts,
-)
+from asv_sampling.fleet.config import FleetConfigError, fleet_from_dict, load_field, load_fleet, with_starts
+from asv_sampling.fleet.processes import build_processes
 from asv_sampling.fleet.report import build_report, sample_credits
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -167,19 +160,6 @@ def test_build_processes_mavlink_sim_and_mavlink():
     no_geo = Grid(np.ones((5, 5)))
     with pytest.raises(FleetConfigError, match="geodetic origin"):
         build_processes(fleet_from_dict({"autopilot": "mavlink-sim"}), no_geo)
-
-
-def test_launch_entries_map_every_process():
-    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink-sim"})
-    specs = build_processes(f, _grid())
-    entries = launch_entries(specs)
-    assert len(entries) == len(specs)
-    nodes = [e["node"] for e in entries if e["kind"] == "node"]
-    assert {(n["namespace"], n["executable"]) for n in nodes} >= {("/boat1", "planner"), ("/", "comms_emulator")}
-    proc = next(e for e in entries if e["kind"] == "process")
-    assert proc["cmd"][:4] == ["ros2", "run", "asv_sampling", "mavlink_boat_sim"]
-    src = (ROOT / "launch" / "fleet.launch.py").read_text()
-    assert "build_processes" in src and "launch_entries" in src
 
 
 def test_report_rewards_follow_core_conventions():

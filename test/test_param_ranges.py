@@ -15,7 +15,6 @@ import rclpy
 from asv_sampling.nodes.params import (
     INT_MAX,
     ParamSpec,
-    all_of,
     declare_specs,
     in_range,
     non_negative_int,
@@ -56,7 +55,7 @@ def test_bounded_validators_declare_their_ranges() -> None:
         ParamSpec("rate", 2.0, "r", positive),
         ParamSpec("p", 0.1, "p", in_range(0.0, 1.0)),
         ParamSpec("n", 3, "n", positive_int),
-        ParamSpec("k", 5, "k", all_of(non_negative_int, in_range(-3, 9))),
+        ParamSpec("k", 5, "k", non_negative_int, bounds=(0, 9)),
         ParamSpec("idx", -1, "i", None, bounds=(-1, 40)),
         ParamSpec("name", "a", "no range"),
     )

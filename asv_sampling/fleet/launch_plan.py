@@ -7,7 +7,7 @@ launch file only maps each entry onto ``launch_ros.actions.Node`` / ``launch.act
 on_exit=[EmitEvent(Shutdown())]))``.
 
 Rules:
-- the processes are fleet_mission's (:func:`~asv_sampling.fleet.description.build_processes`, with the clock
+- the processes are fleet_mission's (:func:`~asv_sampling.fleet.processes.build_processes`, with the clock
   gate: sim_clock waits for the mission_recorder's gate subscription), plus the ``mission_recorder`` node, whose
   exit shuts the launch down (the mission is over, the report written);
 - every executable is started directly (the installed ``lib/asv_sampling/<executable>``), never through
@@ -22,7 +22,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .description import PKG, FleetConfigError, _plain, build_processes, load_field, load_fleet, with_starts
+from .config import FleetConfigError, load_field, load_fleet, with_starts
+from .processes import PKG, _plain, build_processes
 
 ON_EXIT_SHUTDOWN = "shutdown"  # entry["on_exit"]: the launch shuts down when this process exits
 SIGTERM_TIMEOUT = "20"  # seconds after launch's SIGINT before SIGTERM: 9 processes finalizing on 2 busy cores

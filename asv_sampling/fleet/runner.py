@@ -27,7 +27,8 @@ from typing import Any
 
 from ..procs import ros_env, spawn_module, stop_process
 from .bag import BagWriter
-from .description import FleetConfig, ProcessSpec, build_processes, with_starts
+from .config import FleetConfig, with_starts
+from .processes import ProcessSpec, build_processes
 from .recorder import FINAL_SETTLE, LOST_AFTER, READY_TIMEOUT, MissionRecorder
 
 

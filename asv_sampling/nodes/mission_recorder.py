@@ -61,7 +61,8 @@ class MissionRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NAME)
         from ..fleet.bag import BagError, BagWriter
-        from ..fleet.description import FleetConfigError, build_processes, load_field, load_fleet, with_starts
+        from ..fleet.config import FleetConfigError, load_field, load_fleet, with_starts
+        from ..fleet.processes import build_processes
         from ..fleet.recorder import LOST_AFTER, MissionRecorder
 
         p = declare_specs(self, SPECS)

@@ -66,7 +66,7 @@ PROBE = textwrap.dedent(
 class Driver:
     """This test's own rclpy node: lifecycle clients, a parameter client, /diagnostics and the counter."""
 
-    def __init__(self, env: dict, monkeypatch) -> None:
+    def __init__(self, env: dict, monkeypatch, target: str = "/lc_probe") -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from lifecycle_msgs.srv import ChangeState, GetState
@@ -84,14 +84,14 @@ class Driver:
         self.node = Node("lc_driver", context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
-        self.change = self.node.create_client(ChangeState, "/lc_probe/change_state")
-        self.get = self.node.create_client(GetState, "/lc_probe/get_state")
-        self.setp = self.node.create_client(SetParameters, "/lc_probe/set_parameters")
+        self.change = self.node.create_client(ChangeState, f"{target}/change_state")
+        self.get = self.node.create_client(GetState, f"{target}/get_state")
+        self.setp = self.node.create_client(SetParameters, f"{target}/set_parameters")
         self.counts: list[int] = []
         self.diags: list = []
         self.node.create_subscription(Int32, "/lc_probe/count", lambda m: self.counts.append(m.data), 10)
         self.node.create_subscription(DiagnosticArray, "/diagnostics",
-                                      lambda m: self.diags.extend(s for s in m.status if s.name == "/lc_probe"), 10)
+                                      lambda m: self.diags.extend(s for s in m.status if s.name == target), 10)
 
     def until(self, cond, what: str, timeout: float = 60.0) -> None:
         end = time.monotonic() + timeout
@@ -238,3 +238,44 @@ def test_comms_emulator_diagnostics_say_who_is_heard(ros_env, tmp_path, monkeypa
         proc.send_signal(2)
         code = proc.wait(30)
     assert code == 0, (tmp_path / "emu.log").read_text()
+
+
+@pytest.mark.timeout(120)
+def test_sim_clock_deactivate_holds_the_fleets_time_and_activate_resumes_it(ros_env, tmp_path, monkeypatch) -> None:
+    """The real sim_clock as a lifecycle node: nothing on /clock until activated; deactivate freezes mission time
+    (every sim-time node holds), activate continues from the held time, never backwards."""
+    from rosgraph_msgs.msg import Clock
+
+    log = open(tmp_path / "clock.log", "w")  # noqa: SIM115 - the child owns it
+    proc = subprocess.Popen([sys.executable, "-m", "asv_sampling.nodes.sim_clock", "--ros-args",
+                             "-p", "autostart:=false", "-p", "time_scale:=5.0"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    d = Driver(ros_env, monkeypatch, "/sim_clock")
+    ticks: list[float] = []
+    d.node.create_subscription(Clock, "/clock", lambda m: ticks.append(m.clock.sec + 1e-9 * m.clock.nanosec), 10)
+    try:
+        assert d.state() == "unconfigured"
+        assert d.transition("configure") and d.state() == "inactive"
+        d.diag("inactive")
+        assert ticks == []  # configured, not active: no time yet
+        assert d.transition("activate")
+        d.until(lambda: bool(ticks) and ticks[-1] > 1.0, "simulated time running")
+        assert d.transition("deactivate") and d.state() == "inactive"
+        s = d.diag("inactive")
+        held = float(_values(s)["time_s"])
+        n = len(ticks)
+        d.diag("inactive")  # a whole diagnostics period later
+        assert len(ticks) <= n + 1 and float(_values(d.diag("inactive"))["time_s"]) == held
+        assert d.transition("activate")
+        d.until(lambda: len(ticks) > n + 3, "time again after activate")
+        resumed = ticks[n + 1:]
+        assert min(resumed) >= held - 1e-6 and all(b >= a for a, b in zip(resumed, resumed[1:], strict=False))
+        assert min(resumed) < held + 2.0  # continues from the held time (5 x wall, not the time it was held)
+        s = d.diag("active")
+        assert s.message == "active: running" and _values(s)["time_scale"] == "5"
+    finally:
+        d.close()
+        proc.send_signal(2)
+        code = proc.wait(30)
+    assert code == 0, (tmp_path / "clock.log").read_text()

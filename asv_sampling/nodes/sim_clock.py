@@ -9,6 +9,11 @@ fleet_mission uses: a node that discovers the clock late would otherwise start i
 
 The clock runs on the steady wall clock (this node never uses sim time itself); changing ``time_scale`` or
 ``paused`` at run time rebases so simulated time never jumps or goes backwards.
+
+A lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`, the worked example of that base):
+configure creates the /clock publisher from the parameters, activate starts the ticks, **deactivate holds the
+whole fleet's time** (every sim-time node freezes; activate resumes from the held time), cleanup releases the
+publisher. ``autostart`` (default true) does configure + activate at start-up. /diagnostics: time, scale, state.
 """
 
 from __future__ import annotations
@@ -17,13 +22,13 @@ import time
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import topics
+from .diagnostics import Health
+from .lifecycle import ManagedNode
 from .params import (
     ParamSpec,
-    declare_specs,
     node_main,
     non_negative,
     non_negative_int,
@@ -46,26 +51,61 @@ SPECS = (
 SETTLE = 0.2  # wall seconds between the last match and the first tick, for the subscribers' side of matching
 
 
-class SimClock(Node):
+class SimClock(ManagedNode):
     """Wall-clock driven publisher of accelerated simulated time."""
 
     def __init__(self) -> None:
-        super().__init__(NAME)
-        values = declare_specs(self, SPECS, on_change=self._on_param)
-        self._scale = float(values["time_scale"])
-        self._paused = bool(values["paused"])
-        self._base_sim = float(values["start_time"])
-        self._base_wall = time.monotonic()
-        self._wait_for = int(values["wait_for_subscribers"])
-        self._matched_at: float | None = None
-        self._pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.reliable_qos(1))
+        super().__init__(NAME, SPECS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = self.create_timer(1.0 / float(values["rate"]), self._tick, clock=self._steady)
+        self._pub: Any = None
+        self._timer: Any = None
+        self._held = True  # not ticking (unconfigured, inactive)
+        self._scale, self._paused, self._wait_for = 1.0, False, 0
+        self._base_sim, self._base_wall = 0.0, time.monotonic()
+        self._matched_at: float | None = None
+        self.autostart()
+
+    # --- lifecycle -------------------------------------------------------------------------------------------
+    def load(self) -> None:
+        p = self.params
+        self._scale = float(p["time_scale"])
+        self._paused = bool(p["paused"])
+        self._base_sim = float(p["start_time"])
+        self._base_wall = time.monotonic()
+        self._wait_for = int(p["wait_for_subscribers"])
+        self._pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.reliable_qos(1))
+
+    def start(self) -> None:
+        self._base_wall = time.monotonic()  # resume from the held simulated time
+        self._held = False
+        self._timer = self.create_timer(1.0 / float(self.params["rate"]), self._tick, clock=self._steady)
         self._tick()
 
+    def hold(self) -> None:
+        self._rebase()
+        self._held = True
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self.get_logger().info(f"holding simulated time at {self._base_sim:.2f} s")
+
+    def release(self) -> None:
+        if self._pub is not None:
+            self.destroy_publisher(self._pub)
+            self._pub = None
+
+    def health(self) -> Health:
+        values = {"time_s": self.sim_now(), "time_scale": self._scale, "paused": self._paused}
+        if self._wait_for > 0:
+            have = self._pub.get_subscription_count() if self._pub is not None else 0
+            return Health("ok", f"holding time until {self._wait_for} /clock subscribers match ({have} now)",
+                          {**values, "subscribers": have})
+        return Health("ok", "held" if self._held else "paused" if self._paused else "running", values)
+
+    # --- the clock --------------------------------------------------------------------------------------------
     def sim_now(self) -> float:
         """Current simulated time in seconds."""
-        if self._paused or self._wait_for > 0:
+        if self._held or self._paused or self._wait_for > 0:
             return self._base_sim
         return self._base_sim + self._scale * (time.monotonic() - self._base_wall)
 
@@ -73,19 +113,21 @@ class SimClock(Node):
         self._base_sim = self.sim_now()
         self._base_wall = time.monotonic()
 
-    def _on_param(self, name: str, value: Any) -> None:
+    def on_param(self, name: str, value: Any) -> None:
+        super().on_param(name, value)
         if name == "time_scale":
             self._rebase()
             self._scale = float(value)
         elif name == "paused":
             self._rebase()
             self._paused = bool(value)
-        elif name == "rate":
-            self._timer.cancel()
+        elif name == "rate" and self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / float(value), self._tick, clock=self._steady)
 
     def _tick(self) -> None:
+        if self._pub is None:
+            return
         if self._wait_for > 0:
             if self._pub.get_subscription_count() < self._wait_for:
                 self._matched_at = None

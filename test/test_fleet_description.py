@@ -19,7 +19,15 @@ import yaml
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import evaluate_paths
-from asv_sampling.fleet.config import FleetConfigError, fleet_from_dict, load_field, load_fleet, with_starts
+from asv_sampling.fleet.config import (
+    FleetConfigError,
+    autopilot_speedup,
+    clock_warning,
+    fleet_from_dict,
+    load_field,
+    load_fleet,
+    with_starts,
+)
 from asv_sampling.fleet.processes import build_processes
 from asv_sampling.fleet.report import build_report, sample_credits
 
@@ -232,3 +240,21 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
         assert len(lines) == 1 and lines[0].startswith("fleet_mission: error:") and needle in lines[0], lines
     r = _cli("--help", cwd=tmp_path)
     assert r.returncode == 0 and "--autopilot" in r.stdout and "--comm-range" in r.stdout
+
+
+def test_the_mission_clock_follows_the_autopilots_speedup_or_is_refused():
+    conns = {"connections": ["tcp:127.0.0.1:5760"]}
+    f = fleet_from_dict({"n_boats": 1, "autopilot": "mavlink", "mavlink": {"speedup": 4}}, overrides=conns)
+    assert f.sim.time_scale == 4.0 and f.mavlink_speedup == 4.0 and clock_warning(f) == ""
+    with pytest.raises(FleetConfigError, match=r"sim\.time_scale.*10 differs from mavlink\.speedup 4"):
+        fleet_from_dict({"n_boats": 1, "autopilot": "mavlink", "mavlink": {"speedup": 4}, "sim": {"time_scale": 10}},
+                        overrides=conns)
+    with pytest.raises(FleetConfigError, match=r"--time-scale|sim\.time_scale"):
+        fleet_from_dict({"mavlink": {"speedup": 1}}, overrides={"time_scale": 20})
+    unknown = fleet_from_dict({"n_boats": 1, "autopilot": "mavlink"}, overrides=conns)
+    assert "mavlink.speedup is not set" in clock_warning(unknown) and "boat0" in clock_warning(unknown)
+    sim = fleet_from_dict({"n_boats": 1, "autopilot": "mavlink-sim", "sim": {"time_scale": 7}})
+    assert autopilot_speedup(sim) == 7.0 and clock_warning(sim) == ""
+    assert fleet_from_dict({"lost_after": 4.5}).lost_after == 4.5
+    with pytest.raises(FleetConfigError, match="lost_after"):
+        fleet_from_dict({"lost_after": 0})

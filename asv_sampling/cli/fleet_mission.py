@@ -85,10 +85,12 @@ def main(argv: list[str] | None = None) -> int:
             raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")
         fleet = load_fleet(args.config, overrides)
         grid = load_field(fleet)
-        from ..fleet.config import with_starts
+        from ..fleet.config import clock_warning, with_starts
         from ..fleet.processes import build_processes
 
         fleet = with_starts(fleet, grid)
+        if warning := clock_warning(fleet):
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
         build_processes(fleet, grid)  # validates the MAVLink wiring (geodetic origin, ports) before anything runs
         out = Path(args.out) if args.out else Path("fleet_mission_out") / time.strftime("%Y%m%d-%H%M%S")
         if (out / "bag").exists() or (out / "report.json").exists():

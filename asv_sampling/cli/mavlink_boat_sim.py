@@ -28,9 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=5760, help="TCP port of boat 0 (default 5760; 0 picks a free port)")
     p.add_argument("--base-port", type=int, default=None, help="with --boats: boat i listens on BASE + 10*i")
     p.add_argument("--boats", type=int, default=1, help="number of boats in this process (default 1)")
-    p.add_argument("--name", default="boat", help="boat name in messages: NAME<index> (default 'boat')")
-    p.add_argument("--first-index", type=int, default=0,
-                   help="fleet index of this process's first boat, in messages (fleet_mission: the boat's own)")
+    p.add_argument("--name", default=None,
+                   help="boat name in messages (fleet_mission passes the boat's own); with --boats N: NAME0.. "
+                        "(default boat0, boat1, ...)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--udp-out", default=None, metavar="HOST:PORT", help="also send to a GCS over UDP (like --out)")
     p.add_argument("--speedup", type=float, default=1.0, help="autopilot time / wall time (default 1)")
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         for i, (cfg, port) in enumerate(_configs(args)):
             srv = BoatSimServer(cfg, tcp_port=port, host=args.host, udp_out=udp if i == 0 else None)
             servers.append(srv)
-            name = f"{args.name}{args.first_index + i}"
+            name = f"boat{i}" if args.name is None else args.name if args.boats == 1 else f"{args.name}{i}"
             print(f"mavlink_boat_sim: {name} sysid {cfg.sysid} listening on tcp:{args.host}:{srv.port}", flush=True)
     except (SimConfigError, GeodesyError, MavlinkError, ValueError) as e:
         for s in servers:

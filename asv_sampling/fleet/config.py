@@ -16,11 +16,13 @@ processes of a mission. Every key is optional; a key left out takes the default 
     theta: null                     # θ file for every boat (null: the shipped config/theta_default.yaml)
     autopilot: sim                  # sim | mavlink-sim | mavlink (default of boats without one)
     time_limit: 600                 # wall seconds before fleet_mission stops waiting
+    lost_after: 10.0                # wall seconds without a pose before a boat counts as lost (it may rejoin)
     comms: {comm_range: 0.2, comm_range_m: null, comm_period: 10, loss_probability: 0.0, latency: 0.0,
             bandwidth: 0.0, queue_limit: 50, silence_timeout: 30.0, seed: null}
     sim: {time_scale: 20.0, max_speed: 2.0, max_turn_rate: 1.5, pose_rate: 2.0, clock_rate: 50.0,
           arrival_radius: 1.0, fail_at: {}}   # fail_at: {boat_name: mission seconds}
-    mavlink: {base_port: 5760, port_step: 10}
+    mavlink: {base_port: 5760, port_step: 10, speedup: null}   # speedup: the autopilots' own speed (SITL
+                                    # --speedup, 1 for real boats); sim.time_scale must equal it (see clock_check)
     planner: {}                     # extra planner parameters, passed through verbatim
     boats:
       - {name: boat0, start: [r, c], theta: FILE, autopilot: sim, connection: "tcp:127.0.0.1:5760"}
@@ -108,6 +110,8 @@ class FleetConfig:
     sim: SimConfig = SimConfig()
     mavlink_base_port: int = 5760
     mavlink_port_step: int = 10
+    mavlink_speedup: float | None = None
+    lost_after: float = 10.0
     planner: Mapping[str, Any] = field(default_factory=dict)
     source: str = "<defaults>"
 
@@ -129,7 +133,9 @@ class FleetConfig:
             "time_limit": self.time_limit,
             "comms": dict(self.comms.__dict__),
             "sim": {**self.sim.__dict__, "fail_at": dict(self.sim.fail_at)},
-            "mavlink": {"base_port": self.mavlink_base_port, "port_step": self.mavlink_port_step},
+            "mavlink": {"base_port": self.mavlink_base_port, "port_step": self.mavlink_port_step,
+                        "speedup": self.mavlink_speedup},
+            "lost_after": self.lost_after,
             "planner": dict(self.planner),
             "boats": [
                 {"name": b.name, "index": b.index, "start": list(b.start) if b.start else None, "theta": b.theta,
@@ -153,7 +159,7 @@ def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -306,6 +312,7 @@ def fleet_from_dict(
     seed = _overridable(raw, ov, src, "seed", "--seed", 0, lo=0, integer=True)
     gamma = _num(src, "gamma", raw.get("gamma", 0.99), lo=0, hi=1)
     time_limit = _overridable(raw, ov, src, "time_limit", "--time-limit", 600.0, lo=0, lo_open=True)
+    lost_after = _num(src, "lost_after", raw.get("lost_after", 10.0), lo=0, lo_open=True)
     start = parse_start(raw.get("start", "corners"), src, "start")
     if "start" in ov:
         start = parse_start(ov["start"], OVERRIDES, "--start")
@@ -317,7 +324,8 @@ def fleet_from_dict(
         raise field_error(src, "autopilot", f"must be one of {', '.join(AUTOPILOTS)}, got {default_ap!r}")
     comms = _comms(src, _mapping(src, "comms", raw.get("comms")), ov)
     sim = _sim(src, _mapping(src, "sim", raw.get("sim")), ov)
-    base_port, port_step = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
+    base_port, port_step, speedup = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
+    sim = _tie_clock(src, sim, speedup, time_scale_given="time_scale" in ov or "time_scale" in (raw.get("sim") or {}))
     planner = _mapping(src, "planner", raw.get("planner"))
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
@@ -328,7 +336,8 @@ def fleet_from_dict(
     return FleetConfig(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
-        mavlink_base_port=base_port, mavlink_port_step=port_step, planner=planner, source=src,
+        mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
+        planner=planner, source=src,
     )
 
 
@@ -392,12 +401,48 @@ def _sim(src: str, s: Mapping[str, Any], ov: Mapping[str, Any]) -> SimConfig:
     return sim
 
 
-def _mavlink(src: str, m: Mapping[str, Any]) -> tuple[int, int]:
-    """(base_port, port_step) of the simulated autopilots."""
-    _check_keys(src, "mavlink", m, {"base_port", "port_step"})
+def _mavlink(src: str, m: Mapping[str, Any]) -> tuple[int, int, float | None]:
+    """(base_port, port_step) of the simulated autopilots, and the autopilots' speedup (None: not given)."""
+    _check_keys(src, "mavlink", m, {"base_port", "port_step", "speedup"})
     base_port = _num(src, "mavlink.base_port", m.get("base_port", 5760), lo=1, hi=65535, integer=True)
     port_step = _num(src, "mavlink.port_step", m.get("port_step", 10), lo=1, integer=True)
-    return base_port, port_step
+    sp = m.get("speedup")
+    speedup = None if sp is None else _num(src, "mavlink.speedup", sp, lo=0, lo_open=True)
+    return base_port, port_step, speedup
+
+
+def _tie_clock(src: str, sim: SimConfig, speedup: float | None, time_scale_given: bool) -> SimConfig:
+    """The one place tying the mission clock to the autopilots' clock.
+
+    Why: mission time (sim_clock, ``sim.time_scale`` x wall) stamps every sample, paces the comms model and the
+    planners' time budget; an autopilot (ArduPilot SITL ``--speedup``, or 1 for a real boat) moves the boat at its
+    own speed. Two different speeds make every mission-time figure wrong, silently. So with ``mavlink.speedup``
+    given, ``sim.time_scale`` follows it when not given, and a different explicit one is refused. (mavlink-sim
+    boats: the simulator is started at ``sim.time_scale``, see :func:`autopilot_speedup`.)
+    """
+    if speedup is None or sim.time_scale == speedup:
+        return sim
+    if not time_scale_given:
+        return replace(sim, time_scale=speedup)
+    raise field_error(src, "sim.time_scale",
+                      f"{sim.time_scale:g} differs from mavlink.speedup {speedup:g}: the mission clock must run at "
+                      f"the autopilots' speed (SITL --speedup; 1 for real boats); set sim.time_scale: {speedup:g} "
+                      "or leave it out")
+
+
+def autopilot_speedup(fleet: FleetConfig) -> float:
+    """How fast the boats' autopilots run (mavlink-sim simulators are started at this speed)."""
+    return fleet.sim.time_scale
+
+
+def clock_warning(fleet: FleetConfig) -> str:
+    """A warning when real autopilots' speed is unknown while the mission clock is sped up ('' = none)."""
+    real = [b.name for b in fleet.boats if b.autopilot == "mavlink"]
+    if real and fleet.mavlink_speedup is None and fleet.sim.time_scale != 1.0:
+        return (f"boats {', '.join(real)} use external autopilots but mavlink.speedup is not set while the mission "
+                f"clock runs at x{fleet.sim.time_scale:g}: set mavlink.speedup to the autopilots' speed (SITL "
+                "--speedup; 1 for real boats) so that the mission clock follows it")
+    return ""
 
 
 def _boats(src: str, src_dir: Path | None, raw: Mapping[str, Any], ov: Mapping[str, Any],

@@ -16,7 +16,16 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from ..core.geodesy import enu_to_geodetic
-from .config import BoatConfig, FleetConfig, field_error, load_field, mavlink_port, radios_off, with_starts
+from .config import (
+    BoatConfig,
+    FleetConfig,
+    autopilot_speedup,
+    field_error,
+    load_field,
+    mavlink_port,
+    radios_off,
+    with_starts,
+)
 
 if TYPE_CHECKING:
     from ..core.grid import Grid
@@ -161,7 +170,7 @@ def _autopilot_chain(fleet: FleetConfig, b: BoatConfig, grid: Grid) -> list[Proc
         port = mavlink_port(fleet, b)
         specs.append(ProcessSpec(
             "mavlink_boat_sim", "mavlink_boat_sim", f"{PKG}.cli.mavlink_boat_sim", ns,
-            args=("--port", str(port), "--speedup", repr(float(s.time_scale)),
+            args=("--name", b.name, "--port", str(port), "--speedup", repr(float(autopilot_speedup(fleet))),
                   "--lat", repr(float(lat)), "--lon", repr(float(lon)),
                   "--cruise-speed", repr(float(s.max_speed)),
                   "--turn-rate", repr(math.degrees(float(s.max_turn_rate)))),

@@ -41,7 +41,6 @@ READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 s
 FINAL_SETTLE = 1.5  # wall seconds to collect the last status / comms stats after the mission ended
 STARTUP_DEADLINE = 30.0  # wall seconds after the clock starts within which every boat must be heard once
 PROGRESS_PERIOD = 10.0  # wall seconds between progress lines
-LOST_AFTER = 10.0  # default wall seconds without a pose after which a boat counts as lost
 ABORT_SERVICE = "/fleet/abort"  # std_srvs/Trigger: an operator ends the mission now
 
 # topic -> (type, latched?) ; latched topics are TRANSIENT_LOCAL per docs/ARCHITECTURE.md
@@ -136,10 +135,10 @@ def silence_reason(w: BoatWatch, now: float, t_clock0: float, lost_after: float)
 class MissionJudge:
     """The verdicts, from what was heard: liveness, the end, the outcome, the failures (no ROS here)."""
 
-    def __init__(self, fleet: Any, *, lost_after: float = LOST_AFTER, log: Callable[[str], None] = print,
+    def __init__(self, fleet: Any, *, lost_after: float | None = None, log: Callable[[str], None] = print,
                  prefix: str = "mission_recorder") -> None:
         self.fleet = fleet
-        self.lost_after = float(lost_after)
+        self.lost_after = float(fleet.lost_after if lost_after is None else lost_after)  # wall seconds
         self._log = log
         self.prefix = prefix
         self.boats = {b.name: BoatWatch(b.name) for b in fleet.boats}
@@ -261,7 +260,7 @@ class MissionRecorder(MissionJudge):
         *,
         clock_nodes: int,
         bag: BagWriter | None = None,
-        lost_after: float = LOST_AFTER,
+        lost_after: float | None = None,
         log: Callable[[str], None] = print,
         prefix: str = "mission_recorder",
     ) -> None:

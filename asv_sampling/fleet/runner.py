@@ -29,7 +29,7 @@ from ..procs import ros_env, spawn_module, stop_process
 from .bag import BagWriter
 from .config import FleetConfig, with_starts
 from .processes import ProcessSpec, build_processes
-from .recorder import FINAL_SETTLE, LOST_AFTER, READY_TIMEOUT, MissionRecorder
+from .recorder import FINAL_SETTLE, READY_TIMEOUT, MissionRecorder
 
 
 class MissionError(RuntimeError):
@@ -202,7 +202,7 @@ class MissionRunner:
         bag = BagWriter(self.out / "bag", self.storage).open() if self.record else None
         clock_nodes = sum(1 for s in specs if s.ros and s.name != "sim_clock")
         self.own = _RecorderNode(self.fleet, self.grid, bag, clock_nodes,
-                                 float(getattr(self.fleet, "lost_after", LOST_AFTER)), self.log)
+                                 float(self.fleet.lost_after), self.log)
         rec = self.recorder = self.own.recorder
         complete = False
         end_reason = "not started"

@@ -29,6 +29,7 @@ from std_msgs.msg import Float64MultiArray
 from asv_sampling.core.kinematics import BoatState, step_unicycle
 
 from . import conversions, topics
+from .diagnostics import Diagnostics, Health
 from .params import ParamError, ParamSpec, declare_specs, node_main, non_negative, positive, publish_safely
 
 NAME = "kinematic_sim"
@@ -84,6 +85,21 @@ class KinematicSim(Node):
         else:
             self._state = BoatState(self.p["start_x"], self.p["start_y"], self.p["initial_heading"])
         self._timer = self.create_timer(1.0 / self.p["rate"], self._tick)
+        self.diagnostics = Diagnostics(self, self._health)
+
+    def _health(self) -> Health:
+        """/diagnostics: where the boat is and how far its target; ERROR once its injected failure struck."""
+        if self._failed:
+            return Health("error", f"failed at mission time {self.p['fail_at']:g} s (injected): no more poses")
+        st = self._state
+        if st is None:
+            return Health("warn", "waiting for /scoremap to place the start cell")
+        values: dict[str, Any] = {"x": st.x, "y": st.y, "yaw": st.yaw, "mission_time_s": self.mission_time()}
+        if self._target is None:
+            return Health("ok", "at the start, no waypoint yet", values)
+        dist = math.hypot(self._target[0] - st.x, self._target[1] - st.y)
+        return Health("ok", "moving to the waypoint" if dist > 0.01 else "at the waypoint",
+                      {**values, "target_distance_m": dist})
 
     # --- inputs ---------------------------------------------------------------------------------------
     def _on_param(self, name: str, value: Any) -> None:

@@ -63,7 +63,7 @@ class MissionRecorderNode(Node):
         from ..fleet.bag import BagError, BagWriter
         from ..fleet.config import FleetConfigError, load_field, load_fleet, with_starts
         from ..fleet.processes import build_processes
-        from ..fleet.recorder import LOST_AFTER, MissionRecorder
+        from ..fleet.recorder import MissionRecorder
 
         p = declare_specs(self, SPECS)
         try:
@@ -81,7 +81,7 @@ class MissionRecorderNode(Node):
             raise RecorderSetupError(str(exc)) from None
         clock_nodes = sum(1 for s in specs if s.ros and s.name != "sim_clock")
         self.rec = MissionRecorder(self, fleet, grid, clock_nodes=clock_nodes, bag=self.bag,
-                                   lost_after=float(getattr(fleet, "lost_after", LOST_AFTER)),
+                                   lost_after=float(fleet.lost_after),
                                    log=lambda s: self.get_logger().info(s.split(": ", 1)[-1]))
         self.t0 = time.monotonic()
         self.phase = "waiting"

@@ -25,6 +25,7 @@ from asv_sampling.paths import share_path
 
 from . import topics
 from .conversions import grid_to_msg, grid_to_occupancy
+from .diagnostics import Diagnostics, Health
 from .params import (
     ParamSpec,
     Validator,
@@ -121,7 +122,18 @@ class ScoremapPublisher(Node):
         self.occ_pub = self.create_publisher(OccupancyGrid, topics.SCOREMAP_OCCUPANCY, topics.latched_qos())
         self.publish()
         self.timer = self.create_timer(float(self.values["poll_period"]), self._poll)
+        self.refusal = ""  # the last refused reload ('' = none since the last good map)
+        self.diagnostics = Diagnostics(self, self._health, hardware_id="fleet")
         self._ready = True
+
+    def _health(self) -> Health:
+        """/diagnostics: the published version and its source; WARN while a changed file is refused."""
+        h, w = self.grid.shape
+        values = {"version": self.version, "source": str(self.grid.source), "cells": f"{h}x{w}",
+                  "resolution_m": self.grid.resolution}
+        if self.refusal:
+            return Health("warn", f"keeping v{self.version}: {self.refusal}", values)
+        return Health("ok", f"publishing v{self.version}", values)
 
     def _chain(self, name: str) -> Validator:
         base = next(s.validator for s in SPECS if s.name == name)
@@ -170,8 +182,10 @@ class ScoremapPublisher(Node):
         try:
             grid = load_grid(self.values)
         except GridError as exc:
+            self.refusal = f"changed file refused: {exc}"
             self.get_logger().error(f"scoremap file changed but is refused, keeping the last good map: {exc}")
             return
+        self.refusal = ""
         self.grid = grid
         self.get_logger().info(f"scoremap file {self._path()} changed: republishing")
         self.publish()

@@ -148,8 +148,8 @@ def test_every_boat_failing_is_not_complete_and_exits_nonzero(ros_env, tmp_path,
     assert "mission not complete: all boats failed" in r.stderr
 
 
-@pytest.mark.timeout(150)
-def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypatch):
+def _status_probe(ros_env, monkeypatch, name: str):
+    """This test's own node on the mission's domain, keeping boat0's latest planner status in a dict."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -157,21 +157,36 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
-    out = tmp_path / "out"
-    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
-    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--out", str(out)],
-                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
     for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
         monkeypatch.setenv(k, ros_env[k])
     ctx = Context()
     rclpy.init(args=[], context=ctx)
-    node = Node("ctrl_c_probe", context=ctx)
+    node = Node(name, context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     latest: dict = {}
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(String, "/boat0/planner/status", lambda m: latest.update(json.loads(m.data)), latched)
+    return node, ex, latest
+
+
+def _close_probe(node, ex) -> None:
+    import rclpy
+
+    ctx = node.context
+    ex.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.timeout(150)
+def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypatch):
+    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
+    out = tmp_path / "out"
+    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
+    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--out", str(out)],
+                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    node, ex, latest = _status_probe(ros_env, monkeypatch, "ctrl_c_probe")
     try:
         end = time.monotonic() + 90
         while latest.get("samples", 0) < 6:
@@ -181,9 +196,7 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
         proc.send_signal(signal.SIGINT)  # what Ctrl-C in a terminal delivers
         code = proc.wait(60)
     finally:
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        _close_probe(node, ex)
         stop_process(proc)
     assert code == 130, (tmp_path / "fleet_mission.log").read_text()
     report = json.loads((out / "report.json").read_text())
@@ -199,12 +212,6 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
 def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_file, monkeypatch):
     """``ros2 service call /fleet/abort std_srvs/srv/Trigger``: the mission ends now, every process stops cleanly,
     the report says why; fleet_mission exits 1 (not complete)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
     cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
@@ -213,16 +220,7 @@ def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_
     proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--boats", "2",
                                                             "--no-bag", "--out", str(out)],
                         env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
-    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
-        monkeypatch.setenv(k, ros_env[k])
-    ctx = Context()
-    rclpy.init(args=[], context=ctx)
-    node = Node("abort_probe", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    latest: dict = {}
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_subscription(String, "/boat0/planner/status", lambda m: latest.update(json.loads(m.data)), latched)
+    node, ex, latest = _status_probe(ros_env, monkeypatch, "abort_probe")
     abort = node.create_client(Trigger, "/fleet/abort")
     try:
         end = time.monotonic() + 90
@@ -237,9 +235,7 @@ def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_
         assert fut.result().success, fut.result().message
         code = proc.wait(60)
     finally:
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        _close_probe(node, ex)
         stop_process(proc)
     text = (tmp_path / "fleet_mission.log").read_text()
     assert code == 1, text

@@ -281,6 +281,7 @@ class MissionRecorder(MissionJudge):
         self._gate: Any = None
         self._String = msg_class("std_msgs/msg/String")
         self._Clock = msg_class("rosgraph_msgs/msg/Clock")
+        self._Pose = msg_class("geometry_msgs/msg/PoseStamped")
         self.topics = mission_topics(fleet)
         latched = latched_qos(100)  # a reader depth of 1 drops waypoints/statuses when the spin lags (load)
         volatile = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -332,12 +333,12 @@ class MissionRecorder(MissionJudge):
             w = self.boats.get(topic.split("/")[1])
             if w is not None:
                 now = time.monotonic()
+                stamp = self._deser(data, self._Pose).header.stamp  # the pose's own mission time: exact even
+                sim = stamp.sec + 1e-9 * stamp.nanosec  # when this spin lags behind /clock
                 if w.pose_count == 0:
-                    w.first_pose_wall = now
-                    w.first_pose_sim = self.sim_now
+                    w.first_pose_wall, w.first_pose_sim = now, sim
                 w.pose_count += 1
-                w.last_pose_wall = now
-                w.last_pose_sim = self.sim_now
+                w.last_pose_wall, w.last_pose_sim = now, sim
 
     # --- readiness and the clock gate --------------------------------------------------------------------------
     def missing(self) -> list[str]:

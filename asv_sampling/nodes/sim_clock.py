@@ -87,7 +87,8 @@ class SimClock(ManagedNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-        self.get_logger().info(f"holding simulated time at {self._base_sim:.2f} s")
+        if self.context.ok():  # not when a signal stopped us: rosout is gone then
+            self.get_logger().info(f"holding simulated time at {self._base_sim:.2f} s")
 
     def release(self) -> None:
         if self._pub is not None:

@@ -44,6 +44,10 @@ def test_launch_plan_is_fleet_missions_processes_plus_the_recorder_whose_exit_en
     recorder = entries[-1]["node"]
     assert recorder["parameters"] == [{"fleet_file": "", "boats": 2, "out_dir": "", "record": True}]
     assert all(int(e["node"]["sigterm_timeout"]) >= 10 for e in entries)  # planners need > launch's default 5 s
+    assert clock["parameters"][-1]["autostart"] is True
+    held = fleet_launch_entries({"boats": "2", "autostart": "false"})
+    assert next(e["node"] for e in held if e["node"]["executable"] == "sim_clock")["parameters"][-1]["autostart"] is False
+    assert all("autostart" not in e["node"]["parameters"][-1] for e in held if e["node"]["executable"] == "planner")
 
 
 def test_per_boat_values_come_after_a_shared_planner_params_file(tmp_path) -> None:
@@ -94,11 +98,11 @@ def test_the_launch_file_description_maps_the_plan() -> None:
     spec.loader.exec_module(mod)
     ld = mod.generate_launch_description()
     declared = [e.name for e in ld.entities if isinstance(e, DeclareLaunchArgument)]
-    assert declared == ["fleet", "boats", "out_dir", "planner_params", "record"]
+    assert declared == ["fleet", "boats", "out_dir", "planner_params", "record", "autostart"]
     opaque = [e for e in ld.entities if isinstance(e, OpaqueFunction)][0]
     ctx = LaunchContext()
     ctx.launch_configurations.update({"fleet": "", "boats": "2", "out_dir": "", "planner_params": "",
-                                      "record": "true"})
+                                      "record": "true", "autostart": "true"})
     actions = opaque.execute(ctx)
     nodes = [a for a in actions if isinstance(a, Node)]
     handlers = [a for a in actions if isinstance(a, RegisterEventHandler)]

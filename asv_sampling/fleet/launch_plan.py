@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ..nodes import LIFECYCLE_NODES
 from .config import FleetConfigError, load_field, load_fleet, with_starts
 from .processes import PKG, _plain, build_processes
 
@@ -35,6 +36,8 @@ LAUNCH_ARGUMENTS = {
     "out_dir": ("", "folder for report.json, plots and bag ('' = fleet_mission_out/<date-time>)"),
     "planner_params": ("", "a shared planner params file applied to every planner before its per-boat values"),
     "record": ("true", "write the rosbag2 bag (true | false)"),
+    "autostart": ("true", "lifecycle nodes configure + activate themselves (false: bring them up with "
+                  "`ros2 lifecycle set <node> configure|activate`; the mission starts once they are active)"),
 }
 
 
@@ -86,6 +89,7 @@ def fleet_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
         raise LaunchArgumentError(f"unknown launch argument(s) {unknown}; known: {sorted(LAUNCH_ARGUMENTS)}")
     boats = _boats(a["boats"])
     record = _bool("record", a["record"])
+    autostart = _bool("autostart", a["autostart"])
     shared_planner = _params_file(a["planner_params"])
     fleet = load_fleet(a["fleet"] or None, {"boats": boats})
     grid = load_field(fleet)
@@ -99,7 +103,10 @@ def fleet_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
                         "on_exit": None, **timeouts})
             continue
         params: list[Any] = [shared_planner] if (shared_planner and s.name == "planner") else []
-        params.append(_plain(dict(s.parameters)))  # per-node values last: they win over the shared file
+        own = _plain(dict(s.parameters))
+        if s.executable in LIFECYCLE_NODES:
+            own["autostart"] = autostart
+        params.append(own)  # per-node values last: they win over the shared file
         out.append({"kind": "node", "on_exit": None, "node": {
             "package": PKG, "executable": s.executable, "name": s.name, "namespace": s.namespace or "/",
             "parameters": params, "arguments": list(s.args), "output": "screen", **timeouts}})

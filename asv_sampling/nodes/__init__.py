@@ -21,6 +21,8 @@ NODE_EXECUTABLES = frozenset(
     {"planner", "scoremap_publisher", "comms_emulator", "kinematic_sim", "sim_clock", "mavlink_bridge",
      "mission_recorder"}
 )
+# Nodes built on nodes/lifecycle.ManagedNode (they take ``autostart``); add a node here when it becomes one.
+LIFECYCLE_NODES = frozenset({"sim_clock"})
 
 
 def quiet_sigint(signum: int, frame: Any) -> None:

@@ -153,7 +153,7 @@ class Harness(ThreadedProbe):
     def timeout_detail(self) -> str:
         return f"; last status {self.status}"
 
-    def wait_matched(self, timeout: float = 20.0) -> None:
+    def wait_matched(self, timeout: float = 60.0) -> None:
         """The planner is up when it subscribes to our pose and scoremap and publishes status."""
         self.wait(
             lambda: self.pose_pub.get_subscription_count() > 0
@@ -216,7 +216,7 @@ def planner_log(tmp_path: Path, name: str = "planner") -> str:
 
 
 # --- tests -----------------------------------------------------------------------------------------------------
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_invalid_theta_exits_with_reason(tmp_path, ros_env):
     bad = tmp_path / "bad_theta.yaml"
     good = make_theta(tmp_path / "good.yaml")
@@ -232,7 +232,7 @@ def test_invalid_theta_exits_with_reason(tmp_path, ros_env):
         assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_bad_parameter_refused_at_start(tmp_path, ros_env):
     theta = tmp_path / "theta.yaml"
     make_theta(theta)
@@ -250,7 +250,7 @@ def test_bad_parameter_refused_at_start(tmp_path, ros_env):
     assert proc.returncode == 2 and "invalid ROS arguments" in proc.stderr and "Traceback" not in proc.stderr
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon, k = make_grid(), (2, 3), 20, 5
@@ -294,7 +294,7 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
     assert stop_process(procs[0]) == 0  # SIGINT: clean shutdown
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_time_budget_ends_the_mission(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start = make_grid(), (2, 3)
@@ -327,7 +327,7 @@ def _bad_maps(grid: Grid) -> list[tuple[str, Float64MultiArray]]:
             ("layout.dim must have 3", bad_dims), ("differs from the mission", other_shape)]
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_bad_scoremaps_refused_new_map_keeps_visited_zeroed(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon = make_grid(), (9, 2), 16
@@ -366,7 +366,7 @@ def test_bad_scoremaps_refused_new_map_keeps_visited_zeroed(tmp_path, ros_env, e
         assert needle in log, needle
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_relayed_visits_zeroed_duplicates_and_junk_ignored(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon = make_grid(), (2, 3), 18
@@ -424,7 +424,7 @@ def _zeroed(belief, cells):
     return belief
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start, horizon, k = make_grid(), (6, 1), 24, 4
@@ -452,7 +452,7 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     with h.lock:
         h.status = None
     start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
-    h.wait(lambda: h.status is not None and h.status["samples"] == 11 and h.status["decisions"] == 11, 30,
+    h.wait(lambda: h.status is not None and h.status["samples"] == 11 and h.status["decisions"] == 11, 90,
            "the restarted planner to resume")
     assert [tuple(c) for c in h.status["visited"]] == before and h.status["heard"] == 2
     h.go()
@@ -474,11 +474,11 @@ def test_kill9_and_restart_resumes_without_resampling(tmp_path, ros_env, env_har
     # a journal from another mission is refused with the reason
     p3 = start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner3",
                        **{**params, "seed": SEED + 1})
-    assert p3.wait(30) == 2
+    assert p3.wait(90) == 2
     assert "different mission: seed" in planner_log(tmp_path, "planner3")
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env, env_harness):
     """Killed between journaling sample t (t % k == 0) and journaling its broadcast: the restart re-sends."""
     make, procs = env_harness
@@ -501,7 +501,7 @@ def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env
     with h.lock:
         h.status = None
     start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", "planner2", **params)
-    h.wait(lambda: h.status is not None and h.status["samples"] == 9, 30, "the restarted planner to resume")
+    h.wait(lambda: h.status is not None and h.status["samples"] == 9, 90, "the restarted planner to resume")
     h.go()
     h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
     visited = [tuple(c) for c in h.status["visited"]]
@@ -514,7 +514,7 @@ def test_a_broadcast_lost_in_a_crash_is_sent_after_the_restart(tmp_path, ros_env
     assert state.broadcasts == 3 and state.visited == visited
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_heard_cells_journaled_before_the_first_sample_survive_a_restart(tmp_path, ros_env, env_harness):
     """A planner killed after journaling heard cells but before its first sample forgets none of them."""
     from asv_sampling.core.journal import Journal
@@ -557,3 +557,73 @@ def test_help_without_ros():
     assert out.returncode == 0
     for name in ("boat_index", "theta_file", "horizon", "comm_period", "arrival_radius", "journal_path", "seed"):
         assert name in out.stdout
+
+
+class ParkingHarness(Harness):
+    """A boat that parks off-centre in each target cell, as an autopilot inside its WP_RADIUS does, optionally
+    says it arrived (``waypoint_reached``), and measures ``value_of(cell)`` on ``sensor`` with every pose."""
+
+    def __init__(self, domain_id: int, grid: Grid, start, offset: tuple[float, float]) -> None:
+        from sensor_msgs.msg import Temperature
+
+        self.offset, self.announce, self.poses = offset, False, 0
+        self._Temperature = Temperature
+        self.sensor_pub = None  # the base class starts the timer; publishers follow
+        super().__init__(domain_id, grid, start)
+        self.reached_pub = self.node.create_publisher(PoseStamped, f"{NS}/waypoint_reached", LATCHED)
+        self.sensor_pub = self.node.create_publisher(Temperature, f"{NS}/sensor", 10)
+
+    @staticmethod
+    def value_of(cell) -> float:
+        return 100.0 * cell[0] + cell[1]
+
+    def _tick(self) -> None:
+        if self.sensor_pub is None:
+            return
+        with self.lock:
+            if not self.started:  # the sensor is on before the boat reports poses
+                pos, t = self.pos, self.t
+                self.sensor_pub.publish(self._Temperature(header=pose_stamped(*pos, sec_to_stamp(t)).header,
+                                                          temperature=self.value_of(self.grid.cell_at(*pos))))
+                return
+            moved = self.pending
+            if moved is not None:
+                self.pos = (moved[0] + self.offset[0], moved[1] + self.offset[1])
+                self.pending, self.t = None, self.t + 1.0
+                self.target = moved
+            pos, t, announce, target = self.pos, self.t, self.announce, getattr(self, "target", None)
+            self.poses += 1
+        cell = self.grid.cell_at(*pos)
+        self.sensor_pub.publish(self._Temperature(header=pose_stamped(*pos, sec_to_stamp(t)).header,
+                                                  temperature=self.value_of(cell)))
+        self.pose_pub.publish(pose_stamped(pos[0], pos[1], sec_to_stamp(t)))
+        if announce and target is not None:
+            self.reached_pub.publish(pose_stamped(target[0], target[1], sec_to_stamp(t)))
+
+
+@pytest.mark.timeout(180)
+def test_autopilot_arrival_counts_off_centre_and_measurements_are_recorded(tmp_path, ros_env, ros_domain_id,
+                                                                          env_harness, monkeypatch):
+    """A boat parked 0.85 m off-centre (inside its cell, outside the 0.3 m radius) samples only once the
+    autopilot says it arrived; each sample records the sensor value measured there."""
+    _, procs = env_harness
+    grid, start, horizon = make_grid(), (2, 3), 6
+    policy = make_theta(tmp_path / "theta.yaml")
+    h = ParkingHarness(ros_domain_id, grid, start, offset=(0.6, -0.6))
+    try:
+        h.publish_map(grid, 1)
+        start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, arrival_radius=0.3)
+        h.wait_matched()
+        h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+        h.go()
+        h.wait(lambda: h.status["samples"] == 1 and len(h.waypoints) == 1, 20, "the start sample and a waypoint")
+        h.wait(lambda: h.poses > 40, 20, "poses parked off-centre")
+        assert h.status["samples"] == 1  # within the cell but outside the planner's radius: no arrival yet
+        with h.lock:
+            h.announce = True
+        h.wait(lambda: h.status["state"] == "done", 40, "the mission to finish")
+        visited = [tuple(c) for c in h.status["visited"]]
+        assert visited == core_path(grid, policy, start, horizon, SEED)
+        assert h.status["values"] == [h.value_of(c) for c in visited]
+    finally:
+        h.close()

@@ -58,6 +58,8 @@ BOAT_TOPICS = {
     "planner/status": ("std_msgs/msg/String", True),
     "visits_out": ("std_msgs/msg/UInt8MultiArray", False),
     "visits_in": ("std_msgs/msg/UInt8MultiArray", False),
+    "waypoint_reached": ("geometry_msgs/msg/PoseStamped", True),
+    "sensor": ("sensor_msgs/msg/Temperature", False),
 }
 BRIDGE_TOPICS = {
     "fix": ("sensor_msgs/msg/NavSatFix", False),

@@ -27,6 +27,8 @@ failsafe.cpp and AP_Arming behaviour:
 * ``boot_until``: a test can hold the boot phases (initialising, mode changes refused, no fix, EKF not ready) at
   a boot time of its choosing while everything else (heartbeats, streams, failsafe) runs on, so it meets each
   phase by event rather than inside a wall-clock window.
+* Mission protocol and AUTO (``sim_mission``): mission and fence uploads, downloads, clears like ArduPilot; AUTO (refused
+  without a mission) drives to the current item, MISSION_ITEM_REACHED / MISSION_CURRENT on each arrival.
 * Optional MAVLink 2 signing: outgoing messages signed, unsigned or wrongly signed input ignored.
 
 The motion is integrated on the WGS-84 ellipsoid (local radii); navigation distance and bearing use ArduPilot's
@@ -45,6 +47,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from .sim_mission import FENCE_COMMANDS, MAV_MISSION_TYPE_FENCE, SimMission
 
 LOG = logging.getLogger("asv_sampling.boat_sim")
 
@@ -189,6 +193,9 @@ class BoatSim:
         self.ready_announced = False
         self.received: list[tuple[float, object]] = []  # (wall monotonic, msg) of SET_POSITION_TARGETs
         self._text_id = 0
+        self.mission = SimMission(self.mav, self.send, self.statustext)
+        self.fence = SimMission(self.mav, self.send, self.statustext, mission_type=MAV_MISSION_TYPE_FENCE,
+                                commands=FENCE_COMMANDS, home_item=False)
 
     # ----- helpers ------------------------------------------------------------------------------------
     @property
@@ -252,7 +259,7 @@ class BoatSim:
             return False
         if self.boot_t < self.cfg.mode_change_s or self.mode == MODE_INITIALISING or (
             mode in POSITION_MODES and not self.position_ok()
-        ):
+        ) or (mode == MODE_AUTO and not self.mission.has_mission):
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, "Flight mode change failed")
             return False
         old = self.mode
@@ -300,6 +307,10 @@ class BoatSim:
                 self.received.append((time.monotonic() if wall is None else wall, msg))
                 del self.received[:-1000]
                 self._handle_position_target(msg)
+            return
+        if mtype.startswith("MISSION_"):
+            if self._for_me(msg):
+                self.mission.handle(msg, self.t) or self.fence.handle(msg, self.t)
             return
         if mtype == "SET_MODE":
             if self._for_me(msg):
@@ -494,6 +505,8 @@ class BoatSim:
         if c.flicker and not self.flickered and self.mode == MODE_INITIALISING and self.boot_t >= c.init_s * 0.5:
             self.flickered = True
             self.heartbeat(mode=MODE_MANUAL)  # SITL's early heartbeats may flicker; clients must not trust them
+        self.mission.tick(self.t)
+        self.fence.tick(self.t)
         if self.t >= self.next_failsafe_check:
             self.next_failsafe_check = self.t + 0.1
             self._gcs_failsafe()
@@ -526,6 +539,15 @@ class BoatSim:
                 self.fs_triggered = False
                 self.statustext(mavlink2.MAV_SEVERITY_INFO, "GCS Failsafe Cleared")
 
+    def _auto_goal(self) -> tuple[float, float] | None:
+        """AUTO's goal: the current mission item; items already within WP_RADIUS are reached on the way."""
+        goal = self.mission.goal()
+        while goal is not None and ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])[0] <= self.cfg.wp_radius:
+            self.mission.arrived()
+            goal = self.mission.goal()
+        self.reached = False
+        return goal
+
     def _physics(self, dt: float) -> None:
         c = self.cfg
         goal: tuple[float, float] | None = None
@@ -533,6 +555,8 @@ class BoatSim:
             goal = self.target
         elif self.armed and self.mode == MODE_RTL and self.home is not None:
             goal = (self.home[0], self.home[1])
+        elif self.armed and self.mode == MODE_AUTO:
+            goal = self._auto_goal()
         want_speed, want_turn = 0.0, 0.0
         if goal is not None:
             dist, bearing = ap_distance_bearing(self.lat, self.lon, goal[0], goal[1])

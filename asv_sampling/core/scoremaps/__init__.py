@@ -26,6 +26,7 @@ from ..grid import Grid
 from .arrays import load_npy, load_npz, save_npz
 from .bathymetry import BATHYMETRY_EXTENSIONS, bathymetry_scores, load_bathymetry, looks_like_bathymetry
 from .expressions import BandExpression, evaluate_band_expression
+from .geotiff import GDAL_EXTENSIONS, is_georeferenced, load_geotiff
 from .images import load_image, scores_from_image_array
 from .nav2 import YAML_EXTENSIONS, load_nav2_yaml, nav2_occupancy
 from .readers import IMAGE_EXTENSIONS, read_image_bands
@@ -50,12 +51,13 @@ FORMATS: tuple[ScoremapFormat, ...] = (
     ScoremapFormat("scores", (".npy",), load_npy),
     ScoremapFormat("scores", (".npz",), load_npz),
     ScoremapFormat("scores", IMAGE_EXTENSIONS, load_image),
+    ScoremapFormat("scores", GDAL_EXTENSIONS, load_geotiff, detect=is_georeferenced),
     ScoremapFormat("scores", YAML_EXTENSIONS, load_nav2_yaml),
     ScoremapFormat("bathymetry", BATHYMETRY_EXTENSIONS, load_bathymetry, detect=looks_like_bathymetry),
 )
 KINDS = tuple(dict.fromkeys(f.kind for f in FORMATS))
 KNOWN_EXTENSIONS = tuple(dict.fromkeys(ext for f in FORMATS for ext in f.extensions))
-_GENERIC_OPTIONS = ["kind", "normalize"]
+_GENERIC_OPTIONS = ["kind", "normalize", "fence", "keep_out"]
 
 
 def _format_of(path: Path, kind: str | None) -> ScoremapFormat:
@@ -77,7 +79,9 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
     """Load any supported scoremap file, dispatching on :data:`FORMATS` by ``kind`` and extension.
 
     ``kind="bathymetry"`` reads .npy/.npz/.tif as depths (an .npz holding ``depth`` and no ``scores`` is
-    bathymetry automatically). ``band_expression`` is an alias of ``expression``. ``normalize=True`` rescales
+    bathymetry automatically). ``band_expression`` is an alias of ``expression``. ``fence`` / ``keep_out`` (polygon
+    files, ``core/areas.py``) make the cells outside the fence or inside a keep-out zone non-navigable (the grid
+    needs a ``geo_origin``). ``normalize=True`` rescales
     the scores so the maximum is 1 (the scale the policy was trained on). Other options go to the format's
     loader; an option the format does not take is an error naming it.
     """
@@ -89,6 +93,7 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
             raise LoaderError(f"{src}: give either expression or band_expression, not both")
         options["expression"] = options.pop("band_expression")
     normalize = options.pop("normalize", False)
+    area_options = {k: v for k in ("fence", "keep_out") if (v := options.pop(k, None)) is not None}
     if not isinstance(normalize, bool):
         raise LoaderError(f"{src}: option normalize must be true or false, got {normalize!r}")
     if kind is not None and kind not in KINDS:
@@ -101,6 +106,9 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
     require_file(p)
     loader = _format_of(p, kind).load
     accepted = [n for n, prm in inspect.signature(loader).parameters.items() if prm.kind is prm.KEYWORD_ONLY]
+    if area_options and "fence" in accepted:  # the format crops to the fence itself (GeoTIFF)
+        options.update(area_options)
+        area_options = {}
     for name in options:
         if name not in accepted:
             raise LoaderError(
@@ -108,6 +116,10 @@ def load_scoremap(path: str | Path, **options: Any) -> Grid:
                 f"valid: {', '.join(accepted + _GENERIC_OPTIONS)}"
             )
     grid = loader(p, **options)
+    if area_options:
+        from ..areas import apply_area, load_area
+
+        grid = apply_area(grid, load_area(area_options.get("fence"), area_options.get("keep_out")))
     if normalize:
         peak = float(grid.scores.max())
         if peak > 0:

@@ -35,6 +35,49 @@ def test_golden_bytes_with_position_and_target():
     assert msg.position == (1, 1) and msg.target == (0, 2) and msg.cells == [(1, 1)]
 
 
+def test_golden_bytes_of_version_2():
+    # version 2, flags varint 0x1D (position, step, heading, decisions), sender 1, seq 0, stride 1+3, one cell
+    data = encode_visits(1, 0, [(2, 3)], position=(2, 3), step=130, heading=6, decisions=130)
+    assert data == bytes([0x02, 0x1D, 0x01, 0x00, 0x04, 0x01, 22, 11, 0x82, 0x01, 0x06, 0x82, 0x01])
+    msg = decode_visits(data)
+    assert (msg.version, msg.step, msg.heading, msg.decisions, msg.intents, msg.down) == (2, 130, 6, 130, (), ())
+
+
+def test_version_2_roundtrip_of_every_field():
+    kw = dict(position=(7, 9), target=(30, 2), step=4000, heading=3, decisions=123456,
+              intents=[(7, 10), (8, 10), (9, 11), (0, 0)], down=[5, 0, 17])
+    msg = decode_visits(encode_visits(4, 9, [(6, 9), (7, 9)], **kw))
+    assert msg == VisitMessage(4, 9, [(6, 9), (7, 9)], (7, 9), (30, 2), 4000, 3, 123456,
+                               ((7, 10), (8, 10), (9, 11), (0, 0)), (0, 5, 17), 2)
+    # intents without a position chain from index 0; an empty message with only a step is valid
+    assert decode_visits(encode_visits(0, 0, [], intents=[(3, 1)])).intents == ((3, 1),)
+    assert decode_visits(encode_visits(0, 0, [], step=0)).step == 0
+
+
+def test_plain_messages_stay_version_1_and_version_1_bytes_still_decode():
+    assert encode_visits(2, 5, [(3, 4)], position=(3, 4), target=(1, 1))[0] == 1
+    assert encode_visits(2, 5, [(3, 4)], step=1)[0] == 2
+    old = bytes([0x01, 0x03, 0x00, 0x01, 0x03, 0x01, 8, 4, 2])  # written by the version-1 encoder
+    msg = decode_visits(old)
+    assert (msg.version, msg.position, msg.target, msg.step, msg.decisions, msg.down) == (1, (1, 1), (0, 2), None,
+                                                                                          None, ())
+    with pytest.raises(CommsError, match="flags"):  # version-2 fields are not version-1 flags
+        decode_visits(bytes([0x01, 0x04, 0, 0, 1, 0, 0]))
+
+
+def test_version_2_refuses_truncation_and_bad_fields():
+    data = encode_visits(3, 2, [(1, 2)], position=(1, 2), step=9, heading=1, decisions=9, intents=[(1, 3)], down=[1])
+    for n in range(len(data)):
+        with pytest.raises(CommsError):
+            decode_visits(data[:n])
+    with pytest.raises(CommsError, match="heading"):
+        encode_visits(0, 0, [], heading=8)
+    with pytest.raises(CommsError, match="heading"):
+        decode_visits(bytes([0x02, 0x08, 0, 0, 1, 0, 9]))
+    with pytest.raises(CommsError, match="down count"):
+        decode_visits(bytes([0x02, 0x40, 0, 0, 1, 0, 9]))
+
+
 @pytest.mark.parametrize(
     "sender,seq,cells",
     [
@@ -86,7 +129,8 @@ def test_every_truncation_is_refused():
 @pytest.mark.parametrize(
     "data,what",
     [
-        (bytes([2, 0, 0, 0, 1, 0]), "version"),
+        (bytes([3, 0, 0, 0, 1, 0]), "version"),
+        (bytes([2, 0x80, 0x01, 0, 0, 1, 0]), "flags"),
         (bytes([1, 0x84, 0, 0, 1, 0]), "flags"),
         (bytes([1, 0, 0, 0, 1, 0, 7]), "trailing"),
         (bytes([1, 0, 0, 0, 0, 0]), "stride"),

@@ -190,7 +190,7 @@ def test_failure_at_a_broadcast_instant_loses_that_broadcast():
         simulate_team(g, "random", 2, 5, "corners", seed=1, failures={5: 3})
 
 
-# --- maxima search ---------------------------------------------------------------------------------------------
+# --- maxima search (the paper's baseline, claims only heard: maxima_paper; the coordinated one: test_coordination) -
 
 
 def _corridor() -> Grid:
@@ -200,7 +200,7 @@ def _corridor() -> Grid:
 
 
 def test_maxima_claims_split_the_team():
-    res = simulate_team(_corridor(), "maxima", 2, 40, [(0, 10)], seed=0, comm_period=1)
+    res = simulate_team(_corridor(), "maxima_paper", 2, 40, [(0, 10)], seed=0, comm_period=1)
     assert tuple(res.paths[0][10]) == (0, 20)  # boat 0 keeps the top maximum
     assert tuple(res.paths[1][1]) == (0, 11)  # boat 1 started for it too, then heard boat 0's claim ...
     assert tuple(res.paths[1][12]) == (0, 0)  # ... and took the second maximum
@@ -209,7 +209,7 @@ def test_maxima_claims_split_the_team():
 
 
 def test_maxima_without_communication_chases_the_same_maximum():
-    res = simulate_team(_corridor(), "maxima", 2, 40, [(0, 10)], seed=0, comm_range=0.0)
+    res = simulate_team(_corridor(), "maxima_paper", 2, 40, [(0, 10)], seed=0, comm_range=0.0)
     assert np.array_equal(res.paths[0], res.paths[1])
     assert tuple(res.paths[0][30]) == (0, 0)
     assert res.metrics["discounted_reward"] == pytest.approx(10 * 0.99**10 + 9 * 0.99**30)
@@ -237,7 +237,7 @@ def test_maxima_retargets_when_the_target_is_zeroed_by_a_teammate():
     s[0, 14], s[2, 14], s[0, 0] = 3.0, 2.5, 2.0
     g = Grid(s)
     # boat 1 sits next to the top maximum; boat 0 heads for it from afar, hears the visit and turns round
-    res = simulate_team(g, "maxima", 2, 30, [(0, 4), (0, 13)], seed=0, comm_period=2)
+    res = simulate_team(g, "maxima_paper", 2, 30, [(0, 4), (0, 13)], seed=0, comm_period=2)
     assert [tuple(c) for c in res.paths[1][1:4].tolist()] == [(0, 14), (1, 14), (2, 14)]
     assert res.paths[0][:4].tolist() == [[0, 4], [0, 5], [0, 6], [0, 5]]  # heard at t=2, re-targets at t=3
     assert tuple(res.paths[0][8]) == (0, 0)
@@ -245,7 +245,7 @@ def test_maxima_retargets_when_the_target_is_zeroed_by_a_teammate():
 
 
 def test_maxima_survivor_takes_over_a_failed_boats_claim():
-    res = simulate_team(_corridor(), "maxima", 2, 40, [(0, 10)], seed=0, comm_period=1, failures={0: 3})
+    res = simulate_team(_corridor(), "maxima_paper", 2, 40, [(0, 10)], seed=0, comm_period=1, failures={0: 3})
     # boat 0 claimed (0, 20) and died at t=3; its claim expires and boat 1 goes back for it after (0, 0)
     assert tuple(res.paths[1][12]) == (0, 0) and tuple(res.paths[1][32]) == (0, 20)
     assert res.metrics["per_boat_total"] == [0.0, 19.0]

@@ -1,8 +1,10 @@
 """Inter-boat communication: the visit-message codec (also the ROS wire format) and the simulator's channel.
 
-Wire format, version 1 (the bytes of a ``std_msgs/UInt8MultiArray`` on ``/<boat>/visits_out|visits_in``).
-Every integer is an unsigned LEB128 varint (7 bits per byte, low bits first, high bit = "more follows");
-a *signed* value is zigzag-mapped first (0, -1, 1, -2, ... -> 0, 1, 2, 3, ...)::
+Wire format (the bytes of a ``std_msgs/UInt8MultiArray`` on ``/<boat>/visits_out|visits_in``). Every integer
+is an unsigned LEB128 varint (7 bits per byte, low bits first, high bit = "more follows"); a *signed* value is
+zigzag-mapped first (0, -1, 1, -2, ... -> 0, 1, 2, 3, ...). A cell travels as its row-major index r*S + c.
+
+Version 1 (what the paper's ``policy`` boats and the planner's plain broadcasts send)::
 
     byte 0      version = 1
     byte 1      flags: bit 0 = a position follows the cells, bit 1 = a target follows; other bits must be 0
@@ -14,10 +16,22 @@ a *signed* value is zigzag-mapped first (0, -1, 1, -2, ... -> 0, 1, 2, 3, ...)::
     [varint]    position index r*S + c            (when flag bit 0)
     [varint]    target index r*S + c              (when flag bit 1; the maxima-search claim)
 
+Version 2 (coordinated boats, ``core.coordination``): the same layout with ``flags`` a varint and more optional
+fields, appended after the target in flag-bit order. S also covers the intent cells::
+
+    bit 2  varint       step: path index of the sender's last sample (the cell ``position`` names)
+    bit 3  varint       heading (0..7) at that sample
+    bit 4  varint       decisions: how many decisions the sender has made (its RNG draws follow from it)
+    bit 5  varint M, M x zigzag   intents: the sender's next intended cells, deltas chained from the
+                        position's index (from 0 without a position)
+    bit 6  varint D, D x varint   down: the boat indices the sender believes have failed, ascending, as
+                        deltas from the previous index + 1 (the first from 0)
+
+:func:`encode_visits` writes version 1 whenever the message holds only version-1 fields (so a plain
+broadcast is byte-for-byte what it always was) and version 2 otherwise; :func:`decode_visits` reads both.
 Cells keep the sender's order (a boat's consecutive visits are neighbours, so most deltas are +-1 or +-S:
-one or two bytes per cell). Anything truncated, over-long, with unknown flags or trailing bytes raises
-:class:`CommsError`. ``encode_visits(sender, seq, cells)`` without the optional fields is what the ROS
-planner sends; position and target are used by the simulator's shaping and maxima-search boats.
+one or two bytes per cell). Anything truncated, over-long, of an unknown version, with unknown flags or
+trailing bytes raises :class:`CommsError`.
 
 Range: the disk model of the paper, :func:`core.radio.within_range`. Boats *i* and *j* hear each other iff
 the Euclidean distance between their cell centres, in cells, is ``<= range`` (inclusive, with a relative 1e-9
@@ -37,10 +51,17 @@ import numpy as np
 from .grid import Cell, Grid
 from .radio import RadioError, RadioModel, RadioSettings, within_range
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2  # the newest version written; 1 is still written for plain messages and read
+WIRE_VERSIONS = (1, 2)
 FLAG_POSITION = 0x01
 FLAG_TARGET = 0x02
-_KNOWN_FLAGS = FLAG_POSITION | FLAG_TARGET
+FLAG_STEP = 0x04
+FLAG_HEADING = 0x08
+FLAG_DECISIONS = 0x10
+FLAG_INTENTS = 0x20
+FLAG_DOWN = 0x40
+_V1_FLAGS = FLAG_POSITION | FLAG_TARGET
+_KNOWN_FLAGS = {1: _V1_FLAGS, 2: _V1_FLAGS | FLAG_STEP | FLAG_HEADING | FLAG_DECISIONS | FLAG_INTENTS | FLAG_DOWN}
 _MAX_VARINT_BYTES = 10  # 64-bit values
 
 
@@ -50,13 +71,22 @@ class CommsError(ValueError):
 
 @dataclass(frozen=True)
 class VisitMessage:
-    """One decoded broadcast: the sender's newly visited cells, optionally its position and claimed target."""
+    """One decoded broadcast: the sender's newly visited cells, optionally its state, claim and intents.
+
+    Version-2 fields (``step`` ... ``down``) are None / empty in a version-1 message.
+    """
 
     sender: int
     seq: int
     cells: list[Cell]
     position: Cell | None = None
     target: Cell | None = None
+    step: int | None = None
+    heading: int | None = None
+    decisions: int | None = None
+    intents: tuple[Cell, ...] = ()
+    down: tuple[int, ...] = ()
+    version: int = 1
 
     @cached_property
     def cells_array(self) -> np.ndarray:
@@ -103,6 +133,25 @@ def _check_uint(value: object, name: str) -> int:
     return v
 
 
+def _check_cells(cells: Sequence[Cell] | np.ndarray, name: str) -> list[Cell]:
+    arr = np.asarray(cells)
+    if arr.size == 0:
+        return []
+    if arr.ndim == 2 and arr.shape[1] == 2 and np.issubdtype(arr.dtype, np.integer):
+        if (arr < 0).any():
+            bad = arr[(arr < 0).any(axis=1)][0]
+            raise CommsError(f"encode_visits: {name} must be non-negative, got {tuple(int(v) for v in bad)}")
+        return [(int(r), int(c)) for r, c in arr.tolist()]
+    return [_check_cell(cell, f"{name}[{i}]") for i, cell in enumerate(cells)]
+
+
+def _put_chain(out: bytearray, cells: Sequence[Cell], stride: int, prev: int) -> None:
+    for r, c in cells:
+        idx = r * stride + c
+        _put_varint(out, _zigzag(idx - prev))
+        prev = idx
+
+
 def encode_visits(
     sender: int,
     seq: int,
@@ -110,36 +159,58 @@ def encode_visits(
     *,
     position: Cell | None = None,
     target: Cell | None = None,
+    step: int | None = None,
+    heading: int | None = None,
+    decisions: int | None = None,
+    intents: Sequence[Cell] | np.ndarray = (),
+    down: Sequence[int] = (),
 ) -> bytes:
-    """Compact bytes for one broadcast (format in the module docstring); inverse of :func:`decode_visits`."""
+    """Compact bytes for one broadcast (format in the module docstring); inverse of :func:`decode_visits`.
+
+    Version 1 when only ``position`` / ``target`` are given, version 2 when any later field is.
+    """
     s = _check_uint(sender, "sender")
     q = _check_uint(seq, "seq")
-    arr = np.asarray(cells)
-    if arr.size == 0:
-        checked: list[Cell] = []
-    elif arr.ndim == 2 and arr.shape[1] == 2 and np.issubdtype(arr.dtype, np.integer):
-        if (arr < 0).any():
-            bad = arr[(arr < 0).any(axis=1)][0]
-            raise CommsError(f"encode_visits: cells must be non-negative, got {tuple(int(v) for v in bad)}")
-        checked = [(int(r), int(c)) for r, c in arr.tolist()]
-    else:
-        checked = [_check_cell(cell, f"cells[{i}]") for i, cell in enumerate(cells)]
+    checked = _check_cells(cells, "cells")
     extras = [(_check_cell(p, name), name) for p, name in ((position, "position"), (target, "target")) if p is not None]
-    cols = [c for _, c in checked] + [p[1] for p, _ in extras]
+    plan = _check_cells(intents, "intents")
+    counters = [(_check_uint(v, name), flag) for v, name, flag in (
+        (step, "step", FLAG_STEP), (heading, "heading", FLAG_HEADING), (decisions, "decisions", FLAG_DECISIONS),
+    ) if v is not None]
+    if heading is not None and not 0 <= int(heading) < 8:
+        raise CommsError(f"encode_visits: heading must be in 0..7, got {heading!r}")
+    failed = sorted({_check_uint(b, "down") for b in down})
+    cols = [c for _, c in checked] + [p[1] for p, _ in extras] + [c for _, c in plan]
     stride = 1 + max(cols) if cols else 1
     flags = (FLAG_POSITION if position is not None else 0) | (FLAG_TARGET if target is not None else 0)
-    out = bytearray((WIRE_VERSION, flags))
+    for _, flag in counters:
+        flags |= flag
+    flags |= (FLAG_INTENTS if plan else 0) | (FLAG_DOWN if failed else 0)
+    version = 1 if not flags & ~_V1_FLAGS else 2
+    out = bytearray((version,))
+    if version == 1:
+        out.append(flags)
+    else:
+        _put_varint(out, flags)
     _put_varint(out, s)
     _put_varint(out, q)
     _put_varint(out, stride)
     _put_varint(out, len(checked))
-    prev = 0
-    for r, c in checked:
-        idx = r * stride + c
-        _put_varint(out, _zigzag(idx - prev))
-        prev = idx
+    _put_chain(out, checked, stride, 0)
     for (r, c), _ in extras:
         _put_varint(out, r * stride + c)
+    for v, _ in counters:
+        _put_varint(out, v)
+    if plan:
+        _put_varint(out, len(plan))
+        p = _check_cell(position, "position") if position is not None else None
+        _put_chain(out, plan, stride, p[0] * stride + p[1] if p is not None else 0)
+    if failed:
+        _put_varint(out, len(failed))
+        prev = 0
+        for b in failed:
+            _put_varint(out, b - prev)
+            prev = b + 1
     return bytes(out)
 
 
@@ -169,43 +240,77 @@ class _Reader:
 
 
 def decode_visits(data: bytes | bytearray | memoryview | Sequence[int]) -> VisitMessage:
-    """Parse :func:`encode_visits` bytes; raises CommsError naming the field on anything malformed."""
+    """Parse :func:`encode_visits` bytes (version 1 or 2); raises CommsError naming the field on anything malformed."""
     try:
         raw = bytes(data)
     except (TypeError, ValueError):
         raise CommsError(f"visit message must be bytes (0..255 values), got {type(data).__name__}") from None
     if len(raw) < 2:
         raise CommsError(f"visit message too short: {len(raw)} byte(s), need at least the version and flags")
-    if raw[0] != WIRE_VERSION:
-        raise CommsError(f"visit message field 'version' = {raw[0]}, only version {WIRE_VERSION} is understood")
-    flags = raw[1]
-    if flags & ~_KNOWN_FLAGS:
-        raise CommsError(f"visit message field 'flags' = {flags:#04x} has unknown bits (known: {_KNOWN_FLAGS:#04x})")
+    version = raw[0]
+    if version not in WIRE_VERSIONS:
+        raise CommsError(f"visit message field 'version' = {version}, only versions {WIRE_VERSIONS} are understood")
     rd = _Reader(raw)
-    rd.pos = 2
+    rd.pos = 1
+    flags = raw[1] if version == 1 else rd.varint("flags")
+    if version == 1:
+        rd.pos = 2
+    known = _KNOWN_FLAGS[version]
+    if flags & ~known:
+        raise CommsError(
+            f"visit message field 'flags' = {flags:#04x} has unknown bits for version {version} (known: {known:#04x})"
+        )
     sender = rd.varint("sender")
     seq = rd.varint("seq")
     stride = rd.varint("stride")
     if stride < 1:
         raise CommsError("visit message field 'stride' = 0, must be >= 1")
-    count = rd.varint("count")
-    if count > len(raw) - rd.pos:  # every cell takes at least one byte
-        raise CommsError(
-            f"visit message field 'count' = {count} but only {len(raw) - rd.pos} byte(s) follow (truncated?)"
-        )
-    cells: list[Cell] = []
-    idx = 0
-    for i in range(count):
-        idx += _unzigzag(rd.varint(f"cells[{i}]"))
-        if idx < 0:
-            raise CommsError(f"visit message field 'cells[{i}]' decodes to a negative index {idx}")
-        r, c = divmod(idx, stride)
-        cells.append((r, c))
+    cells = _read_chain(rd, raw, "count", "cells", stride, 0)
     position = divmod(rd.varint("position"), stride) if flags & FLAG_POSITION else None
     target = divmod(rd.varint("target"), stride) if flags & FLAG_TARGET else None
+    step = rd.varint("step") if flags & FLAG_STEP else None
+    heading = rd.varint("heading") if flags & FLAG_HEADING else None
+    if heading is not None and heading >= 8:
+        raise CommsError(f"visit message field 'heading' = {heading}, must be in 0..7")
+    decisions = rd.varint("decisions") if flags & FLAG_DECISIONS else None
+    intents: list[Cell] = []
+    if flags & FLAG_INTENTS:
+        start = position[0] * stride + position[1] if position is not None else 0
+        intents = _read_chain(rd, raw, "intents count", "intents", stride, start)
+    down: list[int] = []
+    if flags & FLAG_DOWN:
+        n = rd.varint("down count")
+        if n > len(raw) - rd.pos:
+            raise CommsError(f"visit message field 'down count' = {n} but only {len(raw) - rd.pos} byte(s) follow")
+        prev = 0
+        for i in range(n):
+            b = prev + rd.varint(f"down[{i}]")
+            down.append(b)
+            prev = b + 1
     if rd.pos != len(raw):
         raise CommsError(f"visit message has {len(raw) - rd.pos} trailing byte(s) after byte {rd.pos}")
-    return VisitMessage(sender, seq, cells, position, target)  # type: ignore[arg-type]
+    return VisitMessage(
+        sender, seq, cells, position, target, step, heading, decisions,  # type: ignore[arg-type]
+        tuple(intents), tuple(down), version,
+    )
+
+
+def _read_chain(rd: _Reader, raw: bytes, count_name: str, name: str, stride: int, start: int) -> list[Cell]:
+    """A count and that many zigzag index deltas chained from ``start``."""
+    count = rd.varint(count_name)
+    if count > len(raw) - rd.pos:  # every cell takes at least one byte
+        raise CommsError(
+            f"visit message field {count_name!r} = {count} but only {len(raw) - rd.pos} byte(s) follow (truncated?)"
+        )
+    cells: list[Cell] = []
+    idx = start
+    for i in range(count):
+        idx += _unzigzag(rd.varint(f"{name}[{i}]"))
+        if idx < 0:
+            raise CommsError(f"visit message field '{name}[{i}]' decodes to a negative index {idx}")
+        r, c = divmod(idx, stride)
+        cells.append((r, c))
+    return cells
 
 
 # --- range ------------------------------------------------------------------------------------------------

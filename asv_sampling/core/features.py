@@ -211,6 +211,18 @@ def zero_cells(values: np.ndarray, fen: np.ndarray, cells: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def restore_cells(values: np.ndarray, fen: np.ndarray, cells: np.ndarray, amounts: np.ndarray) -> None:
+    """Give zeroed cells (N, 2) their ``amounts`` back (the inverse of :func:`zero_cells`; cells must be zero)."""
+    for n in range(cells.shape[0]):
+        r = cells[n, 0]
+        c = cells[n, 1]
+        v = amounts[n]
+        if v > 0.0 and values[r, c] == 0.0:
+            values[r, c] = v
+            fen_add(fen, r, c, -v)
+
+
+@njit(cache=True)
 def _clip(x: int, hi: int) -> int:
     if x < 0:
         return 0
@@ -406,6 +418,19 @@ class Belief:
         if bad.any():
             raise ValueError(f"cell {tuple(int(x) for x in arr[bad][0])} is outside the {h}x{w} belief")
         zero_cells(self._values, self._fen, np.ascontiguousarray(arr))
+
+    def restore(self, cells: np.ndarray, amounts: np.ndarray) -> None:
+        """Give zeroed cells their value back: a predicted teammate visit that never happened.
+
+        Why it exists: scores otherwise only decrease; a coordinated boat zeroes the cells it predicts its
+        teammates visit and must undo that when a report shows the prediction wrong. Cells not zero are left.
+        """
+        arr = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+        amt = np.ascontiguousarray(np.asarray(amounts, dtype=np.float64).reshape(-1))
+        if len(arr) != len(amt):
+            raise ValueError(f"restore: {len(arr)} cells but {len(amt)} amounts")
+        if len(arr):
+            restore_cells(self._values, self._fen, arr, amt)
 
     def remaining(self) -> float:
         """Total current belief mass."""

@@ -30,7 +30,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .brains import MethodOptions, make_brain
 from .comms import VisitMessage, encode_visits
+from .coordination import Roster
 from .features import Belief
 from .grid import Cell, Grid
 from .journal import Journal, JournalState, read_journal
@@ -133,6 +135,18 @@ class BoatMission:
         rng = np.random.default_rng([int(seed), int(index)])
         brain = PolicyBrain(grid, index, (0, 0), rng, policy, Belief(grid, policy.layout), heading, greedy)
         return cls(grid, brain, **options)
+
+    @classmethod
+    def with_method(
+        cls, method: str, grid: Grid, index: int, roster: Roster, policy: Policy | None,
+        method_options: MethodOptions | None = None, **options: Any,
+    ) -> BoatMission:
+        """Boat ``index`` of a fleet running ``method`` (``core.brains``): the same factory as the simulator.
+
+        ``roster``: every boat's start cell and heading and the fleet seed (coordinated methods model the whole
+        team from it; the others only use their own entry). The start cell still comes with :meth:`start`.
+        """
+        return cls(grid, make_brain(method, grid, index, roster, policy, method_options), **options)
 
     def configure(self, *, comm_period: int, horizon: int | None, n_boats: int, arrival_radius: float) -> None:
         """Settings a running mission may change (the planner's run-time parameters)."""
@@ -363,6 +377,8 @@ class BoatMission:
             self.stamps.append(rec.t)
             self.gains.append(gained)
         self.decisions = last.decisions
+        if hasattr(self.brain, "decisions"):  # brains that count their own (coordinated: teammates replay it)
+            self.brain.decisions = last.decisions
         self.target, self.target_heading = None, last.heading
         if rng is not None:
             rng.bit_generator.state = last.rng

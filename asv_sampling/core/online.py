@@ -197,12 +197,15 @@ class MaximaBrain:
     is claimed by others, or nothing positive is left, the boat waits where it is.
     """
 
-    def __init__(self, grid: Grid, index: int, start: Cell, component: np.ndarray) -> None:
+    def __init__(
+        self, grid: Grid, index: int, start: Cell, component: np.ndarray, values: np.ndarray | None = None
+    ) -> None:
         self.grid = grid
         self.index = index
         self.cell: Cell = (int(start[0]), int(start[1]))
         self.heading = 0
-        self.values = np.array(grid.scores, dtype=np.float64, copy=True)
+        # ``values``: a belief array shared with others (the coordination model's), else a private copy
+        self.values = values if values is not None else np.array(grid.scores, dtype=np.float64, copy=True)
         self.reachable = component
         self.claims: dict[int, Cell] = {}
         self._incoming: dict[int, Cell] = {}

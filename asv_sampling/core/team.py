@@ -25,15 +25,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .brains import METHODS, NEEDS_THETA, REFERENCES, MethodError, MethodOptions, make_team_brains
 from .comms import Channel, CommsError, comm_range_cells
-from .features import Belief
+from .coordination import CoordinationError, CoordinationSettings, Roster
 from .grid import Cell, Grid
+from .lookahead import LookaheadConfig
 from .metrics import evaluate_paths
 from .mission import BoatMission
-from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
-from .policy import Policy, RandomWalkPolicy, load_theta
+from .policy import Policy, load_theta
 
-METHODS = ("policy", "maxima", "random", "shaping")
 COMM_STREAM = 0xC0C0
 STARTS_STREAM = 0x5A5A
 START_KINDS = ("same", "random", "corners")
@@ -208,6 +208,8 @@ def simulate_team(
     gamma: float = 0.99,
     shaping_refresh: int = 10,
     keep_brains: bool = False,
+    lookahead: LookaheadConfig | None = None,
+    coordination: CoordinationSettings | None = None,
 ) -> TeamResult:
     """Run K online boats for ``horizon`` steps (module docstring); returns paths, traffic and metrics.
 
@@ -216,7 +218,10 @@ def simulate_team(
     sends nothing). ``policy`` (one for all or one per boat; default: the shipped θ) is used by ``policy`` and
     ``shaping``. ``headings``: initial heading(s) for heading-constrained policies. ``shaping_refresh``: weight
     map period of ``shaping`` boats when there is no communication. ``keep_brains`` returns the boats'
-    final state (their beliefs) for inspection.
+    final state (their beliefs) for inspection. ``lookahead``: rollout settings of ``lookahead`` boats;
+    ``coordination``: failure and trust rules of model-based boats (``coordinated``, ``lookahead``,
+    ``maxima``; their range and period are the channel's). Methods: ``core.brains``; the full-information
+    references (``sequential``, ``greedy``, ...) share one model and send nothing.
     """
     if method not in METHODS:
         raise TeamError(f"method {method!r} is not one of {METHODS}")
@@ -242,7 +247,21 @@ def simulate_team(
     heads = [int(headings)] * n if np.isscalar(headings) else [int(x) for x in headings]  # type: ignore[union-attr]
     if len(heads) != n:
         raise TeamError(f"headings: {len(heads)} given for {n} boats")
-    brains = _make_brains(grid, method, start_cells, seed_i, policy, greedy, heads, channel.enabled, shaping_refresh)
+    base = coordination if coordination is not None else CoordinationSettings()
+    try:
+        settings = CoordinationSettings(
+            rng_cells if channel.enabled else 0.0, int(comm_period), base.misses, base.trust_steps, base.lag,
+        )
+        opts = MethodOptions(
+            greedy=greedy, shaping_refresh=0 if channel.enabled else int(shaping_refresh), horizon=h_steps,
+            lookahead=lookahead if lookahead is not None else LookaheadConfig(), coordination=settings,
+        )
+        roster = Roster(tuple(start_cells), seed_i, tuple(heads))
+        pols = _policies(policy, n) if method in NEEDS_THETA or policy is not None else None
+        brains = make_team_brains(method, grid, roster, pols, opts)
+    except (MethodError, CoordinationError) as exc:
+        raise TeamError(str(exc)) from None
+    talk = channel.enabled and method not in REFERENCES
     missions = [
         BoatMission(grid, b, comm_period=comm_period, gossip=gossip, keep_heard=False) for b in brains
     ]
@@ -266,7 +285,7 @@ def simulate_team(
             if tf == t:
                 alive[i] = False
                 lost[i] = missions[i].drop_outbox()
-        if channel.enabled and channel.due(t):
+        if talk and channel.due(t):
             sent = [m.broadcast(t) if alive[i] else None for i, m in enumerate(missions)]
             inbox = channel.deliver(sent, paths[:, t], alive)
             for j, msgs in enumerate(inbox):
@@ -291,47 +310,3 @@ def simulate_team(
         lost_cells=lost,
         brains=brains if keep_brains else None,
     )
-
-
-def _make_brains(
-    grid: Grid,
-    method: str,
-    starts: list[Cell],
-    seed: int,
-    policy: Policy | Sequence[Policy] | None,
-    greedy: bool,
-    headings: list[int],
-    comm_enabled: bool,
-    shaping_refresh: int,
-) -> list:
-    n = len(starts)
-    rngs = [np.random.default_rng([seed, i]) for i in range(n)]
-    if method == "maxima":
-        labels = components(grid)
-        return [MaximaBrain(grid, i, s, labels == labels[s]) for i, s in enumerate(starts)]
-    if method == "random":
-        walk = RandomWalkPolicy("four")
-        base = Belief(grid)
-        return [PolicyBrain(grid, i, s, rngs[i], walk, base.copy()) for i, s in enumerate(starts)]
-    pols = _policies(policy, n)
-    bases: dict[object, Belief] = {}  # one set of static tables per layout; boats get cheap copies
-
-    def belief_for(p: Policy) -> Belief:
-        key = p.layout
-        if key not in bases:
-            bases[key] = Belief(grid, p.layout)
-        return bases[key].copy()
-
-    if method == "policy":
-        return [
-            PolicyBrain(grid, i, s, rngs[i], pols[i], belief_for(pols[i]), headings[i], greedy)
-            for i, s in enumerate(starts)
-        ]
-    refresh = 0 if comm_enabled else int(shaping_refresh)
-    return [
-        ShapingBrain(
-            grid, i, s, rngs[i], pols[i], belief_for(pols[i]),
-            {j: starts[j] for j in range(n) if j != i}, headings[i], greedy, refresh,
-        )
-        for i, s in enumerate(starts)
-    ]

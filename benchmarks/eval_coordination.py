@@ -1,0 +1,288 @@
+"""Team planning quality (issue 8): coordinated, lookahead and honest baselines on held-out fields.
+
+Fields (generated here from seeds the trainer never uses; the shipped θ trains with seed 0 and validates with
+``training.VALIDATION_SEED``):
+
+- ``mog``: mixtures of Gaussians of the θ's training distribution (2..24 hotspots, widths log-uniform in
+  [0.005, 0.18] of the side, weights in [0.3, 1]) on 64 x 64 cells;
+- ``bathy``: a real-data-like reef survey built with the bathymetry loader's rule
+  (``core.loaders.bathymetry_scores``): depths from a shore on the west sloping offshore, low-frequency noise
+  and a few shoals; land (depth <= 0) and the 0.5 m draft margin are not navigable, water deeper than 15 m
+  scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed.
+
+Trial t of a family uses field ``t % fields`` and run seed ``t``; every method runs on the same (field, seed)
+pairs, so ratios are paired. H = 400, γ = 0.99, shared start (the navigable cell nearest the centre) unless a
+scenario says otherwise, 20 % range and period 10 unless it says otherwise. Scenarios:
+
+- ``shared``: 1, 2, 3 boats — policy, coordinated, lookahead, sequential (full-information team of the same θ),
+  greedy (full-information one-step greedy team);
+- ``corners``: 2, 3 boats from opposite corners — policy, coordinated, lookahead, sequential;
+- ``loss``: 2, 3 boats, 20 % message loss — policy, coordinated, lookahead;
+- ``failure``: 2, 3 boats, boat 0 fails at t = 100 — policy, coordinated, lookahead, sequential;
+- ``maxima``: 2, 3 boats, full range, period 1 — maxima_paper, maxima, sequential_maxima.
+
+Prints mean ± SE (over trials) per method and every target of the issue with its paired ratio (ratio of means,
+SE by the delta method over the paired trials) or difference in SE. Decision times: ``--timing`` runs a
+3-boat lookahead team on a 256 x 256 field and reports the median per decision (``CoordinatedBrain.propose``,
+which decides the modelled teammates of lower index too) and per sample (the higher-index teammates).
+
+    .venv/bin/python benchmarks/eval_coordination.py [--trials 10] [--fields 5] [--workers 2]
+        [--scenarios shared,corners,loss,failure,maxima] [--families mog,bathy] [--boats 1,2,3] [--timing]
+        [--depth D --rollouts R --branches B] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
+
+import numpy as np
+from scipy import ndimage
+
+from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.loaders import bathymetry_scores
+from asv_sampling.core.lookahead import LookaheadConfig
+from asv_sampling.core.policy import load_theta
+from asv_sampling.core.team import simulate_team
+
+HELD_OUT_SEED = 880_008  # never used by train_policy (seed 0) nor its validation set
+SIZE = 64
+HORIZON = 400
+SCENARIOS = {
+    "shared": (("policy", "coordinated", "lookahead", "sequential", "greedy"), dict(starts="same")),
+    "corners": (("policy", "coordinated", "lookahead", "sequential"), dict(starts="corners")),
+    "loss": (("policy", "coordinated", "lookahead"), dict(starts="same", loss=0.2)),
+    "failure": (("policy", "coordinated", "lookahead", "sequential"), dict(starts="same", failures={0: 100})),
+    "maxima": (("maxima_paper", "maxima", "sequential_maxima"), dict(starts="same", comm_range=None, comm_period=1)),
+}
+
+
+def mog_field(f: int) -> Grid:
+    rng = np.random.default_rng([HELD_OUT_SEED, 1, f])
+    k = int(rng.integers(2, 25))
+    return Grid(mixture_of_gaussians((SIZE, SIZE), rng, n_components=k, width_range=(0.005, 0.18), log_widths=True))
+
+
+def bathy_field(f: int) -> Grid:
+    rng = np.random.default_rng([HELD_OUT_SEED, 2, f])
+    rows, cols = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
+    depth = 2.0 + 30.0 * cols / SIZE + 10.0 * (_smooth_noise((SIZE, SIZE), rng, 6.0) - 0.5)
+    depth -= 6.0 * np.exp(-((cols - 3.0) / 4.0) ** 2) * (0.5 + _smooth_noise((SIZE, SIZE), rng, 4.0))  # the shore
+    for _ in range(int(rng.integers(3, 7))):  # shoals
+        r0, c0, w, hgt = rng.uniform(0, SIZE), rng.uniform(0.2, 1.0) * SIZE, rng.uniform(2.5, 7.0), rng.uniform(8, 22)
+        depth -= hgt * np.exp(-0.5 * ((rows - r0) ** 2 + (cols - c0) ** 2) / w**2)
+    scores, nav = bathymetry_scores(depth, min_depth=0.5, max_depth=15.0, deep="zero", source=f"bathy field {f}")
+    labels, n = ndimage.label(nav, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+    if n > 1:  # keep the main water body: a lake nobody can reach is no survey area
+        sizes = ndimage.sum(nav, labels, range(1, n + 1))
+        nav = labels == 1 + int(np.argmax(sizes))
+        scores = np.where(nav, scores, 0.0)
+    return Grid(scores, nav, 5.0)
+
+
+FAMILIES = {"mog": mog_field, "bathy": bathy_field}
+
+
+@lru_cache(maxsize=64)
+def field(family: str, f: int) -> Grid:
+    return FAMILIES[family](f)
+
+
+@lru_cache(maxsize=1)
+def theta():
+    return load_theta(None)
+
+
+def run_trial(task: tuple) -> tuple:
+    family, f, seed, scenario, k, method, la = task
+    grid = field(family, f)
+    kw = dict(comm_range=0.2, comm_period=10)
+    kw.update(SCENARIOS[scenario][1])
+    starts = kw.pop("starts")
+    if "failures" in kw and k < 2:
+        kw.pop("failures")
+    t0 = time.process_time()
+    res = simulate_team(grid, method, k, HORIZON, starts, seed=seed, policy=theta(),
+                        lookahead=LookaheadConfig(**la), **kw)
+    return task, float(res.metrics["discounted_reward"]), time.process_time() - t0, int(res.total_bytes)
+
+
+def mean_se(x: list[float]) -> tuple[float, float]:
+    a = np.asarray(x, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else 0.0
+
+
+def ratio(a: list[float], b: list[float]) -> tuple[float, float]:
+    """Ratio of means of paired samples and its delta-method SE."""
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    mx, my = x.mean(), y.mean()
+    r = mx / my
+    d = (x - r * y) / my  # linearisation of mean(x)/mean(y)
+    return float(r), float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else 0.0
+
+
+def diff_se(a: list[float], b: list[float]) -> tuple[float, float]:
+    d = np.asarray(a, float) - np.asarray(b, float)
+    return float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else 0.0
+
+
+def targets(res: dict, families: list[str], boats: list[int]) -> list[tuple[str, str, bool]]:
+    out = []
+
+    def get(fam, sc, k, m):
+        return res.get((fam, sc, k, m))
+
+    def line(name, val, ok):
+        out.append((name, val, ok))
+
+    for fam in families:
+        for k in boats:
+            pol, la, gr = get(fam, "shared", k, "policy"), get(fam, "shared", k, "lookahead"), get(fam, "shared", k, "greedy")
+            co, sq = get(fam, "shared", k, "coordinated"), get(fam, "shared", k, "sequential")
+            if k >= 2 and co and sq:
+                r, se = ratio(co, sq)
+                line(f"{fam} K={k} shared: coordinated / sequential >= 0.95", f"{r:.3f} ± {se:.3f}", r >= 0.95)
+            if k >= 2 and co and gr:
+                r, se = ratio(co, gr)
+                line(f"{fam} K={k} shared: coordinated / greedy >= 1.10", f"{r:.3f} ± {se:.3f}", r >= 1.10)
+            if la and pol:
+                r, se = ratio(la, pol)
+                line(f"{fam} K={k} shared: lookahead / policy >= 1.10", f"{r:.3f} ± {se:.3f}", r >= 1.10)
+            if la and gr:
+                r, se = ratio(la, gr)
+                line(f"{fam} K={k} shared: lookahead / greedy >= 1.25", f"{r:.3f} ± {se:.3f}", r >= 1.25)
+            for sc, what in (("corners", "no loss (>= -1 SE)"), ("loss", "never below"), ("failure", "never below")):
+                p = get(fam, sc, k, "policy")
+                for m in ("coordinated", "lookahead"):
+                    x = get(fam, sc, k, m)
+                    if p and x:
+                        d, se = diff_se(x, p)
+                        ok = d >= -se if sc == "corners" else d >= 0
+                        line(f"{fam} K={k} {sc}: {m} - policy {what}", f"{d:+.2f} ± {se:.2f}", ok)
+            mx, ms = get(fam, "maxima", k, "maxima"), get(fam, "maxima", k, "sequential_maxima")
+            if mx and ms:
+                r, se = ratio(mx, ms)
+                line(f"{fam} K={k} full range, period 1: maxima / sequential_maxima >= 0.95", f"{r:.3f} ± {se:.3f}",
+                     r >= 0.95)
+            mp = get(fam, "maxima", k, "maxima_paper")
+            if mp and ms:
+                r, se = ratio(mp, ms)
+                line(f"{fam} K={k} full range, period 1: maxima_paper / sequential_maxima (the paper's, for reference)",
+                     f"{r:.3f} ± {se:.3f}", True)
+    return out
+
+
+def timing(la: dict, steps: int, boats: int) -> None:
+    """Median decision time of a lookahead team on 256 x 256 (the node's cost per decision)."""
+    from asv_sampling.core.brains import MethodOptions, make_brain
+    from asv_sampling.core.coordination import CoordinationSettings, Roster
+    from asv_sampling.core.mission import BoatMission
+    from asv_sampling.core.policy import Policy
+
+    rng = np.random.default_rng([HELD_OUT_SEED, 3])
+    grid = Grid(mixture_of_gaussians((256, 256), rng, n_components=12, width_range=(0.005, 0.18), log_widths=True))
+    pol: Policy = theta()
+    roster = Roster(((128, 128),) * boats, 1)
+    opts = MethodOptions(horizon=HORIZON, lookahead=LookaheadConfig(**la),
+                         coordination=CoordinationSettings(0.2 * grid.d_max_cells, 10))
+    for method in ("policy", "lookahead"):
+        missions = [BoatMission(grid, make_brain(method, grid, i, roster, pol, opts), keep_heard=False)
+                    for i in range(boats)]
+        for m in missions:
+            m.start((128, 128))
+        dec, smp = [], []
+        for _ in range(steps):
+            for m in missions:
+                t0 = time.perf_counter()
+                target = m.decide()
+                t1 = time.perf_counter()
+                if target is not None:
+                    m.sample()
+                dec.append(t1 - t0)
+                smp.append(time.perf_counter() - t1)
+        d, s = 1000 * np.median(dec[boats * 5:]), 1000 * np.median(smp[boats * 5:])
+        unit, scale = ("us", 1000.0) if method == "policy" else ("ms", 1.0)
+        print(f"timing 256x256, {boats} boats, {method}: median decide {d * scale:.2f} {unit}, median sample "
+              f"{s * scale:.2f} {unit}, decide+sample {np.median(np.add(dec, smp)[boats * 5:]) * 1000 * scale:.2f} "
+              f"{unit} (target: lookahead <= 50 ms, policy <= 100 us)", flush=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--fields", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--boats", default="1,2,3")
+    ap.add_argument("--methods", default=None, help="restrict to these methods")
+    ap.add_argument("--depth", type=int, default=None)
+    ap.add_argument("--rollouts", type=int, default=None)
+    ap.add_argument("--branches", type=int, default=None)
+    ap.add_argument("--timing", action="store_true", help="also time decisions on 256x256")
+    ap.add_argument("--timing-only", action="store_true")
+    ap.add_argument("--json", default=None, help="write every trial's figure here")
+    args = ap.parse_args()
+    la = {k: v for k, v in (("depth", args.depth), ("rollouts", args.rollouts), ("branches", args.branches))
+          if v is not None}
+    print(f"lookahead: {LookaheadConfig(**la)}", flush=True)
+    if args.timing or args.timing_only:
+        timing(la, 60, 3)
+        if args.timing_only:
+            return 0
+    families = args.families.split(",")
+    boats = [int(x) for x in args.boats.split(",")]
+    only = set(args.methods.split(",")) if args.methods else None
+    tasks = []
+    for fam in families:
+        for sc in args.scenarios.split(","):
+            methods, _ = SCENARIOS[sc]
+            for k in boats:
+                if sc != "shared" and k < 2:
+                    continue
+                for m in methods:
+                    if only and m not in only:
+                        continue
+                    for t in range(args.trials):
+                        tasks.append((fam, t % args.fields, t, sc, k, m, la))
+    tasks.sort(key=lambda x: -(x[4] ** 2) * (10 if x[5] == "lookahead" else 1))  # long ones first
+    res: dict = {}
+    cpu: dict = {}
+    t0 = time.time()
+    with ProcessPoolExecutor(args.workers) as ex:
+        for n, (task, val, sec, _) in enumerate(ex.map(run_trial, tasks, chunksize=1)):
+            key = task[0], task[3], task[4], task[5]
+            res.setdefault(key, {})[task[2]] = val
+            cpu[key] = cpu.get(key, 0.0) + sec
+            if (n + 1) % 50 == 0:
+                print(f"  {n + 1}/{len(tasks)} trials, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    res = {k: [v[t] for t in sorted(v)] for k, v in res.items()}
+    print(f"\n{len(tasks)} runs in {time.time() - t0:.0f} s; H={HORIZON}, {args.trials} trials over {args.fields} fields "
+          "per family; mean ± SE of the discounted team reward")
+    for fam in families:
+        for sc in args.scenarios.split(","):
+            for k in boats:
+                row = [(m, res[(fam, sc, k, m)]) for m in SCENARIOS[sc][0] if (fam, sc, k, m) in res]
+                if row:
+                    cells = "  ".join(f"{m} {mean_se(v)[0]:.2f} ± {mean_se(v)[1]:.2f}" for m, v in row)
+                    print(f"{fam:6s} {sc:8s} K={k}: {cells}")
+    print("\ntargets:")
+    for name, val, ok in targets(res, families, boats):
+        print(f"  [{'met' if ok else 'NOT met'}] {name}: {val}")
+    print("\ncpu seconds per trial (mean):")
+    for key in sorted(cpu):
+        print(f"  {key}: {cpu[key] / len(res[key]):.2f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump({"|".join(map(str, k)): v for k, v in res.items()}, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

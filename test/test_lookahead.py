@@ -1,0 +1,117 @@
+"""Lookahead planning (core.lookahead): rollouts that leave the belief as they found it, reproducible
+decisions, the anytime budget, and what lookahead sees that a one-step decision does not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from asv_sampling.core.features import Belief
+from asv_sampling.core.fields import mixture_of_gaussians
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.lookahead import LookaheadBrain, LookaheadConfig, LookaheadError, target_paths
+from asv_sampling.core.policy import load_theta
+from asv_sampling.core.team import simulate_team
+
+SMALL = LookaheadConfig(depth=20, rollouts=1, branches=4, targets=4)
+
+
+@pytest.fixture(scope="module")
+def theta():
+    return load_theta(None)
+
+
+@pytest.fixture(scope="module")
+def field() -> Grid:
+    rng = np.random.default_rng(21)
+    return Grid(mixture_of_gaussians((28, 28), rng, n_components=8, width_range=(0.03, 0.12)))
+
+
+def _brain(grid, theta, cfg=SMALL, seed=0, start=(14, 14)) -> LookaheadBrain:
+    b = LookaheadBrain(grid, 0, start, np.random.default_rng([seed, 0]), theta, Belief(grid, theta.layout), 0, cfg)
+    b.sample(start, 0)
+    return b
+
+
+def test_rollouts_leave_the_belief_exactly_as_they_found_it(field, theta):
+    b = _brain(field, theta)
+    for _ in range(5):
+        values, fen = b.belief.values.copy(), b.belief._fen.copy()
+        move = b.propose()
+        assert np.array_equal(b.belief.values, values) and np.array_equal(b.belief._fen, fen)
+        b.sample(*move)
+
+
+def test_a_fixed_rollout_count_is_reproducible_from_the_seed(field, theta):
+    kw = dict(seed=5, policy=theta, comm_range=0.3, comm_period=5, lookahead=SMALL)
+    a = simulate_team(field, "lookahead", 2, 40, "same", **kw)
+    b = simulate_team(field, "lookahead", 2, 40, "same", **kw)
+    assert all(np.array_equal(p, q) for p, q in zip(a.paths, b.paths, strict=True))
+    c = simulate_team(field, "lookahead", 2, 40, "same", **{**kw, "seed": 6})
+    assert not all(np.array_equal(p, q) for p, q in zip(a.paths, c.paths, strict=True))
+
+
+def test_the_budget_cuts_candidates_but_never_the_draws(field, theta):
+    full = _brain(field, theta, LookaheadConfig(depth=30, rollouts=3))
+    cut = _brain(field, theta, LookaheadConfig(depth=30, rollouts=3, budget_ms=1e-6))
+    mf, mc = full.propose(), cut.propose()
+    assert mc is not None and field.is_navigable(mc[0])
+    assert len(cut.last_scores) < len(full.last_scores)  # it stopped after the first chunk
+    assert cut.rng.bit_generator.state == full.rng.bit_generator.state  # teammates can still replay it
+    assert full.rng.bit_generator.state == _advanced(0, full.draws_per_decision())
+    assert mf is not None
+
+
+def _advanced(seed: int, draws: int) -> dict:
+    rng = np.random.default_rng([seed, 0])
+    rng.random(draws)
+    return rng.bit_generator.state
+
+
+def test_lookahead_walks_past_a_small_nearby_prize_to_a_big_one(theta):
+    s = np.zeros((3, 40))
+    s[:, 12:15] = 0.6  # a little to the west, right next to the start
+    s[:, 20:35] = 1.0  # much more to the east, beyond four empty columns
+    grid = Grid(s)
+    probs = theta.probabilities(Belief(grid, theta.layout), (1, 15))
+    assert probs[3] > 0.9  # the policy goes west, towards the nearby prize
+    b = _brain(grid, theta, LookaheadConfig(depth=40, rollouts=2), start=(1, 15))
+    move = b.propose()
+    assert move[0] == (1, 16)  # lookahead goes east
+    assert max(c for _, c in b.plan) >= 20
+
+
+def test_target_paths_are_water_paths_to_mass():
+    s = np.zeros((12, 12))
+    s[10:12, 0:2] = 1.0  # behind a wall
+    nav = np.ones((12, 12), dtype=bool)
+    nav[6, 0:10] = False  # a wall with a gap at the east end
+    g = Grid(s, nav)
+    b = Belief(g)
+    paths = np.zeros((3, 40, 2), dtype=np.int64)
+    lens = np.zeros(3, dtype=np.int64)
+    n = target_paths(b._prior_sat, b._fen, b._nav, 0, 0, False, 1, 1, 40, 0.99,
+                     np.empty((12, 12), np.int64), np.empty((144, 2), np.int64), paths, lens)
+    assert n >= 1
+    path = [(0, 0)] + [tuple(c) for c in paths[0, : lens[0]].tolist()]
+    assert all(abs(a[0] - b_[0]) + abs(a[1] - b_[1]) == 1 for a, b_ in zip(path, path[1:], strict=False))
+    assert all(nav[c] for c in path)
+    assert max(abs(path[-1][0] - 10.5), abs(path[-1][1] - 0.5)) <= 2  # it ends by the mass, round the wall
+
+
+def test_a_lookahead_team_does_not_chase_one_hotspot(theta):
+    s = np.zeros((9, 31))
+    s[3:6, 0:4] = 1.0
+    s[3:6, 27:31] = 1.0
+    grid = Grid(s)
+    res = simulate_team(grid, "lookahead", 2, 30, [(4, 15)], seed=1, policy=theta, comm_range=0.0,
+                        lookahead=LookaheadConfig(depth=30, rollouts=1))
+    cols = [int(p[20][1]) for p in res.paths]
+    assert min(cols) < 8 and max(cols) > 22  # one boat each way
+    assert res.metrics["total_reward"] == pytest.approx(24.0)
+
+
+def test_config_is_checked():
+    for bad in (dict(depth=-1), dict(rollouts=-1), dict(branches=1.5), dict(gamma=0.0), dict(budget_ms=0)):
+        with pytest.raises(LookaheadError):
+            LookaheadConfig(**bad)

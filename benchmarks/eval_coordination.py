@@ -42,11 +42,11 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 
 import numpy as np
+from asv_sampling.core.loaders import bathymetry_scores
 from scipy import ndimage
 
 from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
 from asv_sampling.core.grid import Grid
-from asv_sampling.core.loaders import bathymetry_scores
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import simulate_team

@@ -17,3 +17,8 @@
     initial_heading: 0         # heading3 action set only
     n_boats: 0                 # visits from boat indices >= n_boats are ignored; 0 = accept any
     sensor_timeout: 5.0        # a sample records the first 'sensor' reading within this many seconds after it
+    method: "policy"           # policy (the paper's) | coordinated | lookahead | maxima | maxima_paper | random | shaping
+    fleet_starts: ""           # every boat's start "R,C;R,C;..." in boat order: the roster coordinated boats model
+    comm_range: -1.0           # the fleet radio's range, fraction of D_max (-1: unset)
+    comm_range_m: -1.0         # ... or metres, which win when set (both -1: unlimited)
+    decision_budget_ms: 40.0   # wall-clock budget of one lookahead decision (0 = the full rollout count)

@@ -101,6 +101,22 @@ def test_three_boats_no_comms_reproduce_the_core_exactly(ros_env, tmp_path, thet
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
 
 
+@pytest.mark.timeout(240)
+def test_coordinated_boats_from_one_dock_reproduce_the_core_exactly(ros_env, tmp_path, theta_file):
+    """The coordinated method over ROS (three planners, one shared start, radios off) is the core's team."""
+    cfg = _fleet_yaml(tmp_path, theta_file)
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0", "--horizon", "20", "--seed", "4",
+                     "--start", "same", "--method", "coordinated")
+    assert r.returncode == 0, r.stdout + r.stderr
+    grid = load_scoremap(FIELD)
+    core = simulate_team(grid, "coordinated", 3, 20, "same", seed=4, comm_range=0.0, policy=load_theta(theta_file))
+    paper = simulate_team(grid, "policy", 3, 20, "same", seed=4, comm_range=0.0, policy=load_theta(theta_file))
+    for i in range(3):
+        assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
+    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["overlap"] <= paper.metrics["overlap"]  # from one dock the boats share the work
+
+
 @pytest.mark.timeout(150)
 def test_three_boats_with_comms_within_tolerance_of_the_core(ros_env, tmp_path, theta_file):
     cfg = _fleet_yaml(tmp_path, theta_file)

@@ -200,3 +200,10 @@ def test_measurements_are_recorded_with_their_samples_and_survive_a_restart(grid
     m.journal.close()
     r = BoatMission.with_policy(grid, 0, policy, SEED)
     assert r.resume_journal(str(path), header) and r.values == [1.5, 2.5, None]
+
+
+def test_cli_method_list_is_the_brains_online_methods():
+    from asv_sampling.cli.fleet_mission import PLANNER_METHODS
+    from asv_sampling.core.brains import ONLINE
+
+    assert PLANNER_METHODS == ONLINE

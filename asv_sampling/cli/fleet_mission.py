@@ -10,6 +10,7 @@ rewards.png, bag/ (rosbag2), fleet.json (the resolved description), params/, log
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import threading
@@ -17,6 +18,9 @@ import time
 from pathlib import Path
 
 from ..fleet.config import AUTOPILOTS, FleetConfigError, load_field, load_fleet
+
+# the planner's methods (core/brains.ONLINE), listed here so that --help does not import numba
+PLANNER_METHODS = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping")
 
 PROG = "fleet_mission"
 
@@ -37,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, metavar="S", help="mission seed (per-boat RNG default_rng([S, i]))")
     p.add_argument("--start", metavar="SPEC", help="same | random | corners | R,C[;R,C...]")
     p.add_argument("--autopilot", choices=AUTOPILOTS, help="sim (kinematic_sim), mavlink-sim, mavlink")
+    p.add_argument("--method", choices=PLANNER_METHODS,
+                   help="how the boats decide (planner parameter 'method'; default policy, the paper's)")
     p.add_argument("--connections", metavar="C0;C1;...", help="per-boat MAVLink connection strings (boat order)")
     p.add_argument("--loss", type=float, metavar="P", help="comms message loss probability (0..1)")
     p.add_argument("--fail-at", action="append", default=[], metavar="BOAT=SECONDS",
@@ -84,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.comm_range is not None and args.comm_range_m is not None:
             raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")
         fleet = load_fleet(args.config, overrides)
+        if args.method:
+            fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": args.method})
         grid = load_field(fleet)
         from ..fleet.config import clock_warning, with_starts
         from ..fleet.processes import build_processes

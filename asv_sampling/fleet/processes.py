@@ -203,6 +203,9 @@ def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | 
         "arrival_radius": float(fleet.sim.arrival_radius),
         "gamma": float(fleet.gamma),
         "n_boats": int(fleet.n_boats),
+        "fleet_starts": ";".join(f"{b.start[0]},{b.start[1]}" for b in fleet.boats if b.start is not None),
+        "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
+        "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
         "use_sim_time": True,
     }
     if theta:

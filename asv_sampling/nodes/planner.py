@@ -29,11 +29,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 
+from asv_sampling.core.brains import ONLINE, MethodOptions
 from asv_sampling.core.comms import CommsError, VisitMessage, decode_visits
+from asv_sampling.core.coordination import CoordinationSettings, Roster
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.journal import JournalError
+from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.mission import BoatMission, MissionError, idle_status, warm_up
 from asv_sampling.core.policy import ThetaError, default_theta_path, load_theta
+from asv_sampling.core.team import TeamError, parse_cells
 from asv_sampling.nodes import conversions as conv
 from asv_sampling.nodes import topics
 from asv_sampling.nodes.params import (
@@ -43,11 +47,34 @@ from asv_sampling.nodes.params import (
     node_main,
     non_negative,
     non_negative_int,
+    one_of,
+    parsed_by,
     positive,
     positive_int,
 )
 
-PATH_PERIOD = 0.5  # s, wall time between Path messages (always sent at the end)
+PATH_PERIOD = 0.5
+MODELS_TEAMMATES = ("coordinated", "lookahead", "maxima", "shaping")  # s, wall time between Path messages (always sent at the end)
+
+def _roster_cells(text: object) -> list[tuple[int, int]]:
+    """'' or 'R,C;R,C...': parse_cells with the parameter named in its error."""
+    if not isinstance(text, str):
+        raise ValueError(f"must be a string 'R,C;R,C...', got {text!r}")
+    if not text.strip():
+        return []
+    try:
+        return parse_cells(text)
+    except TeamError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _fraction_or_unset(value: Any) -> str | None:
+    return None if value == -1.0 else in_range(0.0, 1.0)(value)
+
+
+def _metres_or_unset(value: Any) -> str | None:
+    return None if value == -1.0 else non_negative(value)
+
 
 SPECS = (
     ParamSpec("boat_index", 0, "this boat's index (RNG stream and tie-breaking)", non_negative_int, read_only=True),
@@ -69,17 +96,31 @@ SPECS = (
               non_negative_int),
     ParamSpec("sensor_timeout", 5.0, "a sample records the first 'sensor' reading taken within this many seconds "
               "after it (none: no value)", positive),
+    ParamSpec("method", "policy", "how the boat decides: " + ", ".join(ONLINE) + " (core/brains.py)",
+              one_of(*ONLINE), read_only=True),
+    ParamSpec("fleet_starts", "", "every boat's start cell 'R,C;R,C;...' in boat order (the roster that "
+              "coordinated, lookahead, maxima and shaping boats model); '' = unknown", parsed_by(_roster_cells),
+              read_only=True),
+    ParamSpec("comm_range", -1.0, "the fleet radio's range as a fraction of D_max (coordinated boats expect "
+              "teammates' messages inside it); -1 = unset (comm_range_m, if set, wins)", _fraction_or_unset, read_only=True),
+    ParamSpec("comm_range_m", -1.0, "the radio's range in metres (wins over comm_range); both -1 = unlimited",
+              _metres_or_unset, read_only=True),
+    ParamSpec("decision_budget_ms", 40.0, "wall-clock budget of one lookahead decision (0 = always the full "
+              "rollout count, as in simulation)", non_negative, read_only=True),
 )
 
 
 def _fails_on_error(callback: Callable[..., None]) -> Callable[..., None]:
-    """A journal that cannot be written or resumed ends the mission (resuming would be unsafe): exit 2."""
+    """A journal that cannot be written or resumed, or a mission that cannot be built as asked, ends the mission
+    (resuming would be unsafe): exit 2 with the reason."""
 
     @functools.wraps(callback)
     def run(self: Planner, *args: Any) -> None:
         try:
             callback(self, *args)
-        except (JournalError, MissionError, OSError) as exc:
+        except MissionError as exc:
+            self._fatal(str(exc))
+        except (JournalError, OSError) as exc:
             self._fatal(f"journal {self.p['journal_path']}: {getattr(exc, 'strerror', None) or exc}")
 
     return run
@@ -175,9 +216,9 @@ class Planner(Node):
         self.publish_status()
 
     def _new_mission(self, grid: Grid) -> None:
-        self.mission = m = BoatMission.with_policy(
-            grid, self.boat, self.policy, int(self.p["seed"]), heading=int(self.p["initial_heading"]),
-            greedy=bool(self.p["greedy"]), **self._options(),
+        self.mission = m = BoatMission.with_method(
+            str(self.p["method"]), grid, self.boat, self._roster(grid), self.policy, self._method_options(grid),
+            **self._options(),
         )
         for visit in self.pending:
             self._hear(visit)
@@ -190,6 +231,40 @@ class Planner(Node):
             self._publish_path(now=True)
             if not self._check_end():
                 self._decide()
+
+    def _roster(self, grid: Grid) -> Roster:
+        """The fleet as this boat knows it before the mission; unknown teammates only for methods that ignore them.
+
+        Own start: the first pose brings the real one (``BoatMission.start``); the roster's entry is the plan.
+        """
+        starts = _roster_cells(self.p["fleet_starts"])
+        heading = int(self.p["initial_heading"])
+        if not starts:
+            if str(self.p["method"]) in MODELS_TEAMMATES:
+                raise MissionError(f"method {self.p['method']!r} needs fleet_starts (every boat's start cell)")
+            starts = [(0, 0)] * (self.boat + 1)  # placeholders: the policy never looks at them
+        if self.boat >= len(starts):
+            raise MissionError(f"fleet_starts lists {len(starts)} boats but boat_index is {self.boat}")
+        if any(not grid.is_navigable(c) for c in starts) and str(self.p["method"]) in MODELS_TEAMMATES:
+            bad = next(c for c in starts if not grid.is_navigable(c))
+            raise MissionError(f"fleet_starts cell {bad} is not navigable in this scoremap")
+        headings = [heading if j == self.boat else 0 for j in range(len(starts))]
+        return Roster(tuple(starts), int(self.p["seed"]), tuple(headings))
+
+    def _method_options(self, grid: Grid) -> MethodOptions:
+        p = self.p
+        if p["comm_range_m"] >= 0:  # metres first, as the comms emulator reads them
+            range_cells = float(p["comm_range_m"]) / grid.resolution
+        elif p["comm_range"] >= 0:
+            range_cells = float(p["comm_range"]) * grid.d_max_cells
+        else:
+            range_cells = float("inf")
+        budget = float(p["decision_budget_ms"])
+        return MethodOptions(
+            greedy=bool(p["greedy"]), horizon=int(p["horizon"]),
+            lookahead=LookaheadConfig(budget_ms=budget if budget > 0 else None),
+            coordination=CoordinationSettings(comm_range_cells=range_cells, comm_period=int(p["comm_period"])),
+        )
 
     def _header(self) -> dict[str, Any]:
         assert self.mission is not None

@@ -119,7 +119,8 @@ def test_upload_mission_cli_flies_a_plan_file(tmp_path, capsys) -> None:
     from asv_sampling.cli.upload_mission import main
     from asv_sampling.core.missionfiles import MissionPlan, write_plan
 
-    srv = BoatSimServer(fast_cfg(speedup=20.0), tcp_port=0).start()
+    # speedup 5: the sim's 8 s stalled-upload timeout and 5 s GCS failsafe stay >= 1 s of wall time on a loaded machine
+    srv = BoatSimServer(fast_cfg(speedup=5.0), tcp_port=0).start()
     try:
         wps = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0)]]
         fence = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(-5.0, -5.0), (25.0, -5.0), (25.0, 25.0), (-5.0, 25.0)]]

@@ -173,7 +173,7 @@ def test_build_processes_mavlink_sim_and_mavlink():
 def test_report_rewards_follow_core_conventions():
     g = Grid(np.arange(1, 17, dtype=float).reshape(4, 4))
     visited = [[[0, 0], [0, 1], [1, 1]], [[0, 1], [1, 1], [2, 1], [2, 2]]]
-    boats = [{"name": "boat0", "visited": visited[0], "sampled_at": [0, 2, 4]},
+    boats = [{"name": "boat0", "visited": visited[0], "sampled_at": [0, 2, 4], "values": [0.5, None, 2]},
              {"name": "boat1", "visited": visited[1], "sampled_at": [0, 1, 3, 5]}]
     stats = {"boats": {"boat0": {"sent_messages": 2, "sent_bytes": 20}}, "totals": {"sent_messages": 2,
                                                                                        "sent_bytes": 20}}
@@ -183,6 +183,7 @@ def test_report_rewards_follow_core_conventions():
     assert [b["discounted_reward"] for b in r["boats"]] == m["per_boat_discounted"]
     assert (r["team"]["messages"], r["team"]["bytes"], r["boats"][0]["messages"]) == (2, 20, 2)
     assert r["gamma"] == 0.9 and r["grid_shape"] == [4, 4]
+    assert r["boats"][0]["values"] == [0.5, None, 2.0] and r["boats"][1]["values"] == []  # measurements kept
     credits = sample_credits(g, visited, 0.9)
     assert sum(c.sum() for c in credits) == pytest.approx(m["discounted_reward"])
     # boat1 takes (0,1) at t=0 (before boat0 at t=1) and (1,1) at t=1 (before boat0 at t=2)

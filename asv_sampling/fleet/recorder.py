@@ -412,6 +412,7 @@ class MissionRecorder(MissionJudge):
                 "times_lost": w.times_lost,
                 "visited": visited[:n],
                 "sampled_at": times[:n],
+                "values": list(st.get("values", []))[:n],
             })
             first = visited[0] if visited else b.start
             starts.append(list(first) if first is not None else None)

@@ -48,7 +48,8 @@ def build_report(
     comms: Mapping[str, Any] | None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """report.json content. ``boats``: per boat (index order) name, visited, sampled_at and any status fields."""
+    """report.json content. ``boats``: per boat (index order) name, visited, sampled_at, values (the sensor
+    reading of each sample, optional) and any status fields."""
     visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
     per_disc = [0.0] * len(boats)
     per_total = [0.0] * len(boats)
@@ -81,6 +82,8 @@ def build_report(
                 "failed": bool(b.get("failed", False)),
                 "visited": visited[i],
                 "sampled_at": [float(t) for t in b.get("sampled_at", [])],
+                # the boat's sensor reading recorded with each sample (null: none); exports read it
+                "values": [None if v is None else float(v) for v in b.get("values", [])],
                 "discounted_reward": per_disc[i],
                 "total_reward": per_total[i],
                 "messages": int(c.get("sent_messages", 0)),

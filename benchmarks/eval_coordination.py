@@ -6,7 +6,7 @@ Fields (generated here from seeds the trainer never uses; the shipped θ trains 
 - ``mog``: mixtures of Gaussians of the θ's training distribution (2..24 hotspots, widths log-uniform in
   [0.005, 0.18] of the side, weights in [0.3, 1]) on 64 x 64 cells;
 - ``bathy``: a real-data-like reef survey built with the bathymetry loader's rule
-  (``core.loaders.bathymetry_scores``): depths from a shore on the west sloping offshore, low-frequency noise
+  (``core.scoremaps.bathymetry.bathymetry_scores``): depths from a shore on the west sloping offshore, low-frequency noise
   and a few shoals; land (depth <= 0) and the 0.5 m draft margin are not navigable, water deeper than 15 m
   scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed.
 
@@ -46,7 +46,7 @@ from scipy import ndimage
 
 from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
 from asv_sampling.core.grid import Grid
-from asv_sampling.core.loaders import bathymetry_scores
+from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import simulate_team

@@ -139,6 +139,40 @@ def test_comm_sweep_quick_outputs(tmp_path, theta):
     assert "reward_gain_reached_at_30pct" in s["claims"]
 
 
+@pytest.mark.timeout(180)
+def test_compare_with_loss_failure_and_the_coordination_methods(tmp_path, theta):
+    _field(tmp_path / "f.npy")
+    s = _compare(tmp_path, "lf", tmp_path / "f.npy", "--start", "same", "--loss", "0.3", "--fail-at", "10",
+                 methods="policy,coordinated,greedy,maxima_paper,darp", theta=theta)
+    assert s["methods"] == ["policy", "coordinated", "greedy", "maxima_paper", "darp"]
+    with open(tmp_path / "lf" / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["fail_step"] for r in rows} == {"10"}
+    assert {r["loss"] for r in rows if r["method"] != "darp"} == {"0.3"}
+    for m in ("policy", "coordinated", "darp"):
+        boat0 = np.asarray(s[m]["first_trial_paths"][0])
+        assert (boat0[10:] == boat0[10]).all(), m  # boat 0 stops after step 10
+
+
+@pytest.mark.timeout(240)
+def test_coordination_suite_quick(tmp_path, theta):
+    out = tmp_path / "coord"
+    rc = main(["coordination", "--quick", "--size", "14", "--horizon", "25", "--trials", "2", "--distributions",
+               "gauss_a", "--team-sizes", "2", "--ranges", "0,1", "--periods", "5", "--starts", "same",
+               "--methods", "policy,coordinated,greedy", "--workers", "1", "--no-progress", "--out", str(out),
+               "--theta", theta])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    silent, full = s["results"]["same|K=2|period=5|range=0"], s["results"]["same|K=2|period=5|range=1"]
+    assert set(silent) == {"policy", "coordinated", "greedy"}
+    # an exact team model needs no message: coordinated is the same with the radio off or everywhere
+    assert silent["coordinated"]["mean"] == full["coordinated"]["mean"]
+    assert silent["coordinated"]["bytes"] == 0 < full["coordinated"]["bytes"]
+    assert silent["greedy"]["bytes"] == full["greedy"]["bytes"] == 0  # a full-information reference
+    for name in ("trials.csv", "by_config.csv", "by_distribution.csv", "coordination_period5.png"):
+        assert (out / name).stat().st_size > 0, name
+
+
 def _err(capsys, argv: list[str]) -> str:
     with pytest.raises(SystemExit) as exc:
         main(argv)

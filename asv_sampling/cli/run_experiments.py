@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, NoReturn
 if TYPE_CHECKING:
     from ..experiments.suites import Options
 
-SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "all")
+SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "coordination", "all")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -130,18 +130,30 @@ def _floats(text: str) -> list[float]:
     return sorted(set(vals))
 
 
-def _ints(text: str) -> list[int]:
-    try:
-        vals = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--team-sizes must be comma-separated integers, got {text!r}") from None
-    if not vals or min(vals) < 1:
-        raise argparse.ArgumentTypeError(f"--team-sizes must be integers >= 1, got {text!r}")
-    return sorted(set(vals))
+def _ints_named(name: str) -> Callable[[str], list[int]]:
+    def conv(text: str) -> list[int]:
+        try:
+            vals = [int(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be comma-separated integers, got {text!r}") from None
+        if not vals or min(vals) < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be integers >= 1, got {text!r}")
+        return sorted(set(vals))
+
+    return conv
+
+
+_ints = _ints_named("--team-sizes")
 
 
 def _names(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def _loss_and_failure(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--loss", type=_fraction("--loss"), default=0.0, metavar="P",
+                   help="probability that a message delivery is lost (0)")
+    s.add_argument("--fail-at", type=_nonneg_int, default=None, metavar="T", help="boat 0 fails after T steps")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -181,7 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluate on this field (any format core.scoremaps reads; scores used as loaded)")
     s.add_argument("--start", type=_start, default="random", help="same|random|corners|R,C[;R,C...] (random)")
     s.add_argument("--methods", type=_methods, default=None, help="comma list (policy,darp,maxima,lawnmower,"
-                   "random,shaping)")
+                   "random,shaping); also coordinated, lookahead, maxima_paper, greedy, sequential, "
+                   "sequential_maxima, sequential_lookahead")
+    _loss_and_failure(s)
     s = sub.add_parser("failure", parents=[common], help="one boat fails after 75 steps (Fig. 10b)")
     s.add_argument("--fail-step", type=_nonneg_int, default=None, help="failure step (75; 20 with --quick)")
     s.add_argument("--start", type=_start, default="same", help="start configuration (same)")
@@ -190,6 +204,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="θ trained for the heading3 action set (default: config/theta_heading3.yaml, else one is "
                         "trained into DIR)")
     s.add_argument("--start", type=_start, default="random", help="start configuration (random)")
+    s = sub.add_parser("coordination", parents=[common],
+                       help="shared start vs corners over team size, range and period (issue 8)")
+    s.add_argument("--methods", type=_methods, default=None,
+                   help="comma list (policy,coordinated,lookahead,greedy,maxima)")
+    s.add_argument("--team-sizes", type=_ints, default=None, help="team sizes (2,3,5)")
+    s.add_argument("--ranges", type=_floats, default=None, help="fractions of D_max (0,0.1,0.2,1)")
+    s.add_argument("--periods", type=_ints_named("--periods"), default=None, help="broadcast periods (1,10)")
+    s.add_argument("--starts", type=_start_names, default=None, help="start configurations (same,corners)")
+    _loss_and_failure(s)
     s = sub.add_parser("all", parents=[common], help="the full reproduction: every subcommand into DIR/<name>")
     s.add_argument("--theta-heading3", default=None, metavar="FILE", help="as for constrained")
     return p
@@ -208,6 +231,7 @@ def _options(args: argparse.Namespace, argv: list[str]) -> Options:
         methods=getattr(args, "methods", None), scoremap=getattr(args, "scoremap", None),
         fail_step=getattr(args, "fail_step", None), ranges=getattr(args, "ranges", None),
         team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress,
+        loss=getattr(args, "loss", 0.0), fail_at=getattr(args, "fail_at", None), periods=getattr(args, "periods", None),
         argv={k: v for k, v in vars(args).items()} | {"argv": argv},
     )
 
@@ -226,6 +250,8 @@ def _run(args: argparse.Namespace, argv: list[str]) -> dict:
         return suites.compare(opts)
     if args.command == "failure":
         return suites.failure(opts)
+    if args.command == "coordination":
+        return suites.coordination(opts)
     if args.command == "constrained":
         from ..experiments.heading3 import heading3_theta
 

@@ -48,7 +48,10 @@ class LookaheadConfig:
     greedy θ rollout per move, ``branches`` variations of the incumbent (follow it to a random step, take a
     random action there, then θ's argmax), shortest paths to the ``targets`` best places within reach (belief
     mass around a cell, discounted by its distance; :func:`target_paths`) followed by θ's argmax, and
-    ``rollouts`` sampled θ rollouts per move. ``gamma`` discounts the rollout reward per step
+    ``rollouts`` sampled θ rollouts per move. ``terminal`` values what a rollout leaves around its end: the
+    mean belief in a window round the boat's last cell, times ``terminal`` times the discounted number of steps
+    left after the rollout (0 turns it off). Why: without it a rollout shorter than the mission prefers a
+    small prize that leaves the boat far from everything else. ``gamma`` discounts the rollout reward per step
     (the metric's discount). ``budget_ms`` caps the wall-clock time of one decision (None: always the full
     count, as simulations and tests need).
     """
@@ -57,6 +60,7 @@ class LookaheadConfig:
     rollouts: int = 2
     branches: int = 8
     targets: int = 8
+    terminal: float = 0.5
     gamma: float = 0.99
     budget_ms: float | None = None
 
@@ -67,6 +71,8 @@ class LookaheadConfig:
             raise LookaheadError(f"lookahead rollouts must be an integer >= 0, got {self.rollouts!r}")
         if int(self.branches) != self.branches or self.branches < 0:
             raise LookaheadError(f"lookahead branches must be an integer >= 0, got {self.branches!r}")
+        if not 0.0 <= float(self.terminal) <= 10.0:
+            raise LookaheadError(f"lookahead terminal must be in [0, 10], got {self.terminal!r}")
         if int(self.targets) != self.targets or self.targets < 0:
             raise LookaheadError(f"lookahead targets must be an integer >= 0, got {self.targets!r}")
         if not 0.0 < float(self.gamma) <= 1.0:
@@ -101,6 +107,23 @@ def _zero_logged(values, fen, r, c, v, fl_i, fl_j, fl_old, nf):
             j += j & (-j)
         i += i & (-i)
     return nf
+
+
+@njit(cache=True)
+def _window_mean(prior_sat, nav_sat, fen, r, c, radius):
+    """Mean current belief over the navigable cells of the (2 radius + 1)^2 window around (r, c)."""
+    hh = nav_sat.shape[0] - 1
+    ww = nav_sat.shape[1] - 1
+    r0 = max(r - radius, 0)
+    r1 = min(r + radius + 1, hh)
+    c0 = max(c - radius, 0)
+    c1 = min(c + radius + 1, ww)
+    n = nav_sat[r1, c1] - nav_sat[r0, c1] - nav_sat[r1, c0] + nav_sat[r0, c0]
+    if n <= 0:
+        return 0.0
+    mass = prior_sat[r1, c1] - prior_sat[r0, c1] - prior_sat[r1, c0] + prior_sat[r0, c0]
+    mass -= fen_prefix(fen, r1, c1) - fen_prefix(fen, r0, c1) - fen_prefix(fen, r1, c0) + fen_prefix(fen, r0, c0)
+    return max(mass, 0.0) / n
 
 
 @njit(cache=True)
@@ -206,6 +229,8 @@ def evaluate_candidates(
     fl_i: np.ndarray,
     fl_j: np.ndarray,
     fl_old: np.ndarray,
+    tail: float,
+    radius: int,
     traj: np.ndarray,
     out: np.ndarray,
 ) -> None:
@@ -290,6 +315,8 @@ def evaluate_candidates(
                     n += 1
             if not ok:
                 break
+        if ok and tail > 0.0:  # what is left around where the boat ends: the value beyond the rollout
+            ret += w * gamma * tail * _window_mean(prior_sat, nav_sat, fen, pos_r[me], pos_c[me], radius)
         out[ci] = ret if ok else -np.inf
         for q in range(n - 1, -1, -1):
             values[log_r[q], log_c[q]] = log_v[q]
@@ -460,6 +487,7 @@ class LookaheadBrain(PolicyBrain):
         side = max(grid.shape)
         self._stride = max(1, round(side / 64))
         self._radius = max(3, self._stride)
+        self._window = max(4, side // 8)  # terminal value window: an eighth of the map side each way
         # fixed part of the candidate table: incumbent, greedy per move, (branches and targets filled per
         # decision), sampled
         self._prefix = np.zeros(self._n_cand, dtype=np.int64)
@@ -520,15 +548,23 @@ class LookaheadBrain(PolicyBrain):
         for q in range(cfg.branches):  # a branch needs an incumbent of 2+ cells; otherwise it repeats a move
             self._prefix[1 + na + q] = 1 + int(pick[q, 0] * (no - 1)) if no > 1 else 0
             self._action[1 + na + q] = int(pick[q, 1] * na)
-        if cfg.targets:
-            found = target_paths(
-                b._prior_sat, b._fen, b._nav, self.cell[0], self.cell[1], pol.action_set_code == 1, self._radius,
-                self._stride, max(depth, 1), float(cfg.gamma), self._dist, self._queue,
-                self._plans[nb: nb + cfg.targets, : depth + 1], self._plan_len[nb: nb + cfg.targets],
-            )
-            self._plan_len[nb + found: nb + cfg.targets] = 0
-            self._prefix[nb: nb + cfg.targets] = self._plan_len[nb: nb + cfg.targets]
+        half = (cfg.targets + 1) // 2
+        for lo, hi, radius in ((nb, nb + half, self._radius), (nb + half, nb + cfg.targets, self._window)):
+            if hi > lo:  # hotspots (small windows) and rich regions (large ones)
+                found = target_paths(
+                    b._prior_sat, b._fen, b._nav, self.cell[0], self.cell[1], pol.action_set_code == 1, radius,
+                    self._stride, max(depth, 1), float(cfg.gamma), self._dist, self._queue,
+                    self._plans[lo:hi, : depth + 1], self._plan_len[lo:hi],
+                )
+                self._plan_len[lo + found: hi] = 0
+        self._prefix[nb: nb + cfg.targets] = self._plan_len[nb: nb + cfg.targets]
         n = self._n_cand
+        left = 0 if self.horizon is None else max(0, int(self.horizon) - (step + 1) - depth)
+        g = float(cfg.gamma)
+        steps_left = (1.0 - g**left) / (1.0 - g) if self.horizon is not None and g < 1.0 else float(left)
+        if self.horizon is None:
+            steps_left = 1.0 / (1.0 - g) if g < 1.0 else 0.0
+        tail = float(cfg.terminal) * steps_left
         t0 = time.perf_counter()
         done = 0
         while done < n:  # chunks: incumbent and greedy first, then branches, then sampled rollouts
@@ -538,7 +574,7 @@ class LookaheadBrain(PolicyBrain):
                 pol._theta2d, pol.perm, pol.action_set_code, pol.shared, cells, heads, active, plans, lens, me,
                 depth, self._plans[done:nxt], self._plan_len[done:nxt], self._prefix[done:nxt], self._action[done:nxt], self._row[done:nxt], uni,
                 float(cfg.gamma), self._feats, *self._undo_log((depth + 1) * len(cells) + 1, b._fen.shape),
-                self._traj[done:nxt], self._out[done:nxt],
+                tail, self._window, self._traj[done:nxt], self._out[done:nxt],
             )
             done = nxt
             if cfg.budget_ms is not None and 1000.0 * (time.perf_counter() - t0) >= cfg.budget_ms:

@@ -10,6 +10,8 @@ import numpy as np
 from ..core.baselines.bound import upper_bound
 from ..core.baselines.darp import plan_darp
 from ..core.baselines.lawnmower import plan_lawnmower
+from ..core.brains import METHODS as CORE_METHODS
+from ..core.brains import NEEDS_THETA
 from ..core.grid import Cell, Grid
 from ..core.metrics import evaluate_paths
 from ..core.policy import Policy, default_theta_path, load_theta
@@ -18,8 +20,10 @@ from ..core.team import resolve_starts, simulate_team
 if TYPE_CHECKING:
     from .runner import Trial
 
-ONLINE_METHODS = ("policy", "maxima", "random", "shaping")
-ALL_METHODS = ("policy", "darp", "maxima", "lawnmower", "random", "shaping")
+ONLINE_METHODS = CORE_METHODS  # core.brains: the paper's, the coordinated ones and the full-information references
+OFFLINE_METHODS = ("darp", "lawnmower")
+ALL_METHODS = ONLINE_METHODS + OFFLINE_METHODS
+DEFAULT_METHODS = ("policy", "darp", "maxima", "lawnmower", "random", "shaping")  # compare without --methods
 
 
 def clear_caches() -> None:
@@ -56,7 +60,7 @@ def run_method(grid: Grid, trial: Trial, starts: list[Cell]) -> dict[str, Any]:
             "comm_period": trial.comm_period,
             "gamma": trial.gamma,
         }
-        if trial.method in ("policy", "shaping"):
+        if trial.method in NEEDS_THETA:
             kwargs["policy"] = load_policy(trial.theta)
         if trial.fail_boat is not None and trial.inject_failure:
             kwargs["failures"] = {int(trial.fail_boat): int(trial.fail_step)}

@@ -107,6 +107,8 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         "messages_received": int(out.get("messages_received", 0)),
         "starts": ";".join(f"{int(r)},{int(c)}" for r, c in starts),
     }
+    if "loss" in dict(trial.options):
+        row["loss"] = float(dict(trial.options)["loss"])
     if trial.fail_boat is not None:
         row["fail_boat"] = trial.fail_boat
         row["fail_step"] = trial.fail_step

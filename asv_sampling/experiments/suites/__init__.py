@@ -1,6 +1,6 @@
 """The paper's experiments (Figs. 7-10) as functions writing CSV, summary.json and PNG figures to a folder.
 
-One module per suite (``comm_sweep``, ``team_size``, ``compare``, ``failure``, ``constrained``), each a function
+One module per suite (``comm_sweep``, ``team_size``, ``compare``, ``failure``, ``constrained``, ``coordination``), each a function
 ``suite(opts) -> summary``; ``options`` holds :class:`Options`, ``common`` what they share, ``starts`` the start
 specifications. Design choices (docs/EXPERIMENTS.md explains them):
 
@@ -17,10 +17,11 @@ from __future__ import annotations
 from .comm_sweep import comm_sweep
 from .compare import compare
 from .constrained import constrained
+from .coordination import coordination
 from .failure import failure
 from .options import Options, with_out
 from .starts import check_start, parse_cells
 from .team_size import team_size
 
-__all__ = ["Options", "check_start", "comm_sweep", "compare", "constrained", "failure", "parse_cells", "team_size",
-           "with_out"]
+__all__ = ["Options", "check_start", "comm_sweep", "compare", "constrained", "coordination", "failure", "parse_cells",
+           "team_size", "with_out"]

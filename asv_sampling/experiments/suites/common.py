@@ -57,6 +57,20 @@ def scenario_trial(opts: Options, group: dict[str, Any], scenario: Sequence[Any]
     return Trial(group=tuple(group.items()), trial=t, seed=seed, start_seed=start_seed, **base)
 
 
+def fail_spec(opts: Options) -> dict[str, Any]:
+    """Trial fields for ``--fail-at T`` (boat 0 stops after T steps; nothing without it)."""
+    if opts.fail_at is None:
+        return {}
+    if not 0 <= int(opts.fail_at) < opts.n_horizon:
+        raise ExperimentError(f"--fail-at {opts.fail_at} must be in [0, horizon={opts.n_horizon})")
+    return {"fail_boat": 0, "fail_step": int(opts.fail_at)}
+
+
+def loss_options(opts: Options, method: str) -> tuple[tuple[str, Any], ...]:
+    """simulate_team options for ``--loss`` (message loss only concerns online methods)."""
+    return (("loss", float(opts.loss)),) if opts.loss > 0 and method in M.ONLINE_METHODS else ()
+
+
 def make_out(opts: Options) -> Path:
     """The output folder, created."""
     out = Path(opts.out)

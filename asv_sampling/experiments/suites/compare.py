@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ...core.brains import NEEDS_THETA
 from ...core.grid import Grid
 from ...core.scoremaps import load_scoremap
 from .. import methods as M
@@ -17,6 +18,8 @@ from .common import (
     check_methods,
     check_policy,
     common_summary,
+    fail_spec,
+    loss_options,
     make_grids,
     make_out,
     path_panel,
@@ -46,7 +49,7 @@ def compare(opts: Options) -> dict[str, Any]:
     With ``opts.scoremap`` the comparison runs on the user's field exactly as loaded.
     """
     t0 = time.perf_counter()
-    methods = tuple(opts.methods) if opts.methods else M.ALL_METHODS
+    methods = tuple(opts.methods) if opts.methods else M.DEFAULT_METHODS
     start = (opts.starts or ["random"])[0]
     if opts.scoremap is not None:
         grids = {"scoremap": load_user_grid(opts.scoremap)}
@@ -55,8 +58,9 @@ def compare(opts: Options) -> dict[str, Any]:
     for g in grids.values():
         check_start(g, start, opts.robots)
     check_methods(methods)
-    if "policy" in methods or "shaping" in methods:
+    if any(m in NEEDS_THETA for m in methods):
         check_policy(opts.theta)
+    fail = fail_spec(opts)
     out = make_out(opts)
     trials = []
     for key in grids:
@@ -64,7 +68,8 @@ def compare(opts: Options) -> dict[str, Any]:
             for m in methods:
                 trials.append(scenario_trial(
                     opts, {"distribution": key}, ("compare", key, start, opts.robots), t, grid_key=key, method=m,
-                    n_boats=opts.robots, start=start, keep_paths=(t == 0), keep_curve=True,
+                    n_boats=opts.robots, start=start, keep_paths=(t == 0), keep_curve=True, **fail,
+                    options=loss_options(opts, m),
                 ))
     rows = run(opts, trials, grids, "compare")
     write_csv(out / "trials.csv", rows)

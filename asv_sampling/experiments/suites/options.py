@@ -42,7 +42,10 @@ class Options:
     methods: Sequence[str] | None = None
     scoremap: str | None = None
     fail_step: int | None = None
+    fail_at: int | None = None  # compare, coordination: boat 0 fails after this many steps
+    loss: float = 0.0  # compare, coordination: probability that a delivery is lost
     ranges: Sequence[float] | None = None
+    periods: Sequence[int] | None = None
     team_sizes: Sequence[int] | None = None
     progress: bool = True
     argv: dict[str, Any] = field(default_factory=dict)

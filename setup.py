@@ -12,12 +12,16 @@ EXECUTABLES = {
     "run_experiments": "asv_sampling.cli.run_experiments:main",
     "fleet_mission": "asv_sampling.cli.fleet_mission:main",
     "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
+    "plan_survey": "asv_sampling.cli.plan_survey:main",
+    "upload_mission": "asv_sampling.cli.upload_mission:main",
     "scoremap_publisher": "asv_sampling.nodes.scoremap_publisher:main",
     "planner": "asv_sampling.nodes.planner:main",
     "comms_emulator": "asv_sampling.nodes.comms_emulator:main",
     "kinematic_sim": "asv_sampling.nodes.kinematic_sim:main",
     "sim_clock": "asv_sampling.nodes.sim_clock:main",
     "mavlink_bridge": "asv_sampling.nodes.mavlink_bridge:main",
+    "mission_recorder": "asv_sampling.nodes.mission_recorder:main",
+    "sensor_sim": "asv_sampling.nodes.sensor_sim:main",
 }
 
 setup(

@@ -46,9 +46,9 @@ from scipy import ndimage
 
 from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
 from asv_sampling.core.grid import Grid
-from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
+from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
 from asv_sampling.core.team import simulate_team
 
 HELD_OUT_SEED = 880_008  # never used by train_policy (seed 0) nor its validation set

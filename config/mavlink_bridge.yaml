@@ -1,7 +1,6 @@
-# Defaults of the mavlink_bridge node (one per boat, namespace /boatN).
+# Defaults of the mavlink_bridge node (one per boat, namespace /boatN); boat_index is per boat: pass it with -p.
 /**:
   ros__parameters:
-    boat_index: 0
     connection: "tcp:127.0.0.1:5760"   # SITL instance I: tcp:127.0.0.1:<5760+10*I>; radio: "/dev/ttyUSB0,57600"
     source_system: 255                 # our sysid as a GCS: must equal the vehicle's SYSID_MYGCS
     source_component: 190              # MAV_COMP_ID_MISSIONPLANNER
@@ -18,6 +17,7 @@
     link_timeout: 3.0                  # s without a vehicle heartbeat = link lost
     heartbeat_rate: 1.0                # GCS heartbeats per autopilot second
     telemetry_rate: 5.0                # GLOBAL_POSITION_INT per autopilot second
-    resend_period: 1.0                 # autopilot s between target re-sends
+    progress_timeout: 30.0             # autopilot s without progress to the target: re-issue once, then "stuck"
+    end_action: loiter                 # when planner/status is done/failed: loiter (GUIDED at the last target) | rtl | hold
     signing_key_file: ""               # MAVLink 2 signing key ('' = none)
-    hold_on_exit: true                 # HOLD when the node stops
+    hold_on_exit: true                 # HOLD when the node stops before the mission is over

@@ -101,6 +101,22 @@ def test_three_boats_no_comms_reproduce_the_core_exactly(ros_env, tmp_path, thet
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
 
 
+@pytest.mark.timeout(240)
+def test_coordinated_boats_from_one_dock_reproduce_the_core_exactly(ros_env, tmp_path, theta_file):
+    """The coordinated method over ROS (three planners, one shared start, radios off) is the core's team."""
+    cfg = _fleet_yaml(tmp_path, theta_file)
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0", "--horizon", "20", "--seed", "4",
+                     "--start", "same", "--method", "coordinated")
+    assert r.returncode == 0, r.stdout + r.stderr
+    grid = load_scoremap(FIELD)
+    core = simulate_team(grid, "coordinated", 3, 20, "same", seed=4, comm_range=0.0, policy=load_theta(theta_file))
+    paper = simulate_team(grid, "policy", 3, 20, "same", seed=4, comm_range=0.0, policy=load_theta(theta_file))
+    for i in range(3):
+        assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
+    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["overlap"] <= paper.metrics["overlap"]  # from one dock the boats share the work
+
+
 @pytest.mark.timeout(150)
 def test_three_boats_with_comms_within_tolerance_of_the_core(ros_env, tmp_path, theta_file):
     cfg = _fleet_yaml(tmp_path, theta_file)
@@ -148,8 +164,8 @@ def test_every_boat_failing_is_not_complete_and_exits_nonzero(ros_env, tmp_path,
     assert "mission not complete: all boats failed" in r.stderr
 
 
-@pytest.mark.timeout(150)
-def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypatch):
+def _status_probe(ros_env, monkeypatch, name: str):
+    """This test's own node on the mission's domain, keeping boat0's latest planner status in a dict."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -157,21 +173,36 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
-    out = tmp_path / "out"
-    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
-    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--out", str(out)],
-                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
     for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
         monkeypatch.setenv(k, ros_env[k])
     ctx = Context()
     rclpy.init(args=[], context=ctx)
-    node = Node("ctrl_c_probe", context=ctx)
+    node = Node(name, context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     latest: dict = {}
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(String, "/boat0/planner/status", lambda m: latest.update(json.loads(m.data)), latched)
+    return node, ex, latest
+
+
+def _close_probe(node, ex) -> None:
+    import rclpy
+
+    ctx = node.context
+    ex.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.timeout(150)
+def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypatch):
+    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
+    out = tmp_path / "out"
+    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
+    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--out", str(out)],
+                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    node, ex, latest = _status_probe(ros_env, monkeypatch, "ctrl_c_probe")
     try:
         end = time.monotonic() + 90
         while latest.get("samples", 0) < 6:
@@ -181,9 +212,7 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
         proc.send_signal(signal.SIGINT)  # what Ctrl-C in a terminal delivers
         code = proc.wait(60)
     finally:
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        _close_probe(node, ex)
         stop_process(proc)
     assert code == 130, (tmp_path / "fleet_mission.log").read_text()
     report = json.loads((out / "report.json").read_text())
@@ -193,3 +222,40 @@ def test_ctrl_c_writes_a_partial_report(ros_env, tmp_path, theta_file, monkeypat
         assert len(b["visited"]) == len(b["sampled_at"])
     assert (out / "bag" / "metadata.yaml").exists() and (out / "paths.png").exists()
     assert all(c is not None for c in report["exit_codes"].values())  # every child was stopped and reaped
+
+
+@pytest.mark.timeout(150)
+def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_file, monkeypatch):
+    """``ros2 service call /fleet/abort std_srvs/srv/Trigger``: the mission ends now, every process stops cleanly,
+    the report says why; fleet_mission exits 1 (not complete)."""
+    from std_srvs.srv import Trigger
+
+    cfg = _fleet_yaml(tmp_path, theta_file, sim={"time_scale": 10.0})
+    out = tmp_path / "out"
+    log = open(tmp_path / "fleet_mission.log", "w")  # noqa: SIM115 - the child owns it
+    proc = spawn_module("asv_sampling.cli.fleet_mission", ["--config", str(cfg), "--horizon", "300", "--boats", "2",
+                                                            "--no-bag", "--out", str(out)],
+                        env=ros_env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    node, ex, latest = _status_probe(ros_env, monkeypatch, "abort_probe")
+    abort = node.create_client(Trigger, "/fleet/abort")
+    try:
+        end = time.monotonic() + 90
+        while latest.get("samples", 0) < 4 or not abort.service_is_ready():
+            assert proc.poll() is None, (tmp_path / "fleet_mission.log").read_text()
+            assert time.monotonic() < end, "boat0 never reached 4 samples"
+            ex.spin_once(timeout_sec=0.1)
+        fut = abort.call_async(Trigger.Request())
+        while not fut.done():
+            assert time.monotonic() < end, "no reply from /fleet/abort"
+            ex.spin_once(timeout_sec=0.1)
+        assert fut.result().success, fut.result().message
+        code = proc.wait(60)
+    finally:
+        _close_probe(node, ex)
+        stop_process(proc)
+    text = (tmp_path / "fleet_mission.log").read_text()
+    assert code == 1, text
+    report = json.loads((out / "report.json").read_text())
+    assert report["end_reason"] == "aborted: operator request on /fleet/abort" and not report["complete"]
+    assert not report["interrupted"] and 4 <= len(report["boats"][0]["visited"]) < 301
+    assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]

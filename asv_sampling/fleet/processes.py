@@ -8,7 +8,7 @@ it is tested as data, without a ROS graph.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,7 +16,16 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from ..core.geodesy import enu_to_geodetic
-from .config import BoatConfig, FleetConfig, field_error, load_field, mavlink_port, radios_off, with_starts
+from .config import (
+    BoatConfig,
+    FleetConfig,
+    autopilot_speedup,
+    field_error,
+    load_field,
+    mavlink_port,
+    radios_off,
+    with_starts,
+)
 
 if TYPE_CHECKING:
     from ..core.grid import Grid
@@ -161,7 +170,7 @@ def _autopilot_chain(fleet: FleetConfig, b: BoatConfig, grid: Grid) -> list[Proc
         port = mavlink_port(fleet, b)
         specs.append(ProcessSpec(
             "mavlink_boat_sim", "mavlink_boat_sim", f"{PKG}.cli.mavlink_boat_sim", ns,
-            args=("--port", str(port), "--speedup", repr(float(s.time_scale)),
+            args=("--name", b.name, "--port", str(port), "--speedup", repr(float(autopilot_speedup(fleet))),
                   "--lat", repr(float(lat)), "--lon", repr(float(lon)),
                   "--cruise-speed", repr(float(s.max_speed)),
                   "--turn-rate", repr(math.degrees(float(s.max_turn_rate)))),
@@ -194,6 +203,9 @@ def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | 
         "arrival_radius": float(fleet.sim.arrival_radius),
         "gamma": float(fleet.gamma),
         "n_boats": int(fleet.n_boats),
+        "fleet_starts": ";".join(f"{b.start[0]},{b.start[1]}" for b in fleet.boats if b.start is not None),
+        "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
+        "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
         "use_sim_time": True,
     }
     if theta:
@@ -202,29 +214,3 @@ def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | 
         params["journal_path"] = str(Path(journal_dir) / f"{boat.name}.journal")
     params.update(_plain(dict(fleet.planner)))
     return params
-
-
-def launch_entries(specs: Sequence[ProcessSpec]) -> list[dict[str, Any]]:
-    """What launch/fleet.launch.py creates, as plain data (tested here; the launch file only maps it).
-
-    ROS nodes -> ``launch_ros.actions.Node(**entry['node'])``; plain executables (the MAVLink simulator) ->
-    ``launch.actions.ExecuteProcess(cmd=entry['cmd'])`` via ``ros2 run``.
-    """
-    out: list[dict[str, Any]] = []
-    for s in specs:
-        if s.ros:
-            out.append({
-                "kind": "node",
-                "node": {
-                    "package": PKG,
-                    "executable": s.executable,
-                    "name": s.name,
-                    "namespace": s.namespace or "/",
-                    "parameters": [_plain(dict(s.parameters))],
-                    "arguments": list(s.args),
-                    "output": "screen",
-                },
-            })
-        else:
-            out.append({"kind": "process", "cmd": ["ros2", "run", PKG, s.executable, *s.args], "name": s.key})
-    return out

@@ -42,7 +42,8 @@ def test_launch_plan_is_fleet_missions_processes_plus_the_recorder_whose_exit_en
     # sim_clock holds mission time until every sim-time node + the recorder + its clock gate subscribe /clock
     assert clock["parameters"][-1]["wait_for_subscribers"] == sum(1 for s in specs if s.ros and s.name != "sim_clock") + 2
     recorder = entries[-1]["node"]
-    assert recorder["parameters"] == [{"fleet_file": "", "boats": 2, "out_dir": "", "record": True}]
+    assert recorder["parameters"] == [{"fleet_file": "", "boats": 2, "out_dir": "", "record": True,
+                                     "storage": "mcap"}]
     assert all(int(e["node"]["sigterm_timeout"]) >= 10 for e in entries)  # planners need > launch's default 5 s
     assert clock["parameters"][-1]["autostart"] is True
     held = fleet_launch_entries({"boats": "2", "autostart": "false"})
@@ -73,6 +74,7 @@ def test_mavlink_sim_entry(tmp_path) -> None:
     ({"boats": "abc"}, ["boats:='abc'", "whole number"]),
     ({"boats": "0"}, ["boats:='0'"]),
     ({"record": "maybe"}, ["record:='maybe'", "true or false"]),
+    ({"storage": "rosbag"}, ["storage:='rosbag'", "mcap"]),
     ({"planner_params": "/nonexistent.yaml"}, ["planner_params", "no such file"]),
     ({"boat": "2"}, ["unknown launch argument", "boat"]),
 ])
@@ -98,11 +100,11 @@ def test_the_launch_file_description_maps_the_plan() -> None:
     spec.loader.exec_module(mod)
     ld = mod.generate_launch_description()
     declared = [e.name for e in ld.entities if isinstance(e, DeclareLaunchArgument)]
-    assert declared == ["fleet", "boats", "out_dir", "planner_params", "record", "autostart"]
+    assert declared == ["fleet", "boats", "out_dir", "planner_params", "record", "autostart", "storage"]
     opaque = [e for e in ld.entities if isinstance(e, OpaqueFunction)][0]
     ctx = LaunchContext()
     ctx.launch_configurations.update({"fleet": "", "boats": "2", "out_dir": "", "planner_params": "",
-                                      "record": "true", "autostart": "true"})
+                                      "record": "true", "autostart": "true", "storage": "mcap"})
     actions = opaque.execute(ctx)
     nodes = [a for a in actions if isinstance(a, Node)]
     handlers = [a for a in actions if isinstance(a, RegisterEventHandler)]

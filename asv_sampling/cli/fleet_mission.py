@@ -4,7 +4,7 @@ Each node is its own process (``python -m asv_sampling.nodes.<name>``) in namesp
 launch file would start them; simulated time comes from ``sim_clock`` (/clock, every node ``use_sim_time:=true``),
 so the built-in default (3 boats, config/fields/demo_bay.npz: 40x40 cells of 5 m, 20 % range, 80 samples,
 2 m/s boats, x10 time) finishes in about a minute of wall time. Outputs in --out: report.json, paths.png,
-rewards.png, bag/ (rosbag2), fleet.json (the resolved description), params/, logs/, journal/.
+rewards.png, bag/ (rosbag2, MCAP unless --storage sqlite3), fleet.json (the resolved description), params/, logs/, journal/.
 """
 
 from __future__ import annotations
@@ -49,7 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a failure: the boat stops and goes silent at that mission time (repeatable)")
     p.add_argument("--time-scale", type=float, metavar="X", help="simulated seconds per wall second")
     p.add_argument("--time-limit", type=float, metavar="S", help="wall seconds before the mission is stopped")
-    p.add_argument("--storage", choices=("sqlite3", "mcap"), default="sqlite3", help="rosbag2 storage")
+    p.add_argument("--truth", metavar="SPEC",
+                   help="rehearsal truth field measured by a sensor_sim per boat (the fleet's truth.field): a "
+                        "scoremap file, prior, shifted:DX,DY, perturbed:S or a paper distribution; the report "
+                        "gives prior-score and truth-score rewards")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="rosbag2 storage of bag/ (%(default)s: Jazzy's default, opened by Foxglove; or sqlite3)")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
     p.add_argument("--out", metavar="DIR", help="output folder (default: fleet_mission_out/<date-time>)")
     return p
@@ -86,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             "fail_at": _fail_at(args.fail_at),
             "time_scale": args.time_scale,
             "time_limit": args.time_limit,
+            "truth": args.truth,
         }
         if args.comm_range is not None and args.comm_range_m is not None:
             raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")

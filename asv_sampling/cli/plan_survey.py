@@ -6,7 +6,8 @@ The paths are planned as ``run_experiments`` plans them (the same methods throug
 optionally Savitzky-Golay smoothed (``core.baselines.smoothing.smooth_path``), then written per boat as a
 QGroundControl ``.plan`` (MAV_CMD_NAV_WAYPOINT items + the fence as geofence) and MAVLink WPL 110
 ``.waypoints``; for GIS: ``paths.geojson``, ``paths.kml``, ``samples.geojson``/``samples.csv`` (the planned
-sample cells with their prior score) and ``plan.json`` (cells, waypoints, rewards, grid geometry).
+sample cells with their prior score), ``plan.json`` (cells, waypoints, rewards, grid geometry) and
+``paths.png`` (the waypoints on the raster, scale bar and north arrow).
 No ROS needed; upload a ``.waypoints`` file with ``mavlink.mission.upload_mission`` or any ground station.
 """
 
@@ -133,7 +134,12 @@ def run(args: argparse.Namespace) -> list[Path]:
                    "waypoints_latlon": to_lat_lon(grid, waypoints[n]).tolist()} for n, p in zip(names, paths, strict=True)],
     }
     (out / "plan.json").write_text(json.dumps(summary, indent=1) + "\n")
-    return files + [out / "plan.json"]
+    from ..experiments.plots import map_figure, save_map
+
+    lines = [(f"{n} ({len(waypoints[n])} waypoints)", waypoints[n]) for n in names]
+    figure = save_map(map_figure(grid, lines, f"{args.method} plan: prior-score reward {m['discounted_reward']:.2f}"),
+                      out / "paths.png")
+    return files + [out / "plan.json", figure]
 
 
 def main(argv: list[str] | None = None) -> int:

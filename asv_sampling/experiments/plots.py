@@ -146,3 +146,88 @@ def training_curve(path: Path | str, curve: Sequence[dict[str, Any]], title: str
     ax.set_title(title)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return _save(plt, fig, path, 100)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# paths on the raster (paths.png of fleet_mission, the mission_recorder and plan_survey)
+# ---------------------------------------------------------------------------------------------------------
+SCALE_BAR_GID = "scale_bar"
+NORTH_ARROW_GID = "north_arrow"
+
+
+def nice_length(span: float) -> float:
+    """A round scale-bar length (1, 2 or 5 x 10^k metres) of about a fifth of ``span`` metres."""
+    target = max(span / 5.0, 1e-9)
+    base = 10.0 ** np.floor(np.log10(target))
+    return float(max(m * base for m in (1.0, 2.0, 5.0) if m * base <= target))
+
+
+def _metres(length: float) -> str:
+    return f"{length / 1000:g} km" if length >= 1000 else f"{length:g} m"
+
+
+def map_figure(
+    grid: Any,
+    paths: Sequence[tuple[str, Any]],
+    title: str = "",
+    *,
+    values_label: str = "prior score",
+    markers: bool = True,
+) -> Any:
+    """The raster in map metres (east right, north up) with each boat's path, a scale bar and a north arrow.
+
+    Why one function: a field team reads a path figure against a chart, so every path figure the package
+    writes has the same metric axes, scale bar and north arrow. ``paths``: (label, (N, 2) map-frame x, y
+    points) per boat. Returns the matplotlib Figure (the caller saves it, see :func:`save_map`).
+    """
+    plt = _plt()
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    h, w = grid.shape
+    x0, y0 = grid.origin
+    res = float(grid.resolution)
+    extent = (x0, x0 + w * res, y0, y0 + h * res)
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    shown = np.ma.masked_where(~np.asarray(grid.navigable), np.asarray(grid.scores))
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.6")
+    im = ax.imshow(shown, origin="lower", cmap=cmap, extent=extent, interpolation="nearest")
+    fig.colorbar(im, ax=ax, shrink=0.8, label=values_label)
+    for i, (label, xy) in enumerate(paths):
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if not len(xy):
+            continue
+        col = _COLORS[i % len(_COLORS)]
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=col, lw=1.6, label=label)
+        if markers:
+            ax.plot(xy[0, 0], xy[0, 1], "o", color=col, ms=8, mec="k")
+            ax.plot(xy[-1, 0], xy[-1, 1], "s", color=col, ms=6, mec="k")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    geo = getattr(grid, "geo_origin", None)
+    if geo is not None:
+        ax.text(0.01, -0.11, f"map origin {geo[0]:.6f}, {geo[1]:.6f} (WGS-84); cells {res:g} m",
+                transform=ax.transAxes, fontsize=7, color="0.3")
+    length = nice_length(extent[1] - extent[0])
+    bar = AnchoredSizeBar(ax.transData, length, _metres(length), "lower left", pad=0.4, borderpad=0.6,
+                          sep=4, color="k", frameon=True, size_vertical=max(res * 0.25, length / 60))
+    bar.set_gid(SCALE_BAR_GID)
+    ax.add_artist(bar)
+    arrow = ax.annotate("N", xy=(0.93, 0.95), xytext=(0.93, 0.80), xycoords="axes fraction",
+                        ha="center", va="center", fontsize=12, fontweight="bold",
+                        arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 2},
+                        bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8})
+    arrow.set_gid(NORTH_ARROW_GID)  # the map frame's +y is north (the tangent plane at geo_origin)
+    if title:
+        ax.set_title(title)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def save_map(fig: Any, path: Path | str, dpi: int = 110) -> Path:
+    """Write a :func:`map_figure` and close it."""
+    return _save(_plt(), fig, path, dpi)

@@ -12,7 +12,8 @@ from pathlib import Path
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-STORAGES = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+DEFAULT_STORAGE = "mcap"  # Jazzy's default, and what Foxglove opens directly; sqlite3 stays an option
 
 
 class BagError(RuntimeError):
@@ -22,7 +23,7 @@ class BagError(RuntimeError):
 class BagWriter:
     """Append-only rosbag2 writer keyed by topic; open with :meth:`open`, always :meth:`close`."""
 
-    def __init__(self, path: str | Path, storage: str = "sqlite3") -> None:
+    def __init__(self, path: str | Path, storage: str = DEFAULT_STORAGE) -> None:
         if storage not in STORAGES:
             raise BagError(f"bag storage must be one of {sorted(STORAGES)}, got {storage!r}")
         self.path = Path(path)

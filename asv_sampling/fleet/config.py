@@ -24,6 +24,9 @@ processes of a mission. Every key is optional; a key left out takes the default 
     mavlink: {base_port: 5760, port_step: 10, speedup: null}   # speedup: the autopilots' own speed (SITL
                                     # --speedup, 1 for real boats); sim.time_scale must equal it (see clock_check)
     planner: {}                     # extra planner parameters, passed through verbatim
+    truth: {field: null, noise_std: 0.0, seed: null}   # rehearsal truth field -> sensor_sim per boat (null: off);
+                                    # field: a scoremap file, prior, shifted:DX,DY, perturbed:S or a paper
+                                    # distribution (core/truth.py); seed null: the mission seed
     boats:
       - {name: boat0, start: [r, c], theta: FILE, autopilot: sim, connection: "tcp:127.0.0.1:5760"}
 """
@@ -93,6 +96,19 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class TruthConfig:
+    """The rehearsal's truth field (``core.truth``): what each boat's sensor_sim measures; ``field`` None: off.
+
+    Why in the fleet file: the planners plan on the prior; with a truth field the report scores the same visited
+    cells on both, so a rehearsal shows what a wrong prior costs.
+    """
+
+    field: str | None = None
+    noise_std: float = 0.0
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
 class FleetConfig:
     """A whole mission's description; ``boats`` have starts filled in by :func:`with_starts`."""
 
@@ -113,6 +129,7 @@ class FleetConfig:
     mavlink_speedup: float | None = None
     lost_after: float = 10.0
     planner: Mapping[str, Any] = field(default_factory=dict)
+    truth: TruthConfig = TruthConfig()
     source: str = "<defaults>"
 
     @property
@@ -137,6 +154,7 @@ class FleetConfig:
                         "speedup": self.mavlink_speedup},
             "lost_after": self.lost_after,
             "planner": dict(self.planner),
+            "truth": dict(self.truth.__dict__),
             "boats": [
                 {"name": b.name, "index": b.index, "start": list(b.start) if b.start else None, "theta": b.theta,
                  "autopilot": b.autopilot, "connection": b.connection}
@@ -159,7 +177,7 @@ def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -272,7 +290,8 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
 
     Override keys (all optional, ``None`` = not given): ``scoremap``, ``boats`` (count), ``comm_range``
     (fraction of D_max), ``comm_range_m``, ``comm_period``, ``horizon``, ``seed``, ``start``, ``autopilot``,
-    ``connections`` (list or 'C0;C1'), ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}).
+    ``connections`` (list or 'C0;C1'), ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}),
+    ``truth`` (a truth spec replacing ``truth.field``).
     Raises FleetConfigError naming the file, field and value.
     """
     p = Path(path) if path is not None else default_config_path()
@@ -327,6 +346,7 @@ def fleet_from_dict(
     base_port, port_step, speedup = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
     sim = _tie_clock(src, sim, speedup, time_scale_given="time_scale" in ov or "time_scale" in (raw.get("sim") or {}))
     planner = _mapping(src, "planner", raw.get("planner"))
+    truth = _truth(src, src_dir, raw.get("truth"), ov)
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
     if unknown_fail:
@@ -337,7 +357,7 @@ def fleet_from_dict(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, source=src,
+        planner=planner, truth=truth, source=src,
     )
 
 
@@ -347,6 +367,38 @@ def _geo_origin(src: str, geo: Any) -> tuple[float, float] | None:
     if not isinstance(geo, Sequence) or isinstance(geo, str) or len(geo) != 2:
         raise field_error(src, "geo_origin", f"must be [lat, lon], got {geo!r}")
     return (_num(src, "geo_origin[0]", geo[0], lo=-90, hi=90), _num(src, "geo_origin[1]", geo[1], lo=-180, hi=180))
+
+
+def _truth(src: str, src_dir: Path | None, t: Any, ov: Mapping[str, Any]) -> TruthConfig:
+    """The ``truth`` block (null or a mapping); --truth SPEC replaces its field. A spec with a file suffix is a
+    truth scoremap file, resolved like ``field``; anything else must be a spec ``core.truth`` knows."""
+    from ..core.truth import TruthError, check_truth_spec
+
+    t = _mapping(src, "truth", t)
+    _check_keys(src, "truth", t, set(TruthConfig.__dataclass_fields__))
+    spec, fsrc = t.get("field"), src
+    if "truth" in ov:
+        spec, fsrc = ov["truth"], OVERRIDES
+    if spec is not None:
+        if not isinstance(spec, str) or not spec.strip():
+            raise field_error(fsrc, "truth.field", f"must be a truth spec or file, got {spec!r}")
+        if Path(spec).suffix and ":" not in spec:
+            spec = _resolve_file(src_dir if fsrc == src else None, spec, fsrc, "truth.field")
+        try:
+            check_truth_spec(spec)
+        except TruthError as exc:
+            raise field_error(fsrc, "truth.field", str(exc)) from None
+    seed = t.get("seed")
+    return TruthConfig(
+        field=spec,
+        noise_std=_num(src, "truth.noise_std", t.get("noise_std", 0.0), lo=0),
+        seed=None if seed is None else _num(src, "truth.seed", seed, lo=0, integer=True),
+    )
+
+
+def truth_seed(fleet: FleetConfig) -> int:
+    """The truth field's and sensor noise's seed: ``truth.seed``, else the mission seed."""
+    return int(fleet.seed if fleet.truth.seed is None else fleet.truth.seed)
 
 
 def _comms(src: str, c: Mapping[str, Any], ov: Mapping[str, Any]) -> CommsConfig:
@@ -520,6 +572,21 @@ def load_field(fleet: FleetConfig) -> Grid:
     if fleet.geo_origin is not None:
         grid = replace(grid, geo_origin=fleet.geo_origin)
     return grid
+
+
+def load_truth(fleet: FleetConfig, grid: Grid) -> Grid | None:
+    """The truth field on the mission grid, exactly as each sensor_sim builds it (None: no ``truth.field``)."""
+    from ..core.grid import GridError
+    from ..core.truth import truth_field
+
+    if fleet.truth.field is None:
+        return None
+    try:
+        return truth_field(grid, fleet.truth.field, seed=truth_seed(fleet))
+    except (GridError, ValueError) as exc:
+        raise field_error(fleet.source, "truth.field", str(exc)) from None
+    except OSError as exc:
+        raise field_error(fleet.source, "truth.field", f"{fleet.truth.field}: {exc.strerror or exc}") from None
 
 
 def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ..nodes import LIFECYCLE_NODES
+from .bag import STORAGES
 from .config import FleetConfigError, load_field, load_fleet, with_starts
 from .processes import PKG, _plain, build_processes
 
@@ -38,6 +39,7 @@ LAUNCH_ARGUMENTS = {
     "record": ("true", "write the rosbag2 bag (true | false)"),
     "autostart": ("true", "lifecycle nodes configure + activate themselves (false: bring them up with "
                   "`ros2 lifecycle set <node> configure|activate`; the mission starts once they are active)"),
+    "storage": ("mcap", "bag storage: mcap (Jazzy's default, Foxglove opens it) | sqlite3"),
 }
 
 
@@ -89,6 +91,8 @@ def fleet_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
         raise LaunchArgumentError(f"unknown launch argument(s) {unknown}; known: {sorted(LAUNCH_ARGUMENTS)}")
     boats = _boats(a["boats"])
     record = _bool("record", a["record"])
+    if a["storage"] not in STORAGES:
+        raise LaunchArgumentError(f"launch argument storage:={a['storage']!r}: must be one of {', '.join(STORAGES)}")
     autostart = _bool("autostart", a["autostart"])
     shared_planner = _params_file(a["planner_params"])
     fleet = load_fleet(a["fleet"] or None, {"boats": boats})
@@ -111,7 +115,7 @@ def fleet_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
             "package": PKG, "executable": s.executable, "name": s.name, "namespace": s.namespace or "/",
             "parameters": params, "arguments": list(s.args), "output": "screen", **timeouts}})
     recorder = {"fleet_file": str(Path(fleet.source).resolve()) if a["fleet"] else "", "boats": boats or 0, "out_dir": a["out_dir"],
-                "record": record}
+                "record": record, "storage": a["storage"]}
     out.append({"kind": "node", "on_exit": ON_EXIT_SHUTDOWN, "node": {
         "package": PKG, "executable": "mission_recorder", "name": "mission_recorder", "namespace": "/",
         "parameters": [recorder], "arguments": [], "output": "screen", **timeouts}})

@@ -24,6 +24,7 @@ from .config import (
     load_field,
     mavlink_port,
     radios_off,
+    truth_seed,
     with_starts,
 )
 
@@ -90,7 +91,8 @@ def build_processes(
     fleet: FleetConfig, grid: Grid | None = None, journal_dir: str | Path | None = None, clock_subscribers: int = 0
 ) -> list[ProcessSpec]:
     """Every process of the mission, in start order: scoremap_publisher, comms_emulator, per boat
-    (simulator or MAVLink chain, then planner), sim_clock last (simulated time starts when it does).
+    (simulator or MAVLink chain, sensor_sim with a ``truth`` field, then planner), sim_clock last (simulated
+    time starts when it does).
 
     ``grid`` (default: loaded from ``fleet.field``) places start cells in the map frame and on the Earth.
     ``journal_dir``: where planners keep their crash-safe journals (None: the planner's default).
@@ -105,6 +107,8 @@ def build_processes(
     specs = [_scoremap_publisher(fleet), _comms_emulator(fleet)]
     for b in fleet.boats:
         specs += _autopilot_chain(fleet, b, grid)
+        if fleet.truth.field is not None:
+            specs.append(_sensor_sim(fleet, b))
         specs.append(ProcessSpec("planner", "planner", f"{PKG}.nodes.planner", f"/{b.name}",
                                  parameters=planner_parameters(fleet, b, journal_dir), boat=b.name))
     clock: dict[str, Any] = {"time_scale": float(fleet.sim.time_scale), "rate": float(fleet.sim.clock_rate)}
@@ -179,13 +183,23 @@ def _autopilot_chain(fleet: FleetConfig, b: BoatConfig, grid: Grid) -> list[Proc
         conn = f"tcp:127.0.0.1:{port}"
     else:
         conn = str(b.connection)
-    specs.append(ProcessSpec(
-        "mavlink_bridge", "mavlink_bridge", f"{PKG}.nodes.mavlink_bridge", ns,
-        parameters={"boat_index": b.index, "connection": conn,
-                    "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME},
-        boat=b.name,
-    ))
+    bridge: dict[str, Any] = {"boat_index": b.index, "connection": conn,
+                              "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME}
+    if fleet.field_options.get("fence"):  # the survey polygon the grid was cut with also fences the autopilot
+        bridge["fence"] = str(Path(str(fleet.field_options["fence"])).expanduser().resolve())
+    specs.append(ProcessSpec("mavlink_bridge", "mavlink_bridge", f"{PKG}.nodes.mavlink_bridge", ns,
+                             parameters=bridge, boat=b.name))
     return specs
+
+
+def _sensor_sim(fleet: FleetConfig, b: BoatConfig) -> ProcessSpec:
+    """Boat ``b``'s simulated sensor: the fleet's truth field (+ noise) at each pose, on ``/<boat>/sensor``."""
+    return ProcessSpec(
+        "sensor_sim", "sensor_sim", f"{PKG}.nodes.sensor_sim", f"/{b.name}",
+        parameters={"boat_index": b.index, "seed": truth_seed(fleet), "truth": str(fleet.truth.field),
+                    "noise_std": float(fleet.truth.noise_std), **_SIM_TIME},
+        boat=b.name,
+    )
 
 
 def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | Path | None) -> dict[str, Any]:

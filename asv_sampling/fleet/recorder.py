@@ -19,7 +19,8 @@ What it does, from the topics alone:
   (wall seconds after the clock started), an operator's ``/fleet/abort`` (std_srvs/Trigger), or a stop request.
   Boats still lost at the end count as failed. When the mission ends its owner stops the planners; the bridges
   put their boats in HOLD as they stop.
-- the report: ``report.json`` (+ ``paths.png``, ``rewards.png``), with the *real* start cells (each boat's first
+- the report: ``report.json`` (+ ``paths.png``, ``rewards.png``, GIS exports; prior- and truth-score rewards with a
+  ``truth`` field), with the *real* start cells (each boat's first
   sampled cell; the configured one only for a boat that never sampled).
 """
 
@@ -272,8 +273,11 @@ class MissionRecorder(MissionJudge):
         from ..nodes.topics import latched_qos
 
         super().__init__(fleet, lost_after=lost_after, log=log, prefix=prefix)
+        from .config import load_truth
+
         self.node = node
         self.grid = grid
+        self.truth = load_truth(fleet, grid)  # the field each sensor_sim measures (None: no truth section)
         self.bag = bag
         self.clock_nodes = int(clock_nodes)
         self._deser = deserialize_message
@@ -371,8 +375,11 @@ class MissionRecorder(MissionJudge):
                 missing.append(f"{ns}/pose publisher")
             if n.count_subscribers(f"{ns}/waypoint") < 2:  # simulator or bridge + recorder
                 missing.append(f"{ns}/waypoint subscriber")
-            if n.count_subscribers(f"{ns}/pose") < 3:  # planner + comms_emulator + recorder
+            sensing = self.truth is not None
+            if n.count_subscribers(f"{ns}/pose") < 3 + sensing:  # planner + comms_emulator + recorder (+ sensor_sim)
                 missing.append(f"{ns}/pose subscribers")
+            if sensing and n.count_publishers(f"{ns}/sensor") < 1:
+                missing.append(f"{ns}/sensor publisher (sensor_sim)")
             if n.count_subscribers(f"{ns}/visits_in") < 2 or n.count_publishers(f"{ns}/visits_in") < 1:
                 missing.append(f"{ns}/visits_in link")
             if n.count_subscribers(f"{ns}/visits_out") < 2:  # comms_emulator + recorder
@@ -436,12 +443,27 @@ class MissionRecorder(MissionJudge):
             "bag": str(out_dir / "bag") if (self.bag is not None and out_dir is not None) else None,
             "bag_messages": dict(self.bag.counts) if self.bag is not None else {},
         }
-        return build_report(self.grid, self.fleet.gamma, boats, self.comms_stats, {**fixed, **dict(extra or {})})
+        truth_info = None
+        if self.truth is not None:
+            from .config import truth_seed
+
+            t = self.fleet.truth
+            truth_info = {"field": t.field, "noise_std": t.noise_std, "seed": truth_seed(self.fleet)}
+        return build_report(self.grid, self.fleet.gamma, boats, self.comms_stats, {**fixed, **dict(extra or {})},
+                            truth=self.truth, truth_info=truth_info)
 
     def write(self, report: Mapping[str, Any], out_dir: Path) -> None:
-        """report.json, then the two plots (a plotting failure must not lose the report)."""
+        """report.json, then the two plots and, on a georeferenced grid, the GIS exports (samples.geojson/.csv,
+        paths.geojson/.kml); a plotting or export failure must not lose the report."""
         write_report(report, out_dir)
         try:
             plot_report(self.grid, report, out_dir)
         except Exception as exc:  # noqa: BLE001 - the report is already on disk
             self.log(f"warning: plots not written: {exc}")
+        if self.grid.geo_origin is not None:
+            from ..core.exports import ExportError, write_exports
+
+            try:
+                write_exports(report, self.grid, out_dir)
+            except (ExportError, OSError) as exc:
+                self.log(f"warning: GIS exports not written: {exc}")

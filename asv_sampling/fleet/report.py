@@ -47,9 +47,16 @@ def build_report(
     boats: Sequence[Mapping[str, Any]],
     comms: Mapping[str, Any] | None,
     extra: Mapping[str, Any] | None = None,
+    truth: Grid | None = None,
+    truth_info: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """report.json content. ``boats``: per boat (index order) name, visited, sampled_at, values (the sensor
-    reading of each sample, optional) and any status fields."""
+    reading of each sample, optional) and any status fields.
+
+    ``truth`` (a rehearsal's truth field, same geometry as ``grid``): the same visited cells are scored on it too,
+    with the same conventions, so ``team.discounted_reward`` (the prior score, what the planners optimised) sits
+    beside ``truth.discounted_reward`` (what the boats really found); ``truth_info`` (spec, noise) is kept with it.
+    """
     visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
     per_disc = [0.0] * len(boats)
     per_total = [0.0] * len(boats)
@@ -104,6 +111,21 @@ def build_report(
             "out_of_range": int(totals.get("out_of_range", 0)),
         },
     }
+    if truth is not None:
+        mt, _ = _evaluate(truth, visited, gamma)
+        t_disc = [0.0] * len(boats)
+        if mt is not None:
+            for k, i in enumerate(nonempty):
+                t_disc[i] = mt["per_boat_discounted"][k]
+                out_boats[i]["truth_discounted_reward"] = t_disc[i]
+        report["truth"] = {
+            **dict(truth_info or {}),
+            "discounted_reward": mt["discounted_reward"] if mt is not None else 0.0,
+            "total_reward": mt["total_reward"] if mt is not None else 0.0,
+            "prior_discounted_reward": report["team"]["discounted_reward"],
+            "prior_total_reward": report["team"]["total_reward"],
+            "per_boat_discounted": t_disc,
+        }
     if extra:
         report.update(extra)
     return report
@@ -129,7 +151,8 @@ def _json_default(o: Any) -> Any:
 
 
 def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
-    """paths.png (field + each boat's path) and rewards.png (cumulative discounted reward vs index and time)."""
+    """paths.png (the raster + each boat's path, scale bar, north arrow) and rewards.png (cumulative discounted
+    reward vs sample index and mission time)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -139,31 +162,16 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     boats = report["boats"]
     gamma = float(report["gamma"])
     colours = plt.get_cmap("tab10")
-    # --- paths
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    field = np.ma.masked_where(~grid.navigable, grid.scores)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.6")
-    h, w = grid.shape
-    im = ax.imshow(field, origin="lower", cmap=cmap, extent=(-0.5, w - 0.5, -0.5, h - 0.5))
-    fig.colorbar(im, ax=ax, shrink=0.8, label="prior score")
-    for i, b in enumerate(boats):
-        v = np.asarray(b["visited"]).reshape(-1, 2)
-        if not len(v):
-            continue
-        col = colours(i % 10)
-        ax.plot(v[:, 1], v[:, 0], "-", color=col, lw=1.6, label=f"{b['name']} ({len(v) - 1} steps)")
-        ax.plot(v[0, 1], v[0, 0], "o", color=col, ms=8, mec="k")
-        ax.plot(v[-1, 1], v[-1, 0], "s", color=col, ms=6, mec="k")
-    ax.set_xlabel("column (east)")
-    ax.set_ylabel("row (north)")
-    ax.set_title(f"fleet paths: team discounted reward {report['team']['discounted_reward']:.2f}")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    p1 = out_dir / "paths.png"
-    fig.savefig(p1, dpi=110)
-    plt.close(fig)
+    # --- paths, on the raster in map metres (scale bar, north arrow): the one path figure of the package
+    from ..core.exports import cell_centres
+    from ..experiments.plots import map_figure, save_map
+
+    lines = [(f"{b['name']} ({max(0, len(b['visited']) - 1)} steps)", cell_centres(grid, b["visited"]))
+             for b in boats]
+    title = f"fleet paths: prior-score reward {report['team']['discounted_reward']:.2f}"
+    if report.get("truth"):
+        title += f", truth-score {report['truth']['discounted_reward']:.2f}"
+    p1 = save_map(map_figure(grid, lines, title), out_dir / "paths.png")
     # --- rewards
     visited = [b["visited"] for b in boats]
     credits = sample_credits(grid, visited, gamma)
@@ -208,8 +216,12 @@ def summary_line(report: Mapping[str, Any], prog: str = "fleet_mission") -> str:
     state = "complete" if report.get("complete") else "PARTIAL"
     wall = report.get("wall_time_s")
     wall_s = f", wall {wall:.1f} s" if isinstance(wall, int | float) and math.isfinite(wall) else ""
+    truth = report.get("truth")
+    truth_s = (f", truth-score reward {truth['discounted_reward']:.3f} (total {truth['total_reward']:.3f})"
+               if truth else "")
+    prior = "prior-score" if truth else "team discounted"
     return (
-        f"{prog} {state}: {len(steps)} boats, steps {steps}, team discounted reward "
-        f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}), overlap {team['overlap']:.3f}, "
+        f"{prog} {state}: {len(steps)} boats, steps {steps}, {prior} reward "
+        f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}){truth_s}, overlap {team['overlap']:.3f}, "
         f"{team['messages']} messages / {team['bytes']} bytes{wall_s}"
     )

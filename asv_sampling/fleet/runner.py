@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..procs import ros_env, spawn_module, stop_process
-from .bag import BagWriter
+from .bag import DEFAULT_STORAGE, BagWriter
 from .config import FleetConfig, with_starts
 from .processes import ProcessSpec, build_processes
 from .recorder import FINAL_SETTLE, READY_TIMEOUT, MissionRecorder
@@ -112,7 +112,7 @@ class MissionRunner:
         grid: Any,
         out_dir: str | Path,
         *,
-        storage: str = "sqlite3",
+        storage: str = DEFAULT_STORAGE,
         record: bool = True,
         log: Callable[[str], None] = print,
         stop_event: threading.Event | None = None,

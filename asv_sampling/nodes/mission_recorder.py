@@ -33,7 +33,7 @@ SPECS = (
     ParamSpec("boats", 0, "number of boats overriding the YAML (0 = the YAML's)", non_negative_int, read_only=True),
     ParamSpec("out_dir", "", f"folder for report.json, plots and bag ('' = {DEFAULT_OUT}/<date-time>); must not "
               "hold a mission yet", read_only=True),
-    ParamSpec("storage", "sqlite3", "bag storage: sqlite3 | mcap", one_of("sqlite3", "mcap"), read_only=True),
+    ParamSpec("storage", "mcap", "bag storage: mcap | sqlite3", one_of("mcap", "sqlite3"), read_only=True),
     ParamSpec("record", True, "write the rosbag2 bag", read_only=True),
     ParamSpec("ready_timeout", 0.0, "wall seconds to wait for the whole graph before giving up (0 = wait as long "
               "as it takes: under ros2 launch a slow start is not an error; what is missing is logged every 15 s)",

@@ -150,3 +150,25 @@ def test_bad_area_files_are_clear_errors(tmp_path):
     far = geojson(tmp_path / "far.geojson", [[[30.0, 10.0], [30.1, 10.0], [30.1, 10.1]]])
     with pytest.raises(LoaderError, match="do not overlap"):
         load_scoremap(tif, fence=far)
+
+
+def test_waypoint_fence_agrees_with_the_mask(tmp_path):
+    """The bridge's fence (WaypointFence) and the grid's mask (area_mask) are one rule: same verdict per cell."""
+    from asv_sampling.core.areas import WaypointFence, area_mask
+
+    tif = tmp_path / "bay.tif"
+    write_bay(tif)
+    fence = geojson(tmp_path / "fence.geojson", [FENCE])
+    keep = geojson(tmp_path / "keep.geojson", [KEEP])
+    g = load_scoremap(tif, cell_size=50.0)
+    wf = WaypointFence(fence, keep)
+    mask = area_mask(g, wf.area)
+    verdicts = np.array([[wf.violation(*g.cell_center((r, c)), g.geo_origin) is None for c in range(g.shape[1])]
+                         for r in range(g.shape[0])])
+    assert np.array_equal(verdicts, mask) and 0 < mask.sum() < mask.size
+    reasons = {wf.violation(*g.cell_center(tuple(rc)), g.geo_origin) for rc in np.argwhere(~mask)}
+    assert any("outside the fence polygon of" in str(r) for r in reasons)
+    assert any("inside a keep-out zone of" in str(r) for r in reasons)
+    assert "no geodetic origin" in wf.violation(0.0, 0.0, None)
+    with pytest.raises(AreaError):
+        WaypointFence(tmp_path / "missing.geojson")

@@ -136,3 +136,39 @@ def test_mission_file_errors(tmp_path):
     rep["boats"][0]["values"] = [1.0]
     with pytest.raises(ExportError, match=r"boats\[0\] \(boat0\).values has 1 entries, visited has 4"):
         samples_geojson(rep, grid())
+
+
+def test_paths_figure_has_metric_axes_a_scale_bar_and_a_north_arrow(tmp_path):
+    """The one path figure (fleet_mission, mission_recorder, plan_survey): checked on its matplotlib artists."""
+    from matplotlib.text import Annotation
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    from asv_sampling.experiments.plots import (
+        NORTH_ARROW_GID,
+        SCALE_BAR_GID,
+        map_figure,
+        nice_length,
+        save_map,
+    )
+    from asv_sampling.fleet.report import build_report, plot_report
+
+    g = grid()
+    cells = [[0, 0], [0, 1], [1, 1], [2, 1]]
+    fig = map_figure(g, [("boat0", cell_centres(g, cells))], "t")
+    ax = fig.axes[0]
+    assert ax.get_xlim() == (-100.0, 100.0) and ax.get_ylim() == (-75.0, 75.0)  # map metres, not cells
+    bars = [a for a in ax.artists if isinstance(a, AnchoredSizeBar) and a.get_gid() == SCALE_BAR_GID]
+    assert len(bars) == 1
+    label = bars[0].txt_label.get_children()[0].get_text()
+    assert label == "20 m" == f"{nice_length(200.0):g} m"  # a round length, at most a fifth of the 200 m width
+    arrows = [t for t in ax.texts if isinstance(t, Annotation) and t.get_gid() == NORTH_ARROW_GID]
+    assert len(arrows) == 1 and arrows[0].get_text() == "N"
+    (head_x, head_y), (tail_x, tail_y) = arrows[0].xy, arrows[0].xyann
+    assert head_x == tail_x and head_y > tail_y  # points up: the map frame's +y is north
+    line = ax.get_lines()[0]
+    assert np.allclose(line.get_xydata(), cell_centres(g, cells))
+    assert save_map(fig, tmp_path / "p.png").stat().st_size > 1000
+    assert nice_length(7000.0) == 1000.0 and nice_length(12.0) == 2.0
+    report = build_report(g, 0.99, [{"name": "boat0", "visited": cells, "sampled_at": [0, 1, 2, 3]}], {})
+    files = plot_report(g, report, tmp_path)
+    assert [f.name for f in files] == ["paths.png", "rewards.png"] and all(f.stat().st_size > 1000 for f in files)

@@ -192,3 +192,49 @@ def test_save_geotiff_round_trip_of_demo_bay(tmp_path):
                 both += 1
                 assert back.scores[cell] == pytest.approx(bay.scores[r, c], abs=0.05)
     assert both > 0.8 * bay.navigable.sum()
+
+
+def test_bathymetry_geotiff_goes_through_the_georeferenced_reader(tmp_path):
+    """kind=bathymetry on a UTM GeoTIFF: the file's CRS and geotransform place the depths, then the depth rule."""
+    tif = tmp_path / "depth_utm.tif"
+    h, w, pix = 40, 60, 10.0
+    cols, rows = np.meshgrid(np.arange(w), np.arange(h))
+    east = E0 + (cols + 0.5) * pix
+    depth = ((east - (E0 + 100.0)) / 20.0).astype(np.float32)  # land (depth <= 0) on the western 100 m, 0..25 m
+    depth[5:15, 30:40] = -9999.0  # a no-data hole in the water
+    with rasterio.open(tif, "w", driver="GTiff", width=w, height=h, count=1, dtype="float32",
+                       crs=rasterio.crs.CRS.from_epsg(EPSG), transform=Affine(pix, 0.0, E0, 0.0, -pix, N0),
+                       nodata=-9999.0) as ds:
+        ds.write(depth[None])
+    g = load_scoremap(tif, kind="bathymetry", cell_size=10.0, max_depth=30.0)
+    assert g.resolution == 10.0 and g.geo_origin is not None  # geometry from the file, not a hand-given one
+    to_utm = Transformer.from_crs("EPSG:4326", f"EPSG:{EPSG}", always_xy=True)
+    checked = 0
+    expected = {}
+    for r, c in np.ndindex(g.shape):
+        lat, lon = geodesy.enu_to_geodetic(*g.cell_center((r, c)), *g.geo_origin)
+        e, n = to_utm.transform(lon, lat)
+        col, row = (e - E0) / pix, (N0 - n) / pix
+        if not (1 <= col < w - 1 and 1 <= row < h - 1) or (4 <= row < 16 and 29 <= col < 41):
+            continue  # edges and around the hole: resampling mixes neighbours
+        expected[(r, c)] = (e - (E0 + 100.0)) / 20.0
+    implied = []
+    for (r, c), d in expected.items():
+        if d < -1.0:
+            assert not g.navigable[r, c], f"land cell {(r, c)} (depth {d:.2f}) is navigable"
+        elif d > 1.0:
+            assert g.navigable[r, c], f"water cell {(r, c)} (depth {d:.2f}) is not navigable"
+            # shallower scores higher, linearly: score = (max_depth - d) / (max_depth - d_lo), one d_lo for all
+            implied.append(30.0 - (30.0 - d) / g.scores[r, c])
+            checked += 1
+    assert np.ptp(implied) < 0.05 and 0.0 <= np.mean(implied) <= 1.0, (min(implied), max(implied))
+    assert checked > 500
+    # the no-data hole is not navigable
+    inv = Transformer.from_crs(f"EPSG:{EPSG}", "EPSG:4326", always_xy=True)
+    lon_h, lat_h = inv.transform(E0 + 35 * pix, N0 - 10 * pix)
+    cell = g.cell_at(*geodesy.geodetic_to_enu(lat_h, lon_h, *g.geo_origin))
+    assert cell is not None and not g.navigable[cell]
+    with pytest.raises(LoaderError, match="resolution/origin come from the GeoTIFF"):
+        load_scoremap(tif, kind="bathymetry", resolution=5.0)
+    elev = load_scoremap(tif, kind="bathymetry", cell_size=20.0)
+    assert elev.resolution == 20.0 and elev.navigable.sum() > 0

@@ -198,3 +198,37 @@ def test_help_and_bad_parameter(ros_env) -> None:
     bad = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mavlink_bridge", "--ros-args", "-p",
                           "connection:=bogus"], capture_output=True, text=True, env=ros_env, timeout=30)
     assert bad.returncode == 2 and "bogus" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def fence_file(tmp_path, x0: float, x1: float, y0: float, y1: float):
+    """A GeoJSON fence polygon over map x in [x0, x1], y in [y0, y1] (lon/lat, RFC 7946 order)."""
+    ring = [list(reversed(enu_to_geodetic(x, y, LAT0, LON0))) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))]
+    p = tmp_path / "fence.geojson"
+    p.write_text(json.dumps({"type": "Polygon", "coordinates": [ring + [ring[0]]]}))
+    return p
+
+
+@pytest.mark.timeout(90)
+def test_fence_polygon_refuses_waypoints_outside_it(harness, ros_env, tmp_path) -> None:
+    """The survey polygon (west half of the grid) fences the autopilot: a navigable cell east of it is refused."""
+    wire: list = []
+    srv = sim_at(12.5, 12.5, wire)
+    proc = start_bridge(ros_env, tmp_path, srv.port, f"fence:={fence_file(tmp_path, -1.0, 30.0, -1.0, 61.0)}")
+    h = harness
+    try:
+        h.spin_until(lambda: h.state.get("armed") and h.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
+        h.waypoint(42.5, 27.5)  # inside the grid, navigable, outside the polygon
+        h.spin_until(lambda: h.state.get("waypoints_refused", 0) == 1, 5.0, "refusal outside the polygon")
+        h.waypoint(22.5, 27.5)  # inside
+        h.spin_until(lambda: h.reached, 30.0, "waypoint_reached inside the fence")
+        assert h.reached == [(22.5, 27.5)] and len(wire) == 1  # only the target inside ever reached the wire
+    finally:
+        rc = stop_process(proc)
+        srv.stop()
+    assert rc == 0
+    assert "outside the fence polygon of" in bridge_log(tmp_path)
+    bad = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mavlink_bridge", "--ros-args", "-p",
+                          f"fence:={tmp_path / 'nope.geojson'}"], capture_output=True, text=True, env=ros_env,
+                         timeout=30)
+    assert bad.returncode == 2 and "fence" in bad.stderr and "nope.geojson" in bad.stderr
+    assert "Traceback" not in bad.stderr

@@ -46,8 +46,8 @@ def test_geotiff_with_fence_to_missions(tmp_path, capsys):
     assert rc == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["boat0.plan", "boat0.waypoints", "boat1.plan", "boat1.waypoints", "boat2.plan",
-                            "boat2.waypoints", "paths.geojson", "paths.kml", "samples.csv", "samples.geojson",
-                            "plan.json"])
+                            "boat2.waypoints", "paths.geojson", "paths.kml", "paths.png", "samples.csv",
+                            "samples.geojson", "plan.json"])
     summary = json.loads((out / "plan.json").read_text())
     assert summary["discounted_reward"] > 0
     shapely.prepare(poly)

@@ -61,3 +61,25 @@ def test_bad_specs_are_clear_errors(tmp_path):
         check_truth_spec(str(tmp_path / "none.tif"))
     with pytest.raises(TruthError, match="noise_std"):
         TruthSensor(demo_bay(), noise_std=-1.0)
+
+
+def test_report_scores_the_same_cells_on_the_prior_and_the_truth():
+    from asv_sampling.core.metrics import evaluate_paths
+    from asv_sampling.fleet.report import build_report, summary_line
+
+    prior = Grid(np.arange(1, 17, dtype=float).reshape(4, 4), resolution=5.0)
+    truth = truth_field(prior, "shifted:5,0")
+    visited = [[[0, 0], [0, 1], [1, 1]], [[2, 2], [2, 3]]]
+    boats = [{"name": f"boat{i}", "visited": v, "sampled_at": list(range(len(v)))} for i, v in enumerate(visited)]
+    r = build_report(prior, 0.9, boats, {}, truth=truth, truth_info={"field": "shifted:5,0", "noise_std": 0.0})
+    mp = evaluate_paths(prior, [np.array(v) for v in visited], 0.9)
+    mt = evaluate_paths(truth, [np.array(v) for v in visited], 0.9)
+    assert r["team"]["discounted_reward"] == mp["discounted_reward"]
+    assert r["truth"]["discounted_reward"] == mt["discounted_reward"] != mp["discounted_reward"]
+    assert r["truth"]["prior_discounted_reward"] == mp["discounted_reward"] and r["truth"]["field"] == "shifted:5,0"
+    assert [b["truth_discounted_reward"] for b in r["boats"]] == mt["per_boat_discounted"]
+    r.update({"complete": True, "wall_time_s": 1.0})
+    line = summary_line(r)
+    assert f"prior-score reward {mp['discounted_reward']:.3f}" in line
+    assert f"truth-score reward {mt['discounted_reward']:.3f}" in line
+    assert "truth" not in build_report(prior, 0.9, boats, {})

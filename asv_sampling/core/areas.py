@@ -261,11 +261,74 @@ def _circles_in_map(circles: Sequence[tuple[float, float, float, bool]], geo_ori
     return out
 
 
+class MapArea:
+    """A :class:`SurveyArea` projected once into the map frame at ``geo_origin``: the one inside/outside rule.
+
+    Why: the grid's navigability mask (:func:`area_mask`, cell centres) and the autopilot bridge's waypoint fence
+    (:meth:`violation`, one target) must agree on what is inside; both ask this class.
+    """
+
+    def __init__(self, area: SurveyArea, geo_origin: tuple[float, float]) -> None:
+        import shapely
+        from shapely import union_all
+
+        self.area = area
+        inside = ([to_map_frame(area.fence, geo_origin)] if area.fence is not None else [])
+        inside += _circles_in_map(area.circles, geo_origin, True)
+        outside = [to_map_frame(z, geo_origin) for z in area.keep_out]
+        outside += _circles_in_map(area.circles, geo_origin, False)
+        self.inside = union_all(inside) if inside else None
+        self.outside = union_all(outside) if outside else None
+        for geom in (self.inside, self.outside):
+            if geom is not None:
+                shapely.prepare(geom)
+
+    def contains(self, x: Any, y: Any) -> np.ndarray:
+        """Map points (arrays) inside the fence and outside every keep-out zone."""
+        import shapely
+
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        mask = shapely.contains_xy(self.inside, x, y) if self.inside is not None else np.ones(x.shape, bool)
+        if self.outside is not None:
+            mask &= ~shapely.contains_xy(self.outside, x, y)
+        return np.asarray(mask)
+
+    def violation(self, x: float, y: float) -> str | None:
+        """Why map point (x, y) is outside the area (None: inside), naming the area's file."""
+        import shapely
+
+        if self.inside is not None and not shapely.contains_xy(self.inside, x, y):
+            return f"outside the fence polygon of {self.area.source}"
+        if self.outside is not None and shapely.contains_xy(self.outside, x, y):
+            return f"inside a keep-out zone of {self.area.source}"
+        return None
+
+
+class WaypointFence:
+    """An autopilot bridge's fence from a polygon file: refuses map-frame targets outside the survey area.
+
+    Why here and not in the bridge: the same polygon that cut the grid (``fence=`` of ``load_scoremap``) must
+    fence the autopilot, with the same rule (:class:`MapArea`). The map frame is placed with the bridge's own
+    ``geo_origin``; the projection is rebuilt only when that origin changes.
+    """
+
+    def __init__(self, fence: str | Path, keep_out: str | Path | Iterable[str | Path] | None = None) -> None:
+        self.area = load_area(fence, keep_out)
+        self._map: MapArea | None = None
+        self._geo: tuple[float, float] | None = None
+
+    def violation(self, x: float, y: float, geo_origin: tuple[float, float] | None) -> str | None:
+        """Why map point (x, y) must not be sent (None: inside); no geodetic origin: refused (cannot be placed)."""
+        if geo_origin is None:
+            return f"no geodetic origin to place the fence polygon of {self.area.source}"
+        geo = (float(geo_origin[0]), float(geo_origin[1]))
+        if self._map is None or self._geo != geo:
+            self._map, self._geo = MapArea(self.area, geo), geo
+        return self._map.violation(x, y)
+
+
 def area_mask(grid: Grid, area: SurveyArea) -> np.ndarray:
     """Cells (grid order) whose centre is inside the fence and outside every keep-out zone."""
-    import shapely
-    from shapely import union_all
-
     if grid.geo_origin is None:
         raise AreaError(
             f"{area.source}: a fence needs a georeferenced grid, but {grid.source} has no geo_origin "
@@ -275,21 +338,7 @@ def area_mask(grid: Grid, area: SurveyArea) -> np.ndarray:
     xs = grid.origin[0] + (np.arange(w) + 0.5) * grid.resolution
     ys = grid.origin[1] + (np.arange(h) + 0.5) * grid.resolution
     cx, cy = np.meshgrid(xs, ys)
-    inside_parts = ([to_map_frame(area.fence, grid.geo_origin)] if area.fence is not None else [])
-    inside_parts += _circles_in_map(area.circles, grid.geo_origin, True)
-    if inside_parts:
-        fence = union_all(inside_parts)
-        shapely.prepare(fence)
-        mask = shapely.contains_xy(fence, cx, cy)
-    else:
-        mask = np.ones((h, w), dtype=bool)
-    outside_parts = [to_map_frame(z, grid.geo_origin) for z in area.keep_out]
-    outside_parts += _circles_in_map(area.circles, grid.geo_origin, False)
-    if outside_parts:
-        zones = union_all(outside_parts)
-        shapely.prepare(zones)
-        mask &= ~shapely.contains_xy(zones, cx, cy)
-    return mask
+    return MapArea(area, grid.geo_origin).contains(cx, cy)
 
 
 def apply_area(grid: Grid, area: SurveyArea) -> Grid:

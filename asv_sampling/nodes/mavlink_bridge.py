@@ -17,8 +17,9 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
 - subscribes ``planner/status`` (String JSON, latched): once its ``state`` is ``done`` or ``failed`` the mission
   is over and ``end_action`` runs: ``loiter`` (default) keeps the boat in GUIDED on its last target, where Rover
   loiters (and leaves it so at exit), ``rtl`` switches to RTL, ``hold`` to HOLD (motors off: the boat drifts).
-- never forwards a waypoint outside the survey fence: the grid bounds shrunk by ``fence_margin`` and the
-  non-navigable cells; a refused waypoint is logged and the last good target kept.
+- never forwards a waypoint outside the survey fence: the grid bounds shrunk by ``fence_margin``, the
+  non-navigable cells and, with ``fence`` (a GeoJSON/KML/``.plan`` polygon file, ``core.areas.WaypointFence``),
+  outside that polygon; a refused waypoint is logged and the last good target kept.
 - with ``auto_arm`` it waits for the vehicle to be ready, sets GUIDED and arms, once per link session (after a
   reboot or reconnect); it does not fight an operator who later switches mode: targets are only sent while the
   vehicle is in GUIDED and armed. Without ``auto_arm`` the operator puts the boat in GUIDED and arms it.
@@ -46,7 +47,7 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from std_msgs.msg import Float64MultiArray, String
 
 from asv_sampling.core.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
-from asv_sampling.core.grid import Grid
+from asv_sampling.core.grid import Grid, GridError
 from asv_sampling.mavlink.client import (
     MODE_GUIDED,
     MODE_HOLD,
@@ -104,6 +105,8 @@ SPECS = (
     ParamSpec("geo_origin", "", "'lat, lon' of map x=y=0 in degrees; '' = take it from /scoremap",
               parsed_by(parse_lat_lon), read_only=True),
     ParamSpec("arrival_radius", 3.0, "distance (m) counted as arrived at the target (vehicle_state)", positive),
+    ParamSpec("fence", "", "survey-area polygon file (GeoJSON, KML, QGC .plan geofence) waypoints must stay in "
+              "('' = the grid and its navigable cells only)", read_only=True),
     ParamSpec("fence_margin", 0.0, "metres the grid bounds are shrunk by for the waypoint fence (>= 0)", non_negative),
     ParamSpec("auto_arm", True, "wait for readiness, set GUIDED and arm on every link session"),
     ParamSpec("connect_timeout", 60.0, "seconds to wait for the first vehicle heartbeat before retrying", positive),
@@ -153,6 +156,14 @@ class MavlinkBridge(Node):
         self._send_lock = threading.Lock()  # one _try_send at a time (ROS callbacks and the supervisor both call it)
         self._geo = parse_lat_lon(self.p["geo_origin"])
         self._geo_from_param = self._geo is not None
+        self._fence = None
+        if self.p["fence"]:
+            from asv_sampling.core.areas import WaypointFence
+
+            try:
+                self._fence = WaypointFence(self.p["fence"])
+            except GridError as exc:  # AreaError: the file, field and value
+                raise ParamError(f"{NAME}: parameter fence: {exc}") from None
         self._grid: Grid | None = None
         self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
         self._sent: tuple[float, float] | None = None  # map target last handed to the client
@@ -262,7 +273,7 @@ class MavlinkBridge(Node):
         cell = grid.cell_at(x, y)
         if cell is None or not grid.is_navigable(cell):
             return f"cell {cell} is not navigable"
-        return None
+        return None if self._fence is None else self._fence.violation(x, y, self._geo)
 
     def _refuse(self, why: str) -> None:
         with self._lock:

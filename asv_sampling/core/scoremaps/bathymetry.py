@@ -1,13 +1,16 @@
 """Bathymetry: depths (metres, positive down) -> scores where shallower water scores higher, land masked.
 
-Read from ``.npy`` (grid order), ``.npz`` (``depth`` plus the ``.npz`` geometry) or a single-band TIFF
-(north-up). The depth band rule is :func:`bathymetry_scores`.
+Read from ``.npy`` (grid order), ``.npz`` (``depth`` plus the ``.npz`` geometry) or a single-band TIFF:
+a georeferenced one (GeoTIFF, CRS + geotransform) goes through ``geotiff.geotiff_band`` (reprojected onto the
+bridge's map frame at ``cell_size``, no-data not navigable, ``fence``/``keep_out`` polygons), a plain one is read
+north-up with a hand-given geometry. The depth band rule is :func:`bathymetry_scores`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,14 +79,76 @@ def load_bathymetry(
     resolution: float | None = None,
     origin: Sequence[float] | None = None,
     geo_origin: Sequence[float] | None = None,
+    cell_size: float | None = None,
+    projection: str | None = None,
+    bbox: Sequence[float] | None = None,
+    resampling: str | None = None,
+    max_misplacement: float | None = None,
+    fence: Any = None,
+    keep_out: Any = None,
 ) -> Grid:
-    """Bathymetry (``.npy`` grid order, ``.npz`` with ``depth`` + geometry, single-band TIFF north-up).
+    """Bathymetry (``.npy`` grid order, ``.npz`` with ``depth`` + geometry, single-band TIFF or GeoTIFF).
 
     Depths are metres positive down; ``elevation=True`` takes heights (negative under water) instead.
     ``nodata`` marks a sentinel value as no-data like NaN. See :func:`bathymetry_scores` for the rule.
+    A georeferenced TIFF takes its geometry from the file: ``cell_size``, ``projection``, ``bbox``,
+    ``resampling``, ``max_misplacement`` as ``load_geotiff`` (None: its defaults), ``geo_origin`` = map x = y = 0 (default the area's
+    centre); ``resolution``/``origin`` are refused there. ``fence``/``keep_out``: polygon files (``core/areas.py``).
     """
     p = Path(path)
     require_file(p, "bathymetry")
+    src = str(p)
+    suffix = p.suffix.lower()
+    geo_options = {"cell_size": cell_size, "projection": projection, "bbox": bbox, "resampling": resampling,
+                   "max_misplacement": max_misplacement}
+    if suffix in (".tif", ".tiff"):
+        from .geotiff import is_georeferenced
+
+        if is_georeferenced(p):
+            return _georeferenced(p, geo_options, min_depth=min_depth, max_depth=max_depth, deep=deep,
+                                  elevation=elevation, nodata=nodata, resolution=resolution, origin=origin,
+                                  geo_origin=geo_origin, fence=fence, keep_out=keep_out)
+    given = [k for k, v in geo_options.items() if v is not None]
+    if given:
+        raise LoaderError(f"{src}: option(s) {', '.join(given)} apply to georeferenced rasters (GeoTIFF) only")
+    grid = _plain_bathymetry(p, min_depth=min_depth, max_depth=max_depth, deep=deep, elevation=elevation,
+                             nodata=nodata, resolution=resolution, origin=origin, geo_origin=geo_origin)
+    if fence is not None or keep_out is not None:
+        from ..areas import apply_area, load_area
+
+        grid = apply_area(grid, load_area(fence, keep_out))
+    return grid
+
+
+def _georeferenced(p: Path, geo_options: dict[str, Any], *, min_depth: float, max_depth: float | None, deep: str,
+                   elevation: bool, nodata: float | None, resolution: float | None, origin: Sequence[float] | None,
+                   geo_origin: Sequence[float] | None, fence: Any, keep_out: Any) -> Grid:
+    """A GeoTIFF of depths: the file's geometry, reprojected like a score GeoTIFF, then the bathymetry rule."""
+    from .geotiff import band_grid, geotiff_band
+
+    src = str(p)
+    if resolution is not None or origin is not None:
+        raise LoaderError(f"{src}: resolution/origin come from the GeoTIFF's geotransform; use cell_size "
+                          "(metres) and geo_origin (lat, lon) instead")
+    band = geotiff_band(p, raw=True, geo_origin=geo_origin, nodata=nodata, fence=fence, keep_out=keep_out,
+                        **{k: v for k, v in geo_options.items() if v is not None})
+    d = -band.values if elevation else band.values
+    scores, nav = bathymetry_scores(d, min_depth=min_depth, max_depth=max_depth, deep=deep, source=src)
+    return band_grid(band, scores, nav)
+
+
+def _plain_bathymetry(
+    p: Path,
+    *,
+    min_depth: float,
+    max_depth: float | None,
+    deep: str,
+    elevation: bool,
+    nodata: float | None,
+    resolution: float | None,
+    origin: Sequence[float] | None,
+    geo_origin: Sequence[float] | None,
+) -> Grid:
     src = str(p)
     suffix = p.suffix.lower()
     data: dict[str, np.ndarray] = {}

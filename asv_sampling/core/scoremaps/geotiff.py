@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,23 @@ def _quiet_gdal() -> Any:
     return rasterio.Env(CPL_LOG="/dev/null", CPL_DEBUG=False)
 
 
+@dataclass(frozen=True)
+class GeoBand:
+    """One band resampled onto the map-frame grid: ``values`` in grid order (row 0 south), NaN = no data.
+
+    Why separate from the Grid: a score band (:func:`load_geotiff`) and a depth band (georeferenced bathymetry)
+    share the reading and reprojection, and differ only in how values become scores. ``area``: the fence and
+    keep-out polygons still to apply to the grid.
+    """
+
+    values: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    geo_origin: tuple[float, float]
+    area: Any
+    source: str
+
+
 def load_geotiff(
     path: str | Path,
     *,
@@ -91,6 +109,44 @@ def load_geotiff(
     ``fence`` (a polygon file or :class:`~asv_sampling.core.areas.SurveyArea`, see ``core/areas.py``), whose
     outside and ``keep_out`` polygons become non-navigable. ``nodata`` overrides the file's no-data value.
     """
+    band = geotiff_band(
+        path, expression=expression, clip_negative=clip_negative, band_names=band_names, cell_size=cell_size,
+        projection=projection, geo_origin=geo_origin, bbox=bbox, resampling=resampling, nodata=nodata,
+        max_misplacement=max_misplacement, fence=fence, keep_out=keep_out,
+    )
+    nav = np.isfinite(band.values)
+    return band_grid(band, np.where(nav, np.nan_to_num(band.values, nan=0.0), 0.0), nav)
+
+
+def band_grid(band: GeoBand, scores: np.ndarray, navigable: np.ndarray) -> Grid:
+    """The Grid of a :class:`GeoBand` given its scores and navigability (grid order), fence applied."""
+    grid = Grid(scores, navigable, band.resolution, band.origin, band.geo_origin, source=band.source)
+    if band.area is not None:
+        from ..areas import apply_area
+
+        grid = apply_area(grid, band.area)
+    return grid
+
+
+def geotiff_band(
+    path: str | Path,
+    *,
+    raw: bool = False,
+    expression: str | None = None,
+    clip_negative: bool = False,
+    band_names: Sequence[str] | None = None,
+    cell_size: float | None = None,
+    projection: str = "enu",
+    geo_origin: Sequence[float] | None = None,
+    bbox: Sequence[float] | None = None,
+    resampling: str = "bilinear",
+    nodata: float | None = None,
+    max_misplacement: float | None = None,
+    fence: Any = None,
+    keep_out: Any = None,
+) -> GeoBand:
+    """The file's score band (or, ``raw=True``, its single band's values as they are: depths may be negative)
+    on the map-frame grid; options as :func:`load_geotiff`."""
     import rasterio
     from affine import Affine
     from rasterio.enums import Resampling
@@ -146,7 +202,12 @@ def load_geotiff(
     if not valid.any():
         what = f"nodata {nodata if nodata is not None else file_nodata!r}"
         raise LoaderError(f"{src}: every pixel of the {valid.shape[0]}x{valid.shape[1]} window is no-data ({what})")
-    scores = _score_pixels(data, valid, colour, expr, band_names, clip_negative, src)
+    if raw:
+        if data.shape[0] != 1:
+            raise LoaderError(f"{src}: a single-band raster is needed here, got {data.shape[0]} bands")
+        scores = np.where(valid, data[0], np.nan)
+    else:
+        scores = _score_pixels(data, valid, colour, expr, band_names, clip_negative, src)
     x0, y0, w, h = _target_grid(dst_crs, read_box, cs, src)
     values, inside = _resample(scores, valid, src_transform, crs, dst_crs, x0, y0, w, h, cs, resampling)
     if projection == "utm":
@@ -159,13 +220,7 @@ def load_geotiff(
     nav = inside & np.isfinite(values)
     if not nav.any():
         raise LoaderError(f"{src}: no valid pixel falls on the {h}x{w} grid of {cs:g} m cells")
-    grid_scores = np.where(nav, np.nan_to_num(values, nan=0.0), 0.0)
-    grid = Grid(np.flipud(grid_scores), np.flipud(nav), cs, origin, (lat0, lon0), source=src)
-    if area is not None:
-        from ..areas import apply_area
-
-        grid = apply_area(grid, area)
-    return grid
+    return GeoBand(np.flipud(np.where(nav, values, np.nan)), cs, origin, (lat0, lon0), area, src)
 
 
 # ---------------------------------------------------------------------------------------------------------

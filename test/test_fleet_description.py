@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -137,6 +138,48 @@ def test_build_processes_sim_fleet():
     assert doc["/boat1/kinematic_sim"]["ros__parameters"]["max_speed"] == f.sim.max_speed
     assert sim1.ros_args("/x.yaml") == ["--ros-args", "-r", "__node:=kinematic_sim", "-r", "__ns:=/boat1",
                                         "--params-file", "/x.yaml"]
+
+
+def test_truth_section_adds_a_sensor_sim_per_boat(tmp_path):
+    """truth: off by default; with a field every boat gets a sensor_sim measuring it (the truth seed: the mission's)."""
+    from asv_sampling.fleet.config import load_truth
+
+    g = _grid()
+    assert load_fleet().truth.field is None  # the shipped default rehearses on the prior alone
+    assert all(s.name != "sensor_sim" for s in build_processes(fleet_from_dict({"n_boats": 2}), g))
+    f = fleet_from_dict({"n_boats": 2, "seed": 7, "start": "2,3", "truth": {"field": "shifted:8,0", "noise_std": 0.1}})
+    specs = build_processes(f, g)
+    assert [s.key for s in specs][2:5] == ["boat0_kinematic_sim", "boat0_sensor_sim", "boat0_planner"]
+    sensor1 = next(s for s in specs if s.key == "boat1_sensor_sim")
+    assert importlib.util.find_spec(sensor1.module) is not None and sensor1.namespace == "/boat1"
+    assert sensor1.parameters == {"boat_index": 1, "seed": 7, "truth": "shifted:8,0", "noise_std": 0.1,
+                                  "use_sim_time": True}
+    assert f.to_dict()["truth"] == {"field": "shifted:8,0", "noise_std": 0.1, "seed": None}
+    truth = load_truth(f, g)
+    assert truth.shape == g.shape and not np.array_equal(truth.scores, g.scores)
+    # a truth file resolves like the field; the command line replaces the spec
+    (tmp_path / "truth.npz").write_bytes(b"")
+    f2 = fleet_from_dict({"truth": {"field": "truth.npz", "seed": 3}}, src_dir=tmp_path,
+                         overrides={"truth": None})
+    assert f2.truth.field == str((tmp_path / "truth.npz").resolve()) and f2.truth.seed == 3
+    assert fleet_from_dict({}, overrides={"truth": "reef"}).truth.field == "reef"
+    for raw, needle in (({"truth": {"field": "nonsense"}}, "'truth.field'"),
+                        ({"truth": {"noise_std": -1}}, "'truth.noise_std': must be >= 0"),
+                        ({"truth": {"feild": "prior"}}, "unknown field(s) ['feild'] in truth"),
+                        ({"truth": {"field": "missing.npz"}}, "does not exist")):
+        with pytest.raises(FleetConfigError, match=re.escape(needle)):
+            fleet_from_dict(raw, src="f.yaml", src_dir=tmp_path)
+
+
+def test_the_grid_fence_also_fences_the_bridges(tmp_path):
+    fence = tmp_path / "area.geojson"
+    fence.write_text("{}")
+    f = fleet_from_dict({"n_boats": 1, "autopilot": "mavlink-sim", "field_options": {"fence": str(fence)}})
+    bridge = next(s for s in build_processes(f, _grid()) if s.name == "mavlink_bridge")
+    assert bridge.parameters["fence"] == str(fence.resolve())
+    plain = next(s for s in build_processes(fleet_from_dict({"autopilot": "mavlink-sim"}), _grid())
+                 if s.name == "mavlink_bridge")
+    assert "fence" not in plain.parameters
 
 
 def test_range_zero_turns_planner_broadcasts_off():

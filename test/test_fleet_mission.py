@@ -259,3 +259,44 @@ def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_
     assert report["end_reason"] == "aborted: operator request on /fleet/abort" and not report["complete"]
     assert not report["interrupted"] and 4 <= len(report["boats"][0]["visited"]) < 301
     assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
+
+
+@pytest.mark.timeout(180)
+def test_truth_field_rehearsal_records_measured_values_in_report_bag_and_exports(ros_env, tmp_path, theta_file):
+    """truth: a sensor_sim per boat measures a shifted truth; every sample carries its value (report, MCAP bag,
+    samples.geojson) and the report scores the same visited cells on the prior and on the truth."""
+    from asv_sampling.core.metrics import evaluate_paths
+    from asv_sampling.core.truth import TruthSensor, truth_field
+    from asv_sampling.fleet.bag import read_bag
+
+    spec, noise = "shifted:15,10", 0.05
+    cfg = _fleet_yaml(tmp_path, theta_file, n_boats=2, truth={"field": spec, "noise_std": noise})
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0", "--horizon", "12", "--seed", "6",
+                     "--start", "random")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert report["complete"]
+    grid = load_scoremap(FIELD)
+    truth = truth_field(grid, spec, seed=6)
+    for i, b in enumerate(report["boats"]):
+        sensor = TruthSensor(truth, noise_std=noise, seed=6, boat_index=i)
+        want = [sensor.measure(*grid.cell_center(tuple(c))) for c in b["visited"]]
+        assert len(b["values"]) == len(b["visited"]) == 13 and None not in b["values"]
+        assert b["values"] == pytest.approx(want, abs=1e-12), f"{b['name']}: values are not the truth at its cells"
+    paths = [np.asarray(b["visited"]) for b in report["boats"]]
+    assert report["team"]["discounted_reward"] == pytest.approx(evaluate_paths(grid, paths, 0.99)["discounted_reward"])
+    t = report["truth"]
+    assert t["field"] == spec and t["noise_std"] == noise and t["seed"] == 6
+    assert t["discounted_reward"] == pytest.approx(evaluate_paths(truth, paths, 0.99)["discounted_reward"])
+    assert t["discounted_reward"] != pytest.approx(report["team"]["discounted_reward"])  # a wrong prior shows
+    assert f"truth-score reward {t['discounted_reward']:.3f}" in r.stdout and "prior-score reward" in r.stdout
+    out = tmp_path / "out"
+    assert list((out / "bag").glob("*.mcap")), "the bag is MCAP by default"
+    bag = read_bag(out / "bag")  # rosbags reads the MCAP back, sensor readings included
+    for i, b in enumerate(report["boats"]):
+        readings = bag[f"/boat{i}/sensor"]
+        assert len(readings) >= len(b["values"]) and readings[0][1].header.frame_id == "map"
+        measured = {round(m.temperature, 12) for _, m in readings}
+        assert {round(v, 12) for v in b["values"]} <= measured
+        assert all(m.variance == pytest.approx(noise**2) for _, m in readings)
+    features = json.loads((out / "samples.geojson").read_text())["features"]
+    assert len(features) == 26 and all(f["properties"]["value"] is not None for f in features)

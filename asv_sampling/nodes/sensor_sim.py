@@ -11,7 +11,9 @@ a consumer can refuse stale values and a bag replays them in order) and ``varian
 ``temperature`` carries the measured value in the truth field's units (water temperature is the common ASV
 case; for other quantities the field name is a misnomer, the units are the truth file's). ``header.frame_id``
 is ``map``. No message is sent for a pose off the grid or on land. Noise is keyed on (seed, boat, cell): reruns
-give the same values.
+give the same values. The ``sensor`` publisher is created once the first truth field is built, so a publisher
+in the graph means readings will follow every pose (the mission recorder waits for it before starting the clock:
+at x20 a boat's first sample lasts a fraction of a wall second).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ class SensorSim(Node):
         self._Temperature = Temperature
         self.sensor: Any = None
         self.published = 0
-        self.pub = self.create_publisher(Temperature, topics.SENSOR, topics.sensor_qos())
+        self.pub: Any = None  # created with the first truth field (see the module docstring)
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
         self.create_subscription(PoseStamped, topics.POSE, self._on_pose, topics.pose_qos())
         self.get_logger().info(f"sensor_sim boat {self.p['boat_index']}: truth {self.p['truth']!r}, "
@@ -71,6 +73,8 @@ class SensorSim(Node):
             return
         self.sensor = TruthSensor(truth, noise_std=float(self.p["noise_std"]), seed=int(self.p["seed"]),
                                   boat_index=int(self.p["boat_index"]))
+        if self.pub is None:
+            self.pub = self.create_publisher(self._Temperature, topics.SENSOR, topics.sensor_qos())
         self.get_logger().info(f"truth field {truth.source} on scoremap version {version} ({prior.shape[0]}x{prior.shape[1]})")
 
     def _on_pose(self, msg: Any) -> None:

@@ -213,7 +213,8 @@ def test_fence_polygon_refuses_waypoints_outside_it(harness, ros_env, tmp_path) 
     """The survey polygon (west half of the grid) fences the autopilot: a navigable cell east of it is refused."""
     wire: list = []
     srv = sim_at(12.5, 12.5, wire)
-    proc = start_bridge(ros_env, tmp_path, srv.port, f"fence:={fence_file(tmp_path, -1.0, 30.0, -1.0, 61.0)}")
+    proc = start_bridge(ros_env, tmp_path, srv.port, f"fence:={fence_file(tmp_path, -1.0, 30.0, -1.0, 61.0)}",
+                        "upload_fence:=true")
     h = harness
     try:
         h.spin_until(lambda: h.state.get("armed") and h.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
@@ -222,6 +223,12 @@ def test_fence_polygon_refuses_waypoints_outside_it(harness, ros_env, tmp_path) 
         h.waypoint(22.5, 27.5)  # inside
         h.spin_until(lambda: h.reached, 30.0, "waypoint_reached inside the fence")
         assert h.reached == [(22.5, 27.5)] and len(wire) == 1  # only the target inside ever reached the wire
+        # ... and the autopilot holds the same polygon as its own geofence (4 inclusion vertices)
+        h.spin_until(lambda: len(srv.sim.fence.items) == 4, 10.0, "the geofence upload")
+        fence_lat_lon = sorted((round(it.lat, 6), round(it.lon, 6)) for it in srv.sim.fence.items)
+        want = sorted((round(la, 6), round(lo, 6)) for la, lo in (enu_to_geodetic(x, y, LAT0, LON0) for x, y in
+                                                                  ((-1.0, -1.0), (30.0, -1.0), (30.0, 61.0), (-1.0, 61.0))))
+        assert fence_lat_lon == want
     finally:
         rc = stop_process(proc)
         srv.stop()

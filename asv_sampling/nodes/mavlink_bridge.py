@@ -19,7 +19,8 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
   loiters (and leaves it so at exit), ``rtl`` switches to RTL, ``hold`` to HOLD (motors off: the boat drifts).
 - never forwards a waypoint outside the survey fence: the grid bounds shrunk by ``fence_margin``, the
   non-navigable cells and, with ``fence`` (a GeoJSON/KML/``.plan`` polygon file, ``core.areas.WaypointFence``),
-  outside that polygon; a refused waypoint is logged and the last good target kept.
+  outside that polygon; a refused waypoint is logged and the last good target kept. With ``upload_fence`` the
+  same polygon (and its keep-out zones) is uploaded once as the autopilot's own geofence (mission protocol).
 - with ``auto_arm`` it waits for the vehicle to be ready, sets GUIDED and arms, once per link session (after a
   reboot or reconnect); it does not fight an operator who later switches mode: targets are only sent while the
   vehicle is in GUIDED and armed. Without ``auto_arm`` the operator puts the boat in GUIDED and arms it.
@@ -107,6 +108,8 @@ SPECS = (
     ParamSpec("arrival_radius", 3.0, "distance (m) counted as arrived at the target (vehicle_state)", positive),
     ParamSpec("fence", "", "survey-area polygon file (GeoJSON, KML, QGC .plan geofence) waypoints must stay in "
               "('' = the grid and its navigable cells only)", read_only=True),
+    ParamSpec("upload_fence", False, "upload the fence polygon as the autopilot's geofence once connected",
+              read_only=True),
     ParamSpec("fence_margin", 0.0, "metres the grid bounds are shrunk by for the waypoint fence (>= 0)", non_negative),
     ParamSpec("auto_arm", True, "wait for readiness, set GUIDED and arm on every link session"),
     ParamSpec("connect_timeout", 60.0, "seconds to wait for the first vehicle heartbeat before retrying", positive),
@@ -324,6 +327,8 @@ class MavlinkBridge(Node):
         while not self._stop.is_set():
             try:
                 self.client.connect(self.p["connect_timeout"])
+                if self._fence is not None and self.p["upload_fence"]:
+                    self._upload_fence()
                 break
             except MavlinkError as exc:
                 log.warning(f"{exc}; retrying")
@@ -358,6 +363,17 @@ class MavlinkBridge(Node):
                 self._apply_end_action()
             self._publish_state()
             self._stop.wait(0.05)
+
+    def _upload_fence(self) -> None:
+        """The fence polygon as the vehicle's geofence (FENCE mission type); a failure is logged, not fatal."""
+        from asv_sampling.mavlink.mission import MAV_MISSION_TYPE_FENCE, MissionUploadError, fence_items
+
+        try:
+            items = fence_items(self._fence.area)
+            self.client.mission().upload(items, mission_type=MAV_MISSION_TYPE_FENCE)
+            self.get_logger().info(f"geofence uploaded: {len(items)} items from {self._fence.area.source}")
+        except MissionUploadError as exc:
+            self.get_logger().error(f"geofence not uploaded: {exc}")
 
     def _ended_away(self) -> bool:
         """The mission is over and end_action took the boat out of GUIDED (rtl, hold): no more engaging."""

@@ -209,7 +209,7 @@ def map_figure(
     ax.set_ylabel("north (m)")
     geo = getattr(grid, "geo_origin", None)
     if geo is not None:
-        ax.text(0.01, -0.11, f"map origin {geo[0]:.6f}, {geo[1]:.6f} (WGS-84); cells {res:g} m",
+        ax.text(0.0, -0.15, f"map origin {geo[0]:.6f}, {geo[1]:.6f} (WGS-84); cells {res:g} m",
                 transform=ax.transAxes, fontsize=7, color="0.3")
     length = nice_length(extent[1] - extent[0])
     bar = AnchoredSizeBar(ax.transData, length, _metres(length), "lower left", pad=0.4, borderpad=0.6,

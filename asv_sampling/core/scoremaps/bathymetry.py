@@ -1,9 +1,9 @@
 """Bathymetry: depths (metres, positive down) -> scores where shallower water scores higher, land masked.
 
 Read from ``.npy`` (grid order), ``.npz`` (``depth`` plus the ``.npz`` geometry) or a single-band TIFF:
-a georeferenced one (GeoTIFF, CRS + geotransform) goes through ``geotiff.geotiff_band`` (reprojected onto the
-bridge's map frame at ``cell_size``, no-data not navigable, ``fence``/``keep_out`` polygons), a plain one is read
-north-up with a hand-given geometry. The depth band rule is :func:`bathymetry_scores`.
+a georeferenced one (GeoTIFF, CRS + geotransform) goes through ``geotiff.load_geotiff`` with a ``band_rule``
+(reprojected onto the bridge's map frame at ``cell_size``, no-data not navigable, ``fence``/``keep_out``
+polygons), a plain one is read north-up with a hand-given geometry. The depth band rule is :func:`bathymetry_scores`.
 """
 
 from __future__ import annotations
@@ -124,17 +124,19 @@ def _georeferenced(p: Path, geo_options: dict[str, Any], *, min_depth: float, ma
                    elevation: bool, nodata: float | None, resolution: float | None, origin: Sequence[float] | None,
                    geo_origin: Sequence[float] | None, fence: Any, keep_out: Any) -> Grid:
     """A GeoTIFF of depths: the file's geometry, reprojected like a score GeoTIFF, then the bathymetry rule."""
-    from .geotiff import band_grid, geotiff_band
+    from .geotiff import load_geotiff
 
     src = str(p)
     if resolution is not None or origin is not None:
         raise LoaderError(f"{src}: resolution/origin come from the GeoTIFF's geotransform; use cell_size "
                           "(metres) and geo_origin (lat, lon) instead")
-    band = geotiff_band(p, raw=True, geo_origin=geo_origin, nodata=nodata, fence=fence, keep_out=keep_out,
+
+    def rule(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return bathymetry_scores(-depth if elevation else depth, min_depth=min_depth, max_depth=max_depth,
+                                 deep=deep, source=src)
+
+    return load_geotiff(p, geo_origin=geo_origin, nodata=nodata, fence=fence, keep_out=keep_out, band_rule=rule,
                         **{k: v for k, v in geo_options.items() if v is not None})
-    d = -band.values if elevation else band.values
-    scores, nav = bathymetry_scores(d, min_depth=min_depth, max_depth=max_depth, deep=deep, source=src)
-    return band_grid(band, scores, nav)
 
 
 def _plain_bathymetry(

@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,21 +68,7 @@ def _quiet_gdal() -> Any:
     return rasterio.Env(CPL_LOG="/dev/null", CPL_DEBUG=False)
 
 
-@dataclass(frozen=True)
-class GeoBand:
-    """One band resampled onto the map-frame grid: ``values`` in grid order (row 0 south), NaN = no data.
-
-    Why separate from the Grid: a score band (:func:`load_geotiff`) and a depth band (georeferenced bathymetry)
-    share the reading and reprojection, and differ only in how values become scores. ``area``: the fence and
-    keep-out polygons still to apply to the grid.
-    """
-
-    values: np.ndarray
-    resolution: float
-    origin: tuple[float, float]
-    geo_origin: tuple[float, float]
-    area: Any
-    source: str
+BandRule = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def load_geotiff(
@@ -101,6 +86,7 @@ def load_geotiff(
     max_misplacement: float | None = None,
     fence: Any = None,
     keep_out: Any = None,
+    band_rule: BandRule | None = None,
 ) -> Grid:
     """A georeferenced raster resampled onto square ``cell_size`` metre cells in the map frame.
 
@@ -108,45 +94,9 @@ def load_geotiff(
     pixel size in metres. ``bbox = [lon_min, lat_min, lon_max, lat_max]`` (WGS-84) crops the area, as does a
     ``fence`` (a polygon file or :class:`~asv_sampling.core.areas.SurveyArea`, see ``core/areas.py``), whose
     outside and ``keep_out`` polygons become non-navigable. ``nodata`` overrides the file's no-data value.
+    ``band_rule`` (georeferenced bathymetry): the single band's resampled values as they are (grid order, NaN =
+    no data; depths may be negative) -> (scores, navigable), instead of a band expression.
     """
-    band = geotiff_band(
-        path, expression=expression, clip_negative=clip_negative, band_names=band_names, cell_size=cell_size,
-        projection=projection, geo_origin=geo_origin, bbox=bbox, resampling=resampling, nodata=nodata,
-        max_misplacement=max_misplacement, fence=fence, keep_out=keep_out,
-    )
-    nav = np.isfinite(band.values)
-    return band_grid(band, np.where(nav, np.nan_to_num(band.values, nan=0.0), 0.0), nav)
-
-
-def band_grid(band: GeoBand, scores: np.ndarray, navigable: np.ndarray) -> Grid:
-    """The Grid of a :class:`GeoBand` given its scores and navigability (grid order), fence applied."""
-    grid = Grid(scores, navigable, band.resolution, band.origin, band.geo_origin, source=band.source)
-    if band.area is not None:
-        from ..areas import apply_area
-
-        grid = apply_area(grid, band.area)
-    return grid
-
-
-def geotiff_band(
-    path: str | Path,
-    *,
-    raw: bool = False,
-    expression: str | None = None,
-    clip_negative: bool = False,
-    band_names: Sequence[str] | None = None,
-    cell_size: float | None = None,
-    projection: str = "enu",
-    geo_origin: Sequence[float] | None = None,
-    bbox: Sequence[float] | None = None,
-    resampling: str = "bilinear",
-    nodata: float | None = None,
-    max_misplacement: float | None = None,
-    fence: Any = None,
-    keep_out: Any = None,
-) -> GeoBand:
-    """The file's score band (or, ``raw=True``, its single band's values as they are: depths may be negative)
-    on the map-frame grid; options as :func:`load_geotiff`."""
     import rasterio
     from affine import Affine
     from rasterio.enums import Resampling
@@ -202,7 +152,7 @@ def geotiff_band(
     if not valid.any():
         what = f"nodata {nodata if nodata is not None else file_nodata!r}"
         raise LoaderError(f"{src}: every pixel of the {valid.shape[0]}x{valid.shape[1]} window is no-data ({what})")
-    if raw:
+    if band_rule is not None:
         if data.shape[0] != 1:
             raise LoaderError(f"{src}: a single-band raster is needed here, got {data.shape[0]} bands")
         scores = np.where(valid, data[0], np.nan)
@@ -220,7 +170,18 @@ def geotiff_band(
     nav = inside & np.isfinite(values)
     if not nav.any():
         raise LoaderError(f"{src}: no valid pixel falls on the {h}x{w} grid of {cs:g} m cells")
-    return GeoBand(np.flipud(np.where(nav, values, np.nan)), cs, origin, (lat0, lon0), area, src)
+    values, nav = np.flipud(np.where(nav, values, np.nan)), np.flipud(nav)
+    if band_rule is not None:
+        scores, rule_nav = band_rule(values)
+        nav = nav & np.asarray(rule_nav, dtype=bool)
+    else:
+        scores = values
+    grid = Grid(np.where(nav, np.nan_to_num(scores, nan=0.0), 0.0), nav, cs, origin, (lat0, lon0), source=src)
+    if area is not None:
+        from ..areas import apply_area
+
+        grid = apply_area(grid, area)
+    return grid
 
 
 # ---------------------------------------------------------------------------------------------------------

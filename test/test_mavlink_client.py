@@ -461,3 +461,96 @@ def test_rtl_drives_home_and_loiters_there_hold_drifts(server) -> None:
         assert geodetic_to_enu(srv.sim.lat, srv.sim.lon, LAT0, LON0)[0] - x1 > 0.3 * 20.0 * 0.8
     finally:
         c.close()
+
+
+# ----- what real SITL showed (issue 10): the pre-fix GPS glitch, stream requests lost while initialising ----------
+@pytest.mark.timeout(40)
+def test_a_fix_below_3d_never_becomes_a_position(server) -> None:
+    """SITL sends one GPS_RAW_INT with fix_type 1 ~70 km off just before its fix; a GPS that drops below 3D leaves
+    GLOBAL_POSITION_INT running on the EKF's dead reckoning. Neither is a position."""
+    srv = server(boot_until=3.9)  # gps_fix_s 4.0: held inside the second before the fix, where the glitch comes
+    c = MavlinkClient(srv.connection_string)
+    gps: list = []
+    positions: list = []
+    c.add_listener(lambda m: gps.append(m) if m.get_type() == "GPS_RAW_INT" else
+                   positions.append(m) if m.get_type() == "GLOBAL_POSITION_INT" else None)
+    try:
+        c.connect(5.0)
+        wait_until(lambda: any(m.fix_type == 1 and m.lat != 0 for m in gps), 10.0, "the pre-fix glitch")
+        glitch = next(m for m in gps if m.fix_type == 1 and m.lat != 0)
+        assert sim_distance((glitch.lat * 1e-7, glitch.lon * 1e-7), (LAT0, LON0)) > 60_000.0
+        assert c.state().lat is None and not c.state().position_valid
+        srv.sim.boot_until = None
+        st = c.wait_ready(15.0)
+        wait_until(lambda: c.state().position_valid, 5.0, "a real position")
+        assert sim_distance((c.state().lat, c.state().lon), (LAT0, LON0)) < 1.0 and st.fix_type >= 3
+        # The GPS loses its fix: the autopilot keeps streaming an (EKF) position, which is not taken.
+        srv.sim.gps_outage = True
+        wait_until(lambda: c.state().fix_type == 1, 10.0, "fix_type 1 reported")
+        n = len(positions)
+        wait_until(lambda: len(positions) > n + 3, 10.0, "positions during the outage")
+        assert all(m.lat != 0 for m in positions[n:])  # the vehicle did send positions...
+        assert not c.state().position_valid  # ...and none of them counts
+        srv.sim.gps_outage = False
+        wait_until(lambda: c.state().position_valid, 10.0, "positions again after the fix")
+    finally:
+        c.close()
+
+
+@pytest.mark.timeout(40)
+def test_stream_requests_lost_while_initialising_are_sent_again(server) -> None:
+    """Requests ACKed and dropped by an initialising autopilot (default rates 1 Hz, as SITL) are sent again after
+    the first believed heartbeat; a stream turned down later (another GCS) is noticed and asked for again."""
+    srv = server(fast_cfg(default_stream_hz=1.0), boot_until=0.6)  # held INITIALISING (init_s 1.0)
+    c = MavlinkClient(srv.connection_string, position_rate_hz=5.0)
+    other = None
+    try:
+        c.connect(5.0)
+        wait_until(lambda: srv.sim.streams_lost >= 7, 10.0, "the first requests ACKed and lost")
+        assert srv.sim.intervals[33] == pytest.approx(1.0)  # GLOBAL_POSITION_INT still at its default
+        srv.sim.boot_until = None
+        wait_until(lambda: c.state().mode is not None, 10.0, "boot finished")
+        wait_until(lambda: srv.sim.intervals.get(33) == pytest.approx(0.2), 10.0, "5 Hz positions after boot")
+        wait_until(lambda: not c.short_streams(), 10.0, "every stream at its asked rate")
+        # Another ground station turns positions down to 1 Hz: the client sees the rate fall and asks again.
+        other = mavutil.mavlink_connection(srv.connection_string, source_system=254, source_component=190)
+        other.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 33, 1e6, 0, 0, 0, 0, 0)
+        wait_until(lambda: srv.sim.intervals.get(33) == pytest.approx(1.0), 10.0, "the foreign request applied")
+        wait_until(lambda: srv.sim.intervals.get(33) == pytest.approx(0.2), 15.0, "5 Hz asked for again")
+    finally:
+        if other is not None:
+            other.close()
+        c.close()
+
+
+def test_sim_finish_line_arrival_with_s_curves() -> None:
+    """GUID_OPTIONS bit 6 (S-curves): a boat past the finish line through the destination has arrived even outside
+    WP_RADIUS (AR_WPNav); without the bit it has not. The simulator stepped directly: deterministic."""
+    from asv_sampling.mavlink.boat_sim import BoatSim
+
+    def run(guid_options: int) -> tuple[BoatSim, list]:
+        out: list = []
+        sim = BoatSim(BoatSimConfig(lat=LAT0, lon=LON0, wp_radius=0.5, guid_options=guid_options, ready_s=6.0,
+                                    gps_fix_s=4.0, fs_gcs_enable=0), out.append)
+        sim.advance(7.0)
+        assert sim.set_mode(MODE_GUIDED) and sim.arm()
+        goal = enu_to_geodetic(0.0, 20.0, LAT0, LON0)
+        sim.handle(sim.mav.set_position_target_global_int_encode(
+            0, 1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_TYPE_MASK, int(round(goal[0] * 1e7)),
+            int(round(goal[1] * 1e7)), 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+        while sim.shaped != sim.target and sim.t < 30.0:  # the shaped target gets there well before the boat
+            sim.advance(sim.t + 0.05)
+        assert sim.shaped == sim.target
+        assert not sim.reached and sim_distance((sim.lat, sim.lon), goal) > 1.0  # short of it, outside WP_RADIUS
+        # The boat, stopped, 1 m past the line through the destination and 1.2 m to the side of it.
+        sim.lat, sim.lon = enu_to_geodetic(1.2, 21.0, LAT0, LON0)
+        sim.speed, sim.heading = 0.0, 0.0
+        sim.advance(sim.t + 0.05)
+        return sim, [m for m in out if m.get_type() == "MISSION_ITEM_REACHED"]
+
+    sim, reached = run(64)
+    assert sim.reached and len(reached) == 1 and reached[0].seq == 0
+    assert len(sim.arrivals) == 1 and sim.arrivals[0][1] > 1.5  # outside WP_RADIUS 0.5: the finish line did it
+    assert sim.loiter_point is not None  # and it loiters where it stopped
+    sim, reached = run(0)
+    assert not sim.reached and not reached and not sim.arrivals  # input shaping: WP_RADIUS only

@@ -7,9 +7,19 @@ project's boat simulator, which reproduces what these scenarios taught (arrival 
 the pre-EKF zero position, HOLD drift).
 
 Each SITL instance I runs in its own scratch folder with ``--model motorboat --defaults ... -I I --home
-LAT,LON,0,0 --speedup S`` and serves MAVLink on tcp:127.0.0.1:5760 + 10 I; homes are the boats' start cells.
-The mission clock runs at the same rate as SITL (``time_scale`` = ``speedup``). Stock parameters: wind and waves
-on (motorboat.parm: SIM_WIND_SPD 3, SIM_WAVE_ENABLE 1), WP_RADIUS 3 (rover.parm).
+LAT,LON,0,HDG --speedup S`` and serves MAVLink on tcp:127.0.0.1:5760 + 10 I; homes are the boats' start cells.
+SITL's motorboat creeps astern ~6-8 m after boot (its model sees full reverse before the firmware drives the
+servos), which takes a boat homed on a corner cell out of the field, where the planner waits for a navigable
+first pose for good; so each home *faces away from the field centre* (HDG) and the creep carries the boat
+inwards. The planner starts from the cell the boat is really in (the report's start cell).
+The mission clock runs at the same rate as SITL (``mavlink.speedup`` = SITL ``--speedup``). Stock parameters
+(rover.parm + motorboat.parm: WP_RADIUS 3, LOIT_RADIUS 2, SIM_WIND_SPD 3 and SIM_WAVE_ENABLE 1, which do not move
+this hull, and a malformed SIM_TIDE line, so no current).
+
+Start-up: SITL blocks until a client connects to its first port, and about one start in ten exits silently ~1 s
+after that connection. The harness makes that first connection itself, watches the process and the heartbeat
+bytes for ``STARTUP_CHECK_S`` wall seconds, closes it (SITL accepts the mission's connection later), and restarts
+an instance that died, up to ``START_TRIES`` times. The autopilot clock starts at the harness's connection.
 
 Options (environment): ``ARDUPILOT_SITL_SPEEDUP`` (default 4), ``ARDUPILOT_SITL_INSTANCE`` (first instance
 number, default 0), ``ARDUPILOT_SITL_FAULT_AFTER`` (wall seconds after the mission starts before the kill or
@@ -19,6 +29,7 @@ stop, default 60). Each test prints one ``SITL scenario`` line: exit code, wall 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -64,6 +75,10 @@ def _port_free(port: int) -> bool:
             return False
 
 
+STARTUP_CHECK_S = 3.0
+START_TRIES = 3
+
+
 def fleet_yaml(tmp_path: Path, n_boats: int, horizon: int, time_limit: float) -> Path:
     cfg = tmp_path / "fleet.yaml"
     boats = ", ".join(f"{{name: boat{i}}}" for i in range(n_boats))
@@ -75,14 +90,14 @@ def fleet_yaml(tmp_path: Path, n_boats: int, horizon: int, time_limit: float) ->
         "start: corners\n"
         f"time_limit: {time_limit}\n"
         "comms: {comm_range: 0.2}\n"
-        f"sim: {{time_scale: {SPEEDUP}}}\n"
+        f"mavlink: {{speedup: {SPEEDUP}}}\n"
         f"boats: [{boats}]\n"
     )
     return cfg
 
 
-def start_cells_geodetic(cfg: Path) -> list[tuple[float, float]]:
-    """Each boat's start cell centre as latitude/longitude: the SITL homes."""
+def start_homes(cfg: Path) -> list[tuple[float, float, float]]:
+    """Each boat's start cell centre as latitude/longitude, and a heading away from the field centre: SITL homes."""
     from asv_sampling.core.geodesy import enu_to_geodetic
     from asv_sampling.fleet.config import load_field, load_fleet, with_starts
 
@@ -90,10 +105,13 @@ def start_cells_geodetic(cfg: Path) -> list[tuple[float, float]]:
     grid = load_field(fleet)
     assert grid.geo_origin is not None, "the field needs a geodetic origin for SITL homes"
     fleet = with_starts(fleet, grid)
+    h, w = grid.shape
+    cx, cy = grid.origin[0] + w * grid.resolution / 2.0, grid.origin[1] + h * grid.resolution / 2.0
     out = []
     for b in fleet.boats:
         x, y = grid.cell_center(b.start)
-        out.append(enu_to_geodetic(x, y, grid.geo_origin[0], grid.geo_origin[1]))
+        heading = math.degrees(math.atan2(x - cx, y - cy)) % 360.0  # from north, clockwise: away from the centre
+        out.append((*enu_to_geodetic(x, y, grid.geo_origin[0], grid.geo_origin[1]), heading))
     return out
 
 
@@ -104,22 +122,70 @@ class Sitl:
         self.tmp = tmp_path
         self.procs: list[subprocess.Popen] = []
 
-    def start(self, homes: list[tuple[float, float]]) -> list[str]:
+        self.restarts = 0  # starts that died right after the first connection and were retried
+
+    def start(self, homes: list[tuple[float, float, float]]) -> list[str]:
         conns = []
-        for k, (lat, lon) in enumerate(homes):
+        for k, home in enumerate(homes):
             inst = I0 + k
             port = 5760 + 10 * inst
             if not _port_free(port):
                 pytest.fail(f"SITL instance {inst}: tcp port {port} is in use (set ARDUPILOT_SITL_INSTANCE)")
-            run = self.tmp / f"sitl{inst}"
-            run.mkdir()
-            log = open(run / "sitl.log", "w")  # noqa: SIM115 - the child owns it
-            self.procs.append(subprocess.Popen(
-                [SITL, "--model", "motorboat", "--defaults", DEFAULTS, f"-I{inst}", "--home",
-                 f"{lat:.8f},{lon:.8f},0,0", "--speedup", repr(SPEEDUP)],
-                cwd=run, stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
+            for attempt in range(START_TRIES):
+                proc = self._launch(inst, home, attempt)
+                why = self._check_alive(proc, port)
+                if why is None:
+                    break
+                self.restarts += 1
+                print(f"SITL instance {inst}: start {attempt + 1} failed ({why}); retrying")
+                proc.wait(5)
+            else:
+                pytest.fail(f"SITL instance {inst} did not start in {START_TRIES} tries: {why}")
+            self.procs.append(proc)
             conns.append(f"tcp:127.0.0.1:{port}")
         return conns
+
+    def _launch(self, inst: int, home: tuple[float, float, float], attempt: int) -> subprocess.Popen:
+        run = self.tmp / f"sitl{inst}" / f"try{attempt}"  # fresh eeprom.bin each try
+        run.mkdir(parents=True)
+        log = open(run / "sitl.log", "w")  # noqa: SIM115 - the child owns it
+        lat, lon, hdg = home
+        return subprocess.Popen(
+            [SITL, "--model", "motorboat", "--defaults", DEFAULTS, f"-I{inst}", "--home",
+             f"{lat:.8f},{lon:.8f},0,{hdg:.0f}", "--speedup", repr(SPEEDUP)],
+            cwd=run, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    @staticmethod
+    def _check_alive(proc: subprocess.Popen, port: int) -> str | None:
+        """Be the connection SITL waits for, for STARTUP_CHECK_S: None if it kept running and sending."""
+        deadline = time.monotonic() + 20.0
+        while True:  # the listener comes up after the binary loaded its defaults
+            try:
+                sock = socket.create_connection(("127.0.0.1", port), timeout=1.0)
+                break
+            except OSError:
+                if proc.poll() is not None:
+                    return f"exited with {proc.returncode} before listening"
+                if time.monotonic() > deadline:
+                    return f"no listener on tcp {port} after 20 s"
+                time.sleep(0.2)
+        got, t_end = 0, time.monotonic() + STARTUP_CHECK_S
+        with sock:
+            sock.settimeout(0.2)
+            while time.monotonic() < t_end:
+                try:
+                    data = sock.recv(65536)
+                except TimeoutError:
+                    continue
+                except OSError:
+                    data = b""
+                if not data:
+                    break
+                got += len(data)
+        time.sleep(0.2)
+        if proc.poll() is not None:
+            return f"exited with {proc.returncode} {got} bytes after the first connection"
+        return None if got else "connected but sent nothing"
 
     def stop(self) -> None:
         for p in self.procs:
@@ -145,7 +211,7 @@ def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: in
                 fault: tuple[int, str] | None = None) -> tuple[int, dict, float, str]:
     """SITL for each boat, then fleet_mission --autopilot mavlink; ``fault`` = (boat, 'kill' | 'stop')."""
     cfg = fleet_yaml(tmp_path, n_boats, horizon, time_limit)
-    conns = sitl.start(start_cells_geodetic(cfg))
+    conns = sitl.start(start_homes(cfg))
     out = tmp_path / "out"
     t0 = time.monotonic()
     proc = subprocess.Popen(
@@ -174,8 +240,10 @@ def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: in
     (tmp_path / "fleet_mission.out").write_text(text)
     report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else {}
     steps = [len(b["visited"]) - 1 for b in report.get("boats", [])]
+    states = [(b["name"], b["state"], b["failed"], b["reason"]) for b in report.get("boats", [])]
     print(f"SITL scenario {n_boats} boat(s), horizon {horizon}, fault {fault}: exit {proc.returncode}, "
-          f"wall {wall:.0f} s, steps {steps}, team reward {report.get('team', {}).get('discounted_reward')}")
+          f"wall {wall:.0f} s, steps {steps}, team reward {report.get('team', {}).get('discounted_reward')}, "
+          f"SITL restarts {sitl.restarts}, boats {states}")
     return proc.returncode, report, wall, text
 
 

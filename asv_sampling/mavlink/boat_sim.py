@@ -29,6 +29,11 @@ failsafe.cpp and AP_Arming behaviour:
   boat is already within WP_RADIUS of counts as reached at once and the loiter point moves to the boat.
 * HOLD stops the motors: the boat coasts to a stop and drifts with ``drift_speed`` (wind and current).
 * Before the EKF has a position (``ready_s``) GLOBAL_POSITION_INT carries lat = lon = 0, as ArduPilot sends it.
+* Just before the first 3D fix one GPS_RAW_INT says fix_type 1 at a position ~70 km off (``prefix_glitch``; real
+  SITL sends one such message as its simulated u-blox is detected). ``gps_outage`` (set from any thread) drops the
+  GPS to fix_type 1 while GLOBAL_POSITION_INT carries on (the EKF dead-reckons), as a GPS losing its fix does.
+* Stream requests (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM) received while INITIALISING are ACKed and lost
+  (``early_streams_lost``), as real SITL ACKs and drops requests sent right after connecting.
 * PARAM_REQUEST_READ / PARAM_SET of WP_RADIUS, LOIT_RADIUS, LOIT_SPEED_GAIN, GUID_OPTIONS, CRUISE_SPEED
   (PARAM_VALUE, REAL32); other names are ignored, as ArduPilot ignores unknown parameters.
 * Streams GLOBAL_POSITION_INT, GPS_RAW_INT, SYS_STATUS, HOME_POSITION, GPS_GLOBAL_ORIGIN, EKF_STATUS_REPORT,
@@ -133,6 +138,8 @@ class BoatSimConfig:
     fs_action: int = 2  # FS_ACTION: 0 none, 1 RTL, 2 Hold
     sysid_mygcs: int = 255  # SYSID_MYGCS
     default_stream_hz: float = 0.0  # SRx_* rates before any request
+    prefix_glitch: bool = True  # one GPS_RAW_INT fix_type 1, ~70 km off, in the second before the first 3D fix
+    early_streams_lost: bool = True  # stream requests while INITIALISING: ACKed ACCEPTED, not applied
     tick_hz: float = 50.0  # wall-clock loop rate (rates above it saturate)
     signing_key: bytes | None = None
 
@@ -193,6 +200,9 @@ class BoatSim:
         self.t = 0.0
         self.boot_t = 0.0  # boot progress (autopilot s): the boot phases' clock; runs with t unless held
         self.boot_until: float | None = None  # hold boot_t here (None: it runs freely); set from any thread
+        self.gps_outage = False  # True: the GPS lost its fix (fix_type 1), the EKF dead-reckons; from any thread
+        self.glitch_sent = False  # the pre-fix GPS_RAW_INT ~70 km off went out
+        self.streams_lost = 0  # stream requests ACKed and dropped while initialising
         self.mode = MODE_INITIALISING
         self.armed = False
         self.lat, self.lon = cfg.lat, cfg.lon
@@ -265,7 +275,7 @@ class BoatSim:
     def fix_type(self) -> int:
         if self.boot_t < self.cfg.init_s:
             return 0
-        return 3 if self.boot_t >= self.cfg.gps_fix_s else 1
+        return 3 if self.boot_t >= self.cfg.gps_fix_s and not self.gps_outage else 1
 
     def prearm_failure(self) -> str | None:
         """The first PreArm failure, in the words ArduPilot uses, or None when arming is allowed."""
@@ -355,7 +365,7 @@ class BoatSim:
                 self.ack(msg.command, self._command(msg), msg)
             return
         if mtype == "REQUEST_DATA_STREAM":
-            if self._for_me(msg):
+            if self._for_me(msg) and not self._lose_stream_request():
                 ids = [m for s in DATA_STREAMS for m in DATA_STREAMS[s]] if msg.req_stream_id == 0 else list(
                     DATA_STREAMS.get(msg.req_stream_id, ())
                 )
@@ -379,6 +389,12 @@ class BoatSim:
 
     def ack(self, command: int, result: int, msg) -> None:
         self.send(self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _lose_stream_request(self) -> bool:
+        if self.cfg.early_streams_lost and self.mode == MODE_INITIALISING:
+            self.streams_lost += 1
+            return True
+        return False
 
     def _set_interval(self, mid: int, interval_s: float) -> None:
         if interval_s < 0:
@@ -406,6 +422,8 @@ class BoatSim:
             mid, us = int(msg.param1), float(msg.param2)
             if mid not in STREAM_IDS.values():
                 return mavlink2.MAV_RESULT_FAILED
+            if self._lose_stream_request():
+                return mavlink2.MAV_RESULT_ACCEPTED  # real SITL: ACCEPTED, and the rate stays what it was
             if us == 0:  # back to default
                 self._set_interval(mid, 1.0 / self.cfg.default_stream_hz if self.cfg.default_stream_hz > 0 else -1)
             else:
@@ -508,7 +526,12 @@ class BoatSim:
         alt_mm = int(round(self.cfg.alt * 1000))
         hdg_rad = math.radians(self.heading)
         vn, ve = self.speed * math.cos(hdg_rad), self.speed * math.sin(hdg_rad)
-        if mid == 33:
+        if mid == 24 and self._glitch_due():
+            self.glitch_sent = True  # SITL: 13.0533,-59.0220 for a home at 13.19,-59.64 (15 km S, 67 km E)
+            gl, gn = _offset(self.lat, self.lon, 15_000.0, 180.0)
+            gl, gn = _offset(gl, gn, 67_000.0, 90.0)
+            m_ = m.gps_raw_int_encode(0, 1, int(round(gl * 1e7)), int(round(gn * 1e7)), 0, 121, 200, 26, 18033, 3)
+        elif mid == 33:
             if self.boot_t < self.cfg.ready_s:  # no EKF position yet: ArduPilot sends zeros
                 lat7 = lon7 = 0
             m_ = m.global_position_int_encode(self.time_boot_ms, lat7, lon7, alt_mm, 0, int(round(vn * 100)),
@@ -561,6 +584,10 @@ class BoatSim:
             return False
         self.send(m_)
         return True
+
+    def _glitch_due(self) -> bool:
+        c = self.cfg
+        return c.prefix_glitch and not self.glitch_sent and c.gps_fix_s - 1.0 <= self.boot_t < c.gps_fix_s
 
     def destination(self) -> tuple[float, float] | None:
         """What Rover reports as its desired location: the destination while driving, else the loiter point."""

@@ -14,6 +14,10 @@ Why it is shaped this way (ArduPilot behaviour it must live with):
   itself (MISSION_ITEM_REACHED, within its WP_RADIUS) and then loiters where it stopped; a re-sent target
   moves that loiter point to the boat. So targets are never re-sent periodically, only when the autopilot
   lost them, and WP_RADIUS / LOIT_RADIUS are read (PARAM_REQUEST_READ) on every link session (``targets``).
+* Stream-rate requests sent while the autopilot is still INITIALISING can be ACKed ACCEPTED and lost (real
+  SITL, requests 0.15 s after connecting): they are sent again after the first believed (non-INITIALISING)
+  heartbeat of every link session, and whenever a stream the client needs arrives at under half the asked
+  rate (counted over 3 autopilot seconds; asked again with back-off, only for the streams that are short).
 * Link loss (no vehicle heartbeat for ``link_timeout_s``) is reported and the connection re-opened; every link
   state change is an INFO (or WARNING) log line: lost, reconnecting (with the reason), reconnected, ready.
 
@@ -25,6 +29,7 @@ The parts, one concept a module: ``link`` (connection strings, signing keys, the
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import threading
@@ -68,6 +73,11 @@ __all__ = [
 ]
 
 LOG = logging.getLogger("asv_sampling.mavlink")
+
+# Streams ArduPilot sends in every mode once asked (NAV_CONTROLLER_OUTPUT, POSITION_TARGET_GLOBAL_INT and
+# HOME_POSITION depend on the mode or on home, so their absence says nothing): their rates are checked.
+EXPECTED_STREAMS = ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "EKF_STATUS_REPORT", "SYS_STATUS")
+STREAM_WINDOW = 3.0  # autopilot s over which a stream's rate is counted
 
 
 @dataclass
@@ -126,6 +136,10 @@ class MavlinkClient:
         self._arrival_listeners: list[Callable[[tuple[float, float, float], str], None]] = []
         self._last_hb = -1e9
         self._streams_requested_at: float | None = None
+        self._streams_after_boot = False  # requested again once the vehicle's mode is believed (this session)
+        self._stream_backoff = 1  # x the check window between re-requests of short streams; doubles to 8
+        self._stream_arrivals: dict[str, collections.deque[float]] = {
+            name: collections.deque(maxlen=256) for name in EXPECTED_STREAMS}
         self._mission: Any = None
         self._params_requested_at: float | None = None
         self._reconnect_failures = 0
@@ -156,6 +170,7 @@ class MavlinkClient:
     def _open(self) -> None:
         self._link.open()
         self._streams_requested_at = None
+        self._streams_after_boot = False
 
     def _send(self, fn_name: str, *args: Any) -> bool:
         return self._link.send(fn_name, *args)
@@ -290,6 +305,9 @@ class MavlinkClient:
         if not self._vehicle.handle(msg, now):
             return
         mtype = msg.get_type()
+        arrivals = self._stream_arrivals.get(mtype)
+        if arrivals is not None:
+            arrivals.append(now)
         if mtype == "POSITION_TARGET_GLOBAL_INT":
             self._targets.on_echo(self._vehicle.state, now, self._vehicle.autopilot_second())
         elif mtype == "MISSION_ITEM_REACHED":
@@ -319,6 +337,7 @@ class MavlinkClient:
             self._request_streams()
             self._params_requested_at = None
         else:
+            self._streams_after_boot = False
             LOG.warning("link lost: no heartbeat from system %d for %.1f s on %s", self.cfg.target_system,
                         self.cfg.link_timeout_s, self.cfg.connection)
         for fn in self._link_listeners:
@@ -332,25 +351,52 @@ class MavlinkClient:
         if not st.link_up:
             return
         aps = self._vehicle.autopilot_second()
-        # Streams: re-request until positions flow (a booting autopilot may drop the first requests).
-        if (st.position_stamp is None or now - st.position_stamp > 3.0 * aps + 1.0) and (
-            self._streams_requested_at is None or now - self._streams_requested_at > 2.0
-        ):
+        if st.mode is not None and not self._streams_after_boot:
+            self._streams_after_boot = True  # an INITIALISING autopilot may have ACKed and dropped the first ones
+            LOG.info("vehicle %d booted (mode %s): stream rates requested again", self.cfg.target_system, st.mode_name)
             self._request_streams()
+        self._check_streams(now, aps)
         if st.wp_radius is None and (self._params_requested_at is None or now - self._params_requested_at > 2.0 * aps):
             self._params_requested_at = now
             for name in (b"WP_RADIUS", b"LOIT_RADIUS"):
                 self._send("param_request_read_send", self.cfg.target_system, self.cfg.target_component, name, -1)
         self._targets.maintain(now, st, aps)
 
-    def _request_streams(self) -> None:
+    def _stream_rates(self) -> dict[str, float]:
+        """The telemetry the client asks for, in messages per autopilot second."""
+        return {"GLOBAL_POSITION_INT": self.cfg.position_rate_hz, "GPS_RAW_INT": self.cfg.status_rate_hz,
+                "EKF_STATUS_REPORT": self.cfg.status_rate_hz, "SYS_STATUS": self.cfg.status_rate_hz,
+                "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz,
+                "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz, "HOME_POSITION": 0.5}
+
+    def _request_streams(self, names: list[str] | None = None) -> None:
         self._streams_requested_at = time.monotonic()
-        rates = {"GLOBAL_POSITION_INT": self.cfg.position_rate_hz, "GPS_RAW_INT": self.cfg.status_rate_hz,
-                 "EKF_STATUS_REPORT": self.cfg.status_rate_hz, "SYS_STATUS": self.cfg.status_rate_hz,
-                 "POSITION_TARGET_GLOBAL_INT": self.cfg.status_rate_hz, "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz,
-                 "HOME_POSITION": 0.5}
-        for name, hz in rates.items():
-            self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)
+        for name, hz in self._stream_rates().items():
+            if names is None or name in names:
+                self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)
+
+    def short_streams(self, now: float | None = None) -> list[str]:
+        """The always-sent streams that arrived at under half their asked rate over the last 3 autopilot s."""
+        now = time.monotonic() if now is None else now
+        window = STREAM_WINDOW * self._vehicle.autopilot_second()
+        rates = self._stream_rates()
+        return [name for name in EXPECTED_STREAMS
+                if sum(1 for t in self._stream_arrivals[name] if t > now - window) < 0.5 * rates[name] * STREAM_WINDOW]
+
+    def _check_streams(self, now: float, aps: float) -> None:
+        """Ask again for the streams that are short, once the last request had a window (plus 1 s) to act."""
+        asked = self._streams_requested_at
+        if asked is not None and now - asked < (STREAM_WINDOW * self._stream_backoff + 1.0) * aps:
+            return
+        short = self.short_streams(now)
+        if not short:
+            self._stream_backoff = 1
+            return
+        if asked is not None:  # (None: the link re-opened, ask for everything)
+            LOG.info("vehicle %d: %s below half the asked rate: asking again", self.cfg.target_system,
+                     ", ".join(short))
+            self._stream_backoff = min(8, self._stream_backoff * 2)
+        self._request_streams(short if asked is not None else None)
 
     # ----- commands ------------------------------------------------------------------------------------
     def command_long(self, command: int, *params: float) -> bool:

@@ -13,6 +13,9 @@ handler updates the snapshot under ``cond`` and wakes the threads waiting on it.
 * a GLOBAL_POSITION_INT is a position only once the EKF has one: ArduPilot streams lat = lon = 0 before that,
   so a zero position, or one before home / the EKF origin is known or the EKF reports an absolute horizontal
   position, leaves ``lat``/``lon`` as they were and ``position_valid`` False;
+* ... and only while the last GPS_RAW_INT said 3D fix or better: real SITL sends one GPS_RAW_INT with fix_type 1
+  and a position ~70 km off just before its first fix, and a GPS that drops below 3D leaves the EKF
+  dead-reckoning; neither is a position to plan from (``fix_type`` 0 until a GPS_RAW_INT is heard);
 * WP_RADIUS and LOIT_RADIUS come from PARAM_VALUE (the client asks for them): arrival is the autopilot's.
 """
 
@@ -57,7 +60,7 @@ class VehicleState:
     vel_north: float = 0.0
     vel_east: float = 0.0
     position_stamp: float | None = None  # monotonic wall time of the last GLOBAL_POSITION_INT
-    position_valid: bool = False  # the last GLOBAL_POSITION_INT was a real position (not the pre-EKF zeros)
+    position_valid: bool = False  # the last GLOBAL_POSITION_INT was a real position (not pre-EKF zeros, 3D fix)
     time_boot_ms: int | None = None
     fix_type: int = 0
     satellites: int = 0
@@ -316,9 +319,14 @@ class Vehicle:
         st = self.state
         has_abs = st.ekf_flags is not None and bool(st.ekf_flags & EKF_POS_HORIZ_ABS)
         if (msg.lat == 0 and msg.lon == 0) or not (st.home is not None or has_abs):
+            why = f"EKF not ready: GLOBAL_POSITION_INT {msg.lat}, {msg.lon}"
+        elif st.fix_type < 3:
+            why = f"GPS fix_type {st.fix_type} < 3 (3D)"
+        else:
+            why = ""
+        if why:
             if st.position_valid or st.position_stamp is None:
-                LOG.info("no position from the vehicle yet (EKF not ready: GLOBAL_POSITION_INT %d, %d)",
-                         msg.lat, msg.lon)
+                LOG.info("no position from the vehicle %s (%s)", "any more" if st.position_valid else "yet", why)
             self._update(position_stamp=now, position_valid=False, time_boot_ms=msg.time_boot_ms)
             return
         self._update(lat=msg.lat * 1e-7, lon=msg.lon * 1e-7, alt=msg.alt * 1e-3,

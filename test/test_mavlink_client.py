@@ -511,7 +511,7 @@ def test_stream_requests_lost_while_initialising_are_sent_again(server) -> None:
         srv.sim.boot_until = None
         wait_until(lambda: c.state().mode is not None, 10.0, "boot finished")
         wait_until(lambda: srv.sim.intervals.get(33) == pytest.approx(0.2), 10.0, "5 Hz positions after boot")
-        wait_until(lambda: not c.short_streams(), 10.0, "every stream at its asked rate")
+        wait_until(lambda: c.short_streams() == [], 10.0, "every stream at its asked rate")
         # Another ground station turns positions down to 1 Hz: the client sees the rate fall and asks again.
         other = mavutil.mavlink_connection(srv.connection_string, source_system=254, source_component=190)
         other.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 33, 1e6, 0, 0, 0, 0, 0)

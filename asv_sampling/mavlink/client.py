@@ -17,7 +17,9 @@ Why it is shaped this way (ArduPilot behaviour it must live with):
 * Stream-rate requests sent while the autopilot is still INITIALISING can be ACKed ACCEPTED and lost (real
   SITL, requests 0.15 s after connecting): they are sent again after the first believed (non-INITIALISING)
   heartbeat of every link session, and whenever a stream the client needs arrives at under half the asked
-  rate (counted over 3 autopilot seconds; asked again with back-off, only for the streams that are short).
+  rate (asked again with back-off, only for the streams that are short). Rates are counted between the
+  vehicle's own 1 Hz heartbeats in the order the bytes came, so they are autopilot-time rates whatever the
+  SITL speedup, a late reader's bursts or the machine's load.
 * Link loss (no vehicle heartbeat for ``link_timeout_s``) is reported and the connection re-opened; every link
   state change is an INFO (or WARNING) log line: lost, reconnecting (with the reason), reconnected, ready.
 
@@ -77,7 +79,7 @@ LOG = logging.getLogger("asv_sampling.mavlink")
 # Streams ArduPilot sends in every mode once asked (NAV_CONTROLLER_OUTPUT, POSITION_TARGET_GLOBAL_INT and
 # HOME_POSITION depend on the mode or on home, so their absence says nothing): their rates are checked.
 EXPECTED_STREAMS = ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "EKF_STATUS_REPORT", "SYS_STATUS")
-STREAM_WINDOW = 3.0  # autopilot s over which a stream's rate is counted
+STREAM_WINDOW = 3  # vehicle heartbeats (autopilot s) over which a stream's rate is counted
 
 
 @dataclass
@@ -135,11 +137,12 @@ class MavlinkClient:
         self._link_listeners: list[Callable[[bool], None]] = []
         self._arrival_listeners: list[Callable[[tuple[float, float, float], str], None]] = []
         self._last_hb = -1e9
-        self._streams_requested_at: float | None = None
         self._streams_after_boot = False  # requested again once the vehicle's mode is believed (this session)
         self._stream_backoff = 1  # x the check window between re-requests of short streams; doubles to 8
-        self._stream_arrivals: dict[str, collections.deque[float]] = {
-            name: collections.deque(maxlen=256) for name in EXPECTED_STREAMS}
+        self._stream_counts = dict.fromkeys(EXPECTED_STREAMS, 0)
+        # the counts at each vehicle heartbeat since the last stream request (the last STREAM_WINDOW seconds)
+        self._stream_marks: collections.deque[dict[str, int]] = collections.deque(maxlen=STREAM_WINDOW + 1)
+        self._beats_since_request = 0
         self._mission: Any = None
         self._params_requested_at: float | None = None
         self._reconnect_failures = 0
@@ -169,7 +172,6 @@ class MavlinkClient:
 
     def _open(self) -> None:
         self._link.open()
-        self._streams_requested_at = None
         self._streams_after_boot = False
 
     def _send(self, fn_name: str, *args: Any) -> bool:
@@ -305,9 +307,11 @@ class MavlinkClient:
         if not self._vehicle.handle(msg, now):
             return
         mtype = msg.get_type()
-        arrivals = self._stream_arrivals.get(mtype)
-        if arrivals is not None:
-            arrivals.append(now)
+        if mtype in self._stream_counts:
+            self._stream_counts[mtype] += 1
+        elif mtype == "HEARTBEAT":
+            self._stream_marks.append(dict(self._stream_counts))
+            self._beats_since_request += 1
         if mtype == "POSITION_TARGET_GLOBAL_INT":
             self._targets.on_echo(self._vehicle.state, now, self._vehicle.autopilot_second())
         elif mtype == "MISSION_ITEM_REACHED":
@@ -355,7 +359,7 @@ class MavlinkClient:
             self._streams_after_boot = True  # an INITIALISING autopilot may have ACKed and dropped the first ones
             LOG.info("vehicle %d booted (mode %s): stream rates requested again", self.cfg.target_system, st.mode_name)
             self._request_streams()
-        self._check_streams(now, aps)
+        self._check_streams(st)
         if st.wp_radius is None and (self._params_requested_at is None or now - self._params_requested_at > 2.0 * aps):
             self._params_requested_at = now
             for name in (b"WP_RADIUS", b"LOIT_RADIUS"):
@@ -370,33 +374,35 @@ class MavlinkClient:
                 "NAV_CONTROLLER_OUTPUT": self.cfg.status_rate_hz, "HOME_POSITION": 0.5}
 
     def _request_streams(self, names: list[str] | None = None) -> None:
-        self._streams_requested_at = time.monotonic()
+        self._stream_marks.clear()
+        self._beats_since_request = 0
         for name, hz in self._stream_rates().items():
             if names is None or name in names:
                 self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, MSG_IDS[name], 1e6 / hz)
 
-    def short_streams(self, now: float | None = None) -> list[str]:
-        """The always-sent streams that arrived at under half their asked rate over the last 3 autopilot s."""
-        now = time.monotonic() if now is None else now
-        window = STREAM_WINDOW * self._vehicle.autopilot_second()
+    def short_streams(self) -> list[str] | None:
+        """The always-sent streams that came at under half their asked rate over the last STREAM_WINDOW vehicle
+        heartbeats; None until that many heartbeats were heard since the last request."""
+        marks = list(self._stream_marks)
+        if len(marks) <= STREAM_WINDOW:
+            return None
         rates = self._stream_rates()
         return [name for name in EXPECTED_STREAMS
-                if sum(1 for t in self._stream_arrivals[name] if t > now - window) < 0.5 * rates[name] * STREAM_WINDOW]
+                if marks[-1][name] - marks[0][name] < 0.5 * rates[name] * STREAM_WINDOW]
 
-    def _check_streams(self, now: float, aps: float) -> None:
-        """Ask again for the streams that are short, once the last request had a window (plus 1 s) to act."""
-        asked = self._streams_requested_at
-        if asked is not None and now - asked < (STREAM_WINDOW * self._stream_backoff + 1.0) * aps:
+    def _check_streams(self, st: VehicleState) -> None:
+        """Ask again for the short streams, once the last request had a window (plus a second) to act."""
+        if st.mode is None or self._beats_since_request < STREAM_WINDOW * self._stream_backoff + 1:
+            return  # (booting: two heartbeats a second, and the boot re-request is still to come)
+        short = self.short_streams()
+        if short is None:
             return
-        short = self.short_streams(now)
         if not short:
             self._stream_backoff = 1
             return
-        if asked is not None:  # (None: the link re-opened, ask for everything)
-            LOG.info("vehicle %d: %s below half the asked rate: asking again", self.cfg.target_system,
-                     ", ".join(short))
-            self._stream_backoff = min(8, self._stream_backoff * 2)
-        self._request_streams(short if asked is not None else None)
+        LOG.info("vehicle %d: %s below half the asked rate: asking again", self.cfg.target_system, ", ".join(short))
+        self._stream_backoff = min(8, self._stream_backoff * 2)
+        self._request_streams(short)
 
     # ----- commands ------------------------------------------------------------------------------------
     def command_long(self, command: int, *params: float) -> bool:

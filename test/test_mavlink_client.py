@@ -158,7 +158,8 @@ def test_link_loss_and_recovery(server) -> None:
         c.engage(ready_timeout_s=10.0)
         srv.stop()
         wait_until(lambda: not c.state().link_up, 4.0, "link loss detected")
-        assert False in lost
+        wait_until(lambda: False in lost, 2.0, "the link listener told")  # called just after the state changed
+        assert "connection closed by the vehicle" in c.link_down_reason  # TCP EOF: lost at once, not after 1 s
         assert c.state().mode is None and not c.state().armed  # not believed across a possible reboot
         with pytest.raises(TargetRejected, match="link .* is down"):
             c.set_target(LAT0, LON0)

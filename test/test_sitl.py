@@ -22,8 +22,9 @@ bytes for ``STARTUP_CHECK_S`` wall seconds, closes it (SITL accepts the mission'
 an instance that died, up to ``START_TRIES`` times. The autopilot clock starts at the harness's connection.
 
 Options (environment): ``ARDUPILOT_SITL_SPEEDUP`` (default 4), ``ARDUPILOT_SITL_INSTANCE`` (first instance
-number, default 0), ``ARDUPILOT_SITL_FAULT_AFTER`` (wall seconds after the mission starts before the kill or
-stop, default 60). Each test prints one ``SITL scenario`` line: exit code, wall time, steps, team reward.
+number, default 0), ``ARDUPILOT_SITL_FAULT_AFTER`` (wall seconds after the mission clock started, i.e.
+fleet_mission's ``clock started`` line, before the kill or stop, default 8: about a third into a 20-sample
+mission at speedup 4). Each test prints one ``SITL scenario`` line: exit code, wall time, steps, team reward.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def _defaults() -> str:
 DEFAULTS = _defaults()
 SPEEDUP = float(os.environ.get("ARDUPILOT_SITL_SPEEDUP", "4"))
 I0 = int(os.environ.get("ARDUPILOT_SITL_INSTANCE", "0"))
-FAULT_AFTER = float(os.environ.get("ARDUPILOT_SITL_FAULT_AFTER", "60"))
+FAULT_AFTER = float(os.environ.get("ARDUPILOT_SITL_FAULT_AFTER", "8"))
 
 
 def _port_free(port: int) -> bool:
@@ -218,24 +219,43 @@ def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: in
         [sys.executable, "-m", "asv_sampling.cli.fleet_mission", "--config", str(cfg), "--autopilot", "mavlink",
          "--connections", ";".join(conns), "--no-bag", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    timers = []
-    if fault is not None:
-        boat, what = fault
-        victim = sitl.procs[boat]
-        if what == "kill":
-            timers.append(threading.Timer(FAULT_AFTER, lambda: os.killpg(victim.pid, signal.SIGKILL)))
-        else:
-            timers.append(threading.Timer(FAULT_AFTER, lambda: os.killpg(victim.pid, signal.SIGSTOP)))
-            timers.append(threading.Timer(FAULT_AFTER + 10.0, lambda: os.killpg(victim.pid, signal.SIGCONT)))
-        for t in timers:
-            t.start()
+    lines: list[str] = []
+    clock_started = threading.Event()
+    done = threading.Event()
+
+    def read() -> None:
+        for line in proc.stdout:
+            lines.append(line)
+            if "clock started" in line:
+                clock_started.set()
+
+    def inject(boat: int, what: str) -> None:
+        """The fault, FAULT_AFTER wall s into the mission (never before its clock started)."""
+        if not clock_started.wait(time_limit) or done.wait(FAULT_AFTER):
+            return
+        pg = sitl.procs[boat].pid
+        os.killpg(pg, signal.SIGKILL if what == "kill" else signal.SIGSTOP)
+        print(f"fault: boat{boat} autopilot {what} at {time.monotonic() - t0:.1f} s wall")
+        if what == "stop":
+            done.wait(10.0)
+            os.killpg(pg, signal.SIGCONT)
+            print(f"fault: boat{boat} autopilot continued at {time.monotonic() - t0:.1f} s wall")
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    faulter = threading.Thread(target=inject, args=fault, daemon=True) if fault is not None else None
+    if faulter is not None:
+        faulter.start()
     try:
-        text, _ = proc.communicate(timeout=time_limit + 300)
+        proc.wait(timeout=time_limit + 300)
     finally:
-        for t in timers:
-            t.cancel()
+        done.set()
         if proc.poll() is None:
             proc.kill()
+        reader.join(10)
+        if faulter is not None:
+            faulter.join(15)
+    text = "".join(lines)
     wall = time.monotonic() - t0
     (tmp_path / "fleet_mission.out").write_text(text)
     report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else {}
@@ -268,8 +288,8 @@ def test_killed_autopilot_others_complete_report_says_why(tmp_path, ros_env, sit
     assert len(boats[0]["visited"]) - 1 == 20 and len(boats[2]["visited"]) - 1 == 20, text[-3000:]
     b1 = boats[1]
     assert b1["failed"] or b1["state"] not in ("done", None), b1
-    assert b1["reason"], b1  # which boat, why (and the report's failure time)
-    assert "boat1" in text
+    assert "no pose" in b1["reason"] and "mission time" in b1["reason"], b1  # which boat, why, since when
+    assert "boat1" in report["failures"] and "boat1 lost" in text
 
 
 @pytest.mark.timeout(1500)

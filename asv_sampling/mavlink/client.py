@@ -249,6 +249,11 @@ class MavlinkClient:
         target = self._targets.current
         return replace(self._vehicle.state, target=None if target is None else target[:2])
 
+    @property
+    def link_down_reason(self) -> str:
+        """Why the link last went down, in words ('' : it has not)."""
+        return self._vehicle.down_reason
+
     def statustexts(self) -> list[str]:
         return self._vehicle.statustexts()
 
@@ -259,6 +264,8 @@ class MavlinkClient:
             now = time.monotonic()
             self._vehicle.check_link(now)
             if not self._link.is_open:
+                # A TCP peer that hung up (or a failed read) closed it: nothing more can come, the link is lost now.
+                self._vehicle.link_down(f"{self._link.closed_reason or 'connection closed'} on {self.cfg.connection}")
                 if now < next_open:
                     self._stop.wait(min(0.05, next_open - now))
                     continue
@@ -342,8 +349,7 @@ class MavlinkClient:
             self._params_requested_at = None
         else:
             self._streams_after_boot = False
-            LOG.warning("link lost: no heartbeat from system %d for %.1f s on %s", self.cfg.target_system,
-                        self.cfg.link_timeout_s, self.cfg.connection)
+            LOG.warning("link lost: %s", self._vehicle.down_reason)
         for fn in self._link_listeners:
             fn(up)
         if not up and self.cfg.reconnect and self.cfg.connection.startswith(("tcp:", "udpout:")):

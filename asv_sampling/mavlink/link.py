@@ -80,6 +80,7 @@ class Link:
         self._signing_link_id = signing_link_id
         self._lock = threading.RLock()
         self._conn: Any = None
+        self.closed_reason = ""  # why the connection was last closed ('' : by its owner)
 
     @property
     def is_open(self) -> bool:
@@ -101,10 +102,13 @@ class Link:
                                link_id=self._signing_link_id)
         with self._lock:
             self._conn = conn
+            self.closed_reason = ""
 
-    def close(self) -> None:
+    def close(self, reason: str = "") -> None:
         with self._lock:
             conn, self._conn = self._conn, None
+            if conn is not None:
+                self.closed_reason = reason
         if conn is not None:
             try:
                 conn.close()
@@ -134,7 +138,7 @@ class Link:
                 return conn.recv_msg()
             except (OSError, ValueError) as e:
                 LOG.warning("%s: read failed (%s)", self.connection, e)
-                self.close()
+                self.close(f"read failed ({e})")
                 return None
 
     def wait_readable(self, timeout: float) -> None:
@@ -151,10 +155,10 @@ class Link:
                 if r and isinstance(conn, mavutil.mavtcp):
                     if port.recv(1, socket.MSG_PEEK) == b"":
                         LOG.warning("%s: connection closed by the vehicle", self.connection)
-                        self.close()
+                        self.close("connection closed by the vehicle")
             elif fd is not None:
                 select.select([fd], [], [], timeout)
             else:
                 time.sleep(timeout)
-        except (OSError, ValueError):
-            self.close()
+        except (OSError, ValueError) as e:
+            self.close(f"connection failed ({e})")

@@ -133,6 +133,7 @@ class Vehicle:
         self._last_hb: float | None = None
         self._pending_mode: int | None = None  # mode seen once after boot, awaiting confirmation
         self._booted = False
+        self.down_reason = ""  # why the link last went down
         self._chunks: dict[tuple[int, int], list[str]] = {}
         # A handler returns False to keep a message from the client's listeners (a STATUSTEXT chunk not yet whole).
         self._handlers: dict[str, Handler] = {
@@ -223,9 +224,18 @@ class Vehicle:
         a stale GUIDED/armed would let ``engage`` skip a mode change and arming it really needs.
         """
         with self.cond:
-            down = (self._state.link_up and self._last_hb is not None
-                    and now - self._last_hb > self.cfg.link_timeout_s)
+            silent = (self._state.link_up and self._last_hb is not None
+                      and now - self._last_hb > self.cfg.link_timeout_s)
+        if silent:
+            self.link_down(f"no heartbeat from system {self.cfg.target_system} for {self.cfg.link_timeout_s:.1f} s "
+                           f"on {self.cfg.connection}")
+
+    def link_down(self, why: str) -> None:
+        """The link is gone (``why``, in words, kept in ``down_reason``): forget mode and arming, tell the client."""
+        with self.cond:
+            down = self._state.link_up
             if down:
+                self.down_reason = why
                 self._state = replace(self._state, link_up=False, mode=None, armed=False)
                 self._booted, self._pending_mode = False, None
                 self._hb_intervals.clear()

@@ -24,7 +24,8 @@ an instance that died, up to ``START_TRIES`` times. The autopilot clock starts a
 Options (environment): ``ARDUPILOT_SITL_SPEEDUP`` (default 4), ``ARDUPILOT_SITL_INSTANCE`` (first instance
 number, default 0), ``ARDUPILOT_SITL_FAULT_AFTER`` (wall seconds after the mission clock started, i.e.
 fleet_mission's ``clock started`` line, before the kill or stop, default 8: about a third into a 20-sample
-mission at speedup 4). Each test prints one ``SITL scenario`` line: exit code, wall time, steps, team reward.
+mission at speedup 4), ``ARDUPILOT_SITL_STOP_S`` (how long the SIGSTOP lasts, default 10; above the fleet's
+``lost_after``, 10 wall s, the boat is declared lost and must rejoin). Each test prints one ``SITL scenario`` line: exit code, wall time, steps, team reward.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ DEFAULTS = _defaults()
 SPEEDUP = float(os.environ.get("ARDUPILOT_SITL_SPEEDUP", "4"))
 I0 = int(os.environ.get("ARDUPILOT_SITL_INSTANCE", "0"))
 FAULT_AFTER = float(os.environ.get("ARDUPILOT_SITL_FAULT_AFTER", "8"))
+STOP_S = float(os.environ.get("ARDUPILOT_SITL_STOP_S", "10"))
 
 
 def _port_free(port: int) -> bool:
@@ -237,7 +239,7 @@ def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: in
         os.killpg(pg, signal.SIGKILL if what == "kill" else signal.SIGSTOP)
         print(f"fault: boat{boat} autopilot {what} at {time.monotonic() - t0:.1f} s wall")
         if what == "stop":
-            done.wait(10.0)
+            done.wait(STOP_S)
             os.killpg(pg, signal.SIGCONT)
             print(f"fault: boat{boat} autopilot continued at {time.monotonic() - t0:.1f} s wall")
 

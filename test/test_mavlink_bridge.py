@@ -191,6 +191,35 @@ def test_end_action_hold_drifts_and_exit_says_so(harness, ros_env, tmp_path) -> 
     assert "link closed: mission failed, end_action hold done; boat left in HOLD" in log
 
 
+@pytest.mark.timeout(90)
+def test_arrival_outside_the_target_cell_drives_through_it(harness, ros_env, tmp_path) -> None:
+    """Real SITL: a target within WP_RADIUS of the boat is "reached" at once and the boat loiters where it is, here
+    in its own cell, so the planner (which samples only inside the target cell) would wait for good. The bridge
+    sends one point past the target, in line, and the boat crosses the target cell."""
+    wire: list = []
+    srv = sim_at(29.8, 12.5, wire, wp_radius=3.0, fs_gcs_enable=0)  # SITL's WP_RADIUS; in cell (2, 5), near its edge
+    proc = start_bridge(ros_env, tmp_path, srv.port, "arrival_radius:=1.0")
+    h = harness
+    try:
+        h.spin_until(lambda: h.state.get("armed") and h.state.get("wp_radius") == 3.0, 30.0, "armed, WP_RADIUS read")
+        goal = (32.5, 12.5)  # the next cell's centre, 2.7 m away
+        h.waypoint(*goal)
+        h.spin_until(lambda: h.reached, 30.0, "waypoint_reached")
+        assert h.reached == [goal] and srv.sim.arrivals[0][1] > 2.0  # declared from outside the target cell
+        h.spin_until(lambda: len(wire) == 2, 10.0, "the drive-through point on the wire")
+        through = wire[1].lat_int * 1e-7, wire[1].lon_int * 1e-7
+        ex, ey = enu_to_geodetic(36.0, 12.5, LAT0, LON0)  # WP_RADIUS + 0.5 m past the target, in line
+        assert abs(through[0] - ex) < 2e-7 and abs(through[1] - ey) < 2e-7
+        h.spin_until(lambda: any(30.0 <= x < 35.0 and 10.0 <= y < 15.0 for _, x, y in h.poses), 30.0,
+                     "a pose inside the target cell")
+        assert h.reached == [goal]  # the arrival at the drive-through point is not the planner's
+    finally:
+        rc = stop_process(proc)
+        srv.stop()
+    assert rc == 0
+    assert "outside its cell: driving through it to (36.00, 12.50)" in bridge_log(tmp_path)
+
+
 def test_help_and_bad_parameter(ros_env) -> None:
     out = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mavlink_bridge", "--help"], capture_output=True,
                          text=True, env=ros_env, timeout=30)

@@ -157,6 +157,7 @@ class MavlinkBridge(Node):
         self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
         self._sent: tuple[float, float] | None = None  # map target last handed to the client
         self._sent_geo: tuple[float, float] | None = None  # ... and its latitude/longitude
+        self._driven_through: tuple[float, float] | None = None  # the waypoint last given a drive-through point
         self._mission_over: str | None = None  # planner/status state 'done' or 'failed', once seen
         self._end_done = False  # end_action carried out
         self._refused = 0
@@ -429,6 +430,42 @@ class MavlinkBridge(Node):
         self.get_logger().info(f"autopilot declared arrival at target ({sent[0]:.2f}, {sent[1]:.2f}) ({how})")
         self._publish(self._reached_pub, conversions.pose_stamped(sent[0], sent[1], self.get_clock().now().to_msg()))
         self._publish_state(force=True)
+        self._drive_through(sent)
+
+    def _drive_through(self, sent: tuple[float, float]) -> None:
+        """Arrival declared with the boat outside the target's cell: send a point past the target, in line.
+
+        Why: Rover counts a target it is already within WP_RADIUS of as reached at once and then loiters where it
+        is (real SITL: a boat 2.6 m from the next cell's centre, in its own cell, was "reached" and sat there for
+        200 mission s); the planner samples only inside the cell, and re-sending the target changes nothing. A
+        point WP_RADIUS + 0.5 m beyond the target makes a real leg that crosses the cell; the planner samples
+        on the way and its next waypoint replaces this one. Once per waypoint; never outside the fence.
+        """
+        with self._lock:
+            geo, grid, done = self._geo, self._grid, self._driven_through == sent
+        st = self.client.state()
+        if done or geo is None or grid is None or st.lat is None or st.lon is None:
+            return
+        bx, by = geodetic_to_enu(st.lat, st.lon, geo[0], geo[1])
+        d = math.hypot(sent[0] - bx, sent[1] - by)
+        if grid.cell_at(bx, by) == grid.cell_at(*sent) or d < 1e-3:
+            return
+        reach = (st.wp_radius or 2.0) + 0.5
+        ax, ay = sent[0] + (sent[0] - bx) / d * reach, sent[1] + (sent[1] - by) / d * reach
+        why = self.fence_violation(grid, ax, ay)
+        if why is not None:
+            self.get_logger().warning(f"arrival declared {d:.1f} m from target ({sent[0]:.2f}, {sent[1]:.2f}), "
+                                      f"outside its cell; no drive-through point inside the fence ({why})")
+            return
+        with self._lock:
+            self._driven_through = sent
+        try:
+            self.client.set_target(*enu_to_geodetic(ax, ay, geo[0], geo[1]))
+        except MavlinkError as exc:
+            self.get_logger().warning(f"drive-through target not sent: {exc}")
+            return
+        self.get_logger().info(f"arrival declared {d:.1f} m from target ({sent[0]:.2f}, {sent[1]:.2f}), outside its "
+                               f"cell: driving through it to ({ax:.2f}, {ay:.2f})")
 
     def _on_position(self, msg: Any) -> None:
         """GLOBAL_POSITION_INT -> fix, and the map-frame pose once the geodetic origin is known."""

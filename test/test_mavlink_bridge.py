@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from asv_sampling.core.geodesy import enu_to_geodetic
+from asv_sampling.core.geodesy import enu_to_geodetic, geodetic_to_enu
 from asv_sampling.core.grid import Grid
 from asv_sampling.mavlink.boat_sim import MODE_GUIDED, MODE_HOLD, BoatSimConfig, BoatSimServer
 from asv_sampling.procs import stop_process
@@ -194,22 +194,24 @@ def test_end_action_hold_drifts_and_exit_says_so(harness, ros_env, tmp_path) -> 
 @pytest.mark.timeout(90)
 def test_arrival_outside_the_target_cell_drives_through_it(harness, ros_env, tmp_path) -> None:
     """Real SITL: a target within WP_RADIUS of the boat is "reached" at once and the boat loiters where it is, here
-    in its own cell, so the planner (which samples only inside the target cell) would wait for good. The bridge
-    sends one point past the target, in line, and the boat crosses the target cell."""
+    in its own cell, so the planner (which samples only inside the target cell) would wait for good. Still outside
+    3 autopilot s later, the bridge sends a point past the target, in line, and the boat crosses the target cell."""
     wire: list = []
-    srv = sim_at(29.8, 12.5, wire, wp_radius=3.0, fs_gcs_enable=0)  # SITL's WP_RADIUS; in cell (2, 5), near its edge
+    srv = sim_at(27.5, 12.5, wire, wp_radius=5.5, fs_gcs_enable=0, heading_deg=270.0)  # cell (2, 5), facing west
     proc = start_bridge(ros_env, tmp_path, srv.port, "arrival_radius:=1.0")
     h = harness
     try:
-        h.spin_until(lambda: h.state.get("armed") and h.state.get("wp_radius") == 3.0, 30.0, "armed, WP_RADIUS read")
-        goal = (32.5, 12.5)  # the next cell's centre, 2.7 m away
+        h.spin_until(lambda: h.state.get("armed") and h.state.get("wp_radius") == 5.5, 30.0, "armed, WP_RADIUS read")
+        goal = (32.5, 12.5)  # the next cell's centre, 5 m astern: within WP_RADIUS
         h.waypoint(*goal)
         h.spin_until(lambda: h.reached, 30.0, "waypoint_reached")
-        assert h.reached == [goal] and srv.sim.arrivals[0][1] > 2.0  # declared from outside the target cell
-        h.spin_until(lambda: len(wire) == 2, 10.0, "the drive-through point on the wire")
-        through = wire[1].lat_int * 1e-7, wire[1].lon_int * 1e-7
-        ex, ey = enu_to_geodetic(36.0, 12.5, LAT0, LON0)  # WP_RADIUS + 0.5 m past the target, in line
-        assert abs(through[0] - ex) < 2e-7 and abs(through[1] - ey) < 2e-7
+        h.spin_until(lambda: srv.sim.arrivals, 10.0, "the autopilot's own arrival")
+        assert h.reached == [goal] and srv.sim.arrivals[0][1] > 2.5  # declared from outside the target cell
+        def through() -> bool:  # WP_RADIUS + 0.5 m past the target, in line from the boat
+            return any(abs(x - 38.5) < 0.5 and abs(y - 12.5) < 1.0 for x, y in
+                       (geodetic_to_enu(m.lat_int * 1e-7, m.lon_int * 1e-7, LAT0, LON0) for m in wire))
+
+        h.spin_until(through, 10.0, "the drive-through point on the wire")
         h.spin_until(lambda: any(30.0 <= x < 35.0 and 10.0 <= y < 15.0 for _, x, y in h.poses), 30.0,
                      "a pose inside the target cell")
         assert h.reached == [goal]  # the arrival at the drive-through point is not the planner's
@@ -217,7 +219,7 @@ def test_arrival_outside_the_target_cell_drives_through_it(harness, ros_env, tmp
         rc = stop_process(proc)
         srv.stop()
     assert rc == 0
-    assert "outside its cell: driving through it to (36.00, 12.50)" in bridge_log(tmp_path)
+    assert "outside its cell: driving through it to (38." in bridge_log(tmp_path)
 
 
 def test_help_and_bad_parameter(ros_env) -> None:

@@ -157,7 +157,9 @@ class MavlinkBridge(Node):
         self._pending: tuple[float, float] | None = None  # fence-checked map target awaiting the vehicle
         self._sent: tuple[float, float] | None = None  # map target last handed to the client
         self._sent_geo: tuple[float, float] | None = None  # ... and its latitude/longitude
-        self._driven_through: tuple[float, float] | None = None  # the waypoint last given a drive-through point
+        self._arrived_for: tuple[tuple[float, float], int] | None = None  # (map target, time_boot_ms) of an arrival
+        self._through_for: tuple[float, float] | None = None  # the waypoint last given drive-through points...
+        self._through_tries = 0  # ... and how many
         self._mission_over: str | None = None  # planner/status state 'done' or 'failed', once seen
         self._end_done = False  # end_action carried out
         self._refused = 0
@@ -430,35 +432,45 @@ class MavlinkBridge(Node):
         self.get_logger().info(f"autopilot declared arrival at target ({sent[0]:.2f}, {sent[1]:.2f}) ({how})")
         self._publish(self._reached_pub, conversions.pose_stamped(sent[0], sent[1], self.get_clock().now().to_msg()))
         self._publish_state(force=True)
-        self._drive_through(sent)
+        with self._lock:
+            self._arrived_for = (sent, self.client.state().time_boot_ms or 0)
 
-    def _drive_through(self, sent: tuple[float, float]) -> None:
-        """Arrival declared with the boat outside the target's cell: send a point past the target, in line.
+    def _drive_through(self, bx: float, by: float, t_ms: int) -> None:
+        """The boat sits outside the target's cell 3 autopilot s after the declared arrival: drive through it.
 
         Why: Rover counts a target it is already within WP_RADIUS of as reached at once and then loiters where it
         is (real SITL: a boat 2.6 m from the next cell's centre, in its own cell, was "reached" and sat there for
-        200 mission s); the planner samples only inside the cell, and re-sending the target changes nothing. A
+        196 mission s); the planner samples only inside the cell, and re-sending the target changes nothing. A
         point WP_RADIUS + 0.5 m beyond the target makes a real leg that crosses the cell; the planner samples
-        on the way and its next waypoint replaces this one. Once per waypoint; never outside the fence.
+        on the way and its next waypoint replaces this one. Waiting 3 s first leaves a boat that is still
+        driving in alone (the bridge's own arrival rule fires as soon as it is within WP_RADIUS). At most 3
+        times per waypoint (each from where the boat then is); never outside the fence.
         """
         with self._lock:
-            geo, grid, done = self._geo, self._grid, self._driven_through == sent
-        st = self.client.state()
-        if done or geo is None or grid is None or st.lat is None or st.lon is None:
+            geo, grid, sent, arrived = self._geo, self._grid, self._sent, self._arrived_for
+            tries = self._through_tries if self._through_for == sent else 0
+            over = self._mission_over is not None
+        if (geo is None or grid is None or sent is None or arrived is None or arrived[0] != sent
+                or t_ms - arrived[1] < 3000 or tries >= 3 or over):
             return
-        bx, by = geodetic_to_enu(st.lat, st.lon, geo[0], geo[1])
         d = math.hypot(sent[0] - bx, sent[1] - by)
         if grid.cell_at(bx, by) == grid.cell_at(*sent) or d < 1e-3:
+            with self._lock:
+                self._arrived_for = None  # in its cell after the arrival: the planner has its sample
             return
+        st = self.client.state()
         reach = (st.wp_radius or 2.0) + 0.5
         ax, ay = sent[0] + (sent[0] - bx) / d * reach, sent[1] + (sent[1] - by) / d * reach
         why = self.fence_violation(grid, ax, ay)
         if why is not None:
+            with self._lock:
+                self._through_for, self._through_tries = sent, 3  # said once
             self.get_logger().warning(f"arrival declared {d:.1f} m from target ({sent[0]:.2f}, {sent[1]:.2f}), "
                                       f"outside its cell; no drive-through point inside the fence ({why})")
             return
         with self._lock:
-            self._driven_through = sent
+            self._through_for, self._through_tries = sent, tries + 1
+            self._arrived_for = (sent, t_ms + 10_000)  # look again 13 autopilot s from now
         try:
             self.client.set_target(*enu_to_geodetic(ax, ay, geo[0], geo[1]))
         except MavlinkError as exc:
@@ -489,6 +501,7 @@ class MavlinkBridge(Node):
         x, y = geodetic_to_enu(lat, lon, geo[0], geo[1])
         yaw = 0.0 if msg.hdg == 65535 else math.pi / 2.0 - math.radians(msg.hdg / 100.0)
         self._publish(self._pose_pub, conversions.pose_stamped(x, y, stamp, yaw))
+        self._drive_through(x, y, int(msg.time_boot_ms))
 
     def _on_statustext(self, msg: Any) -> None:
         if "GCS Failsafe Cleared" in str(msg.text) and self.p["auto_arm"] and self.p["resume_after_failsafe"]:

@@ -137,7 +137,7 @@ def load_geotiff(
             masked = ds.read(window=window, masked=True, out_shape=(ds.count, *shape),
                              resampling=Resampling.average if factor > 1 else Resampling.nearest)
             colour = [str(ci.name) for ci in ds.colorinterp]
-            src_transform = ds.window_transform(window) * Affine.scale(window.width / shape[1], window.height / shape[0])
+            src_transform = ds.window_transform(window) @ Affine.scale(window.width / shape[1], window.height / shape[0])
             file_nodata = ds.nodata
     except RasterioIOError as exc:
         raise LoaderError(f"{src}: cannot be read by GDAL ({str(exc).splitlines()[0]})") from None

@@ -40,6 +40,15 @@ def ros_env(
     return env
 
 
+PARENT_PID_ENV = "ASV_PARENT_PID"
+
+
+def parent_gone() -> bool:
+    """True when the process that spawned us (``spawn_module``) has died: we were re-parented."""
+    parent = os.environ.get(PARENT_PID_ENV, "")
+    return parent.isdigit() and os.getppid() != int(parent)
+
+
 def spawn_module(
     module: str,
     args: Sequence[str] = (),
@@ -48,10 +57,16 @@ def spawn_module(
     stderr=None,
     cwd: str | Path | None = None,
 ) -> subprocess.Popen:
-    """Start ``python -m module args...`` as its own process group (so Ctrl-C handling is ours)."""
+    """Start ``python -m module args...`` as its own process group (so Ctrl-C handling is ours).
+
+    The child learns our pid (``PARENT_PID_ENV``): its own process group shields it from our Ctrl-C, so if we die
+    without stopping it (SIGKILL, a crash) it would run on, orphaned, on our ROS domain; ``parent_gone`` lets it stop.
+    """
+    child_env = dict(env) if env is not None else ros_env()
+    child_env[PARENT_PID_ENV] = str(os.getpid())
     return subprocess.Popen(
         [sys.executable, "-m", module, *args],
-        env=dict(env) if env is not None else ros_env(),
+        env=child_env,
         stdout=stdout,
         stderr=stderr,
         cwd=cwd,

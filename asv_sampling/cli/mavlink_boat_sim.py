@@ -133,8 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     for s in servers:
         s.start()
+    from asv_sampling.procs import parent_gone
+
     while not done.wait(0.5):
-        pass
+        if parent_gone():  # fleet_mission died without stopping us: do not serve an orphaned boat for ever
+            print("mavlink_boat_sim: the process that started it is gone: stopping", file=sys.stderr, flush=True)
+            break
     for s in servers:
         s.stop()
     return 0

@@ -24,10 +24,14 @@ write ``1.0``).
 from __future__ import annotations
 
 import math
+import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from asv_sampling.procs import PARENT_PID_ENV, parent_gone
 
 Validator = Callable[[Any], "str | None"]
 OnChange = Callable[[str, Any], None]
@@ -374,8 +378,15 @@ def _run_node(
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        next_parent_check = time.monotonic() + 1.0
         while rclpy.ok() and getattr(node, "exit_code", None) is None:
             executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() >= next_parent_check:
+                next_parent_check = time.monotonic() + 1.0
+                if parent_gone():
+                    print(f"{prog}: the process that started it (pid {os.environ[PARENT_PID_ENV]}) is gone: stopping",
+                          file=sys.stderr, flush=True)
+                    break
         code = int(getattr(node, "exit_code", None) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0

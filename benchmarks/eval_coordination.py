@@ -10,7 +10,7 @@ Fields (generated here from seeds the trainer never uses; the shipped θ trains 
   and a few shoals; land (depth <= 0) and the 0.5 m draft margin are not navigable, water deeper than 15 m
   scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed.
 
-Trial t of a family uses field ``t % fields`` and run seed ``t``; every method runs on the same (field, seed)
+Trial t of a family uses field ``offset + t % fields`` and run seed ``t``; every method runs on the same (field, seed)
 pairs, so ratios are paired. H = 400, γ = 0.99, shared start (the navigable cell nearest the centre) unless a
 scenario says otherwise, 20 % range and period 10 unless it says otherwise. Scenarios:
 
@@ -28,7 +28,7 @@ which decides the modelled teammates of lower index too) and per sample (the hig
 
     .venv/bin/python benchmarks/eval_coordination.py [--trials 10] [--fields 5] [--workers 2]
         [--scenarios shared,corners,loss,failure,maxima] [--families mog,bathy] [--boats 1,2,3] [--timing]
-        [--depth D --rollouts R --branches B] [--json FILE]
+        [--depth D --rollouts R --branches B] [--field-offset N] [--json FILE]
 """
 
 from __future__ import annotations
@@ -196,27 +196,33 @@ def timing(la: dict, steps: int, boats: int) -> None:
                     for i in range(boats)]
         for m in missions:
             m.start((128, 128))
-        dec, smp = [], []
+        dec, smp, cpu = [], [], []
         for _ in range(steps):
             for m in missions:
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 target = m.decide()
                 t1 = time.perf_counter()
+                c1 = time.thread_time()
                 if target is not None:
                     m.sample()
                 dec.append(t1 - t0)
                 smp.append(time.perf_counter() - t1)
-        d, s = 1000 * np.median(dec[boats * 5:]), 1000 * np.median(smp[boats * 5:])
-        unit, scale = ("us", 1000.0) if method == "policy" else ("ms", 1.0)
-        print(f"timing 256x256, {boats} boats, {method}: median decide {d * scale:.2f} {unit}, median sample "
-              f"{s * scale:.2f} {unit}, decide+sample {np.median(np.add(dec, smp)[boats * 5:]) * 1000 * scale:.2f} "
-              f"{unit} (target: lookahead <= 50 ms, policy <= 100 us)", flush=True)
+                cpu.append(c1 - c0)
+        skip = boats * 5  # warm-up
+        unit, scale = ("us", 1e6) if method == "policy" else ("ms", 1e3)
+        print(f"timing 256x256, {boats} boats, {method}: median decide {np.median(dec[skip:]) * scale:.2f} {unit} "
+              f"wall ({np.median(cpu[skip:]) * scale:.2f} {unit} thread CPU), median sample (modelled higher-index "
+              f"teammates) {np.median(smp[skip:]) * scale:.2f} {unit}, decide+sample "
+              f"{np.median(np.add(dec, smp)[skip:]) * scale:.2f} {unit}  (targets: lookahead decide <= 50 ms, "
+              "policy <= 100 us)", flush=True)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--fields", type=int, default=5)
+    ap.add_argument("--field-offset", type=int, default=0,
+                    help="use fields OFFSET.. (a fresh set: the lookahead settings were chosen on fields 0-4)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--families", default=",".join(FAMILIES))
@@ -250,7 +256,7 @@ def main() -> int:
                     if only and m not in only:
                         continue
                     for t in range(args.trials):
-                        tasks.append((fam, t % args.fields, t, sc, k, m, la))
+                        tasks.append((fam, args.field_offset + t % args.fields, t, sc, k, m, la))
     tasks.sort(key=lambda x: -(x[4] ** 2) * (10 if x[5] == "lookahead" else 1))  # long ones first
     res: dict = {}
     cpu: dict = {}

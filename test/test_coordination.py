@@ -154,6 +154,29 @@ def test_a_teammate_off_the_model_is_corrected_from_its_report(field, theta):
     assert model.brains[0].rng.bit_generator.state == a.brain.rng.bit_generator.state
 
 
+def test_a_corrected_lookahead_teammate_keeps_the_plan_it_announced(field, theta):
+    from asv_sampling.core.lookahead import LookaheadConfig
+
+    roster = Roster(((15, 15), (15, 15)), seed=5)
+    opts = MethodOptions(horizon=30, lookahead=LookaheadConfig(depth=10, rollouts=0, branches=2, targets=2),
+                         coordination=CoordinationSettings(comm_range_cells=100.0, comm_period=1))
+    a, b = (BoatMission.with_method("lookahead", field, i, roster, theta, opts, comm_period=1) for i in (0, 1))
+    a.start((15, 15))
+    b.start((15, 15))
+    a.decide()
+    off = next(c for c in ((16, 15), (15, 16), (14, 15), (15, 14)) if c != a.target)
+    a.sample(off, 1)  # pushed off its plan
+    a.decide()  # it plans afresh from where it is
+    msg = decode_visits(a.broadcast(1))
+    plan = a.brain.own.plan
+    assert plan and msg.intents == tuple(plan[:4])
+    b.hear(msg)  # from ahead of b's model: judged when b's model reaches step 1, i.e. when b decides it
+    b.decide()
+    mate = b.brain.model.brains[0]
+    assert b.brain.corrections == 1
+    assert mate.cell == off and mate.plan == list(msg.intents)
+
+
 def test_reports_from_a_plain_teammate_are_facts(field, theta):
     roster = Roster(((3, 3), (20, 20)), seed=1)
     b = BoatMission.with_method("coordinated", field, 1, roster, theta)

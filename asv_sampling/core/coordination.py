@@ -93,7 +93,9 @@ class CoordinationSettings:
     """How a coordinated boat reads its radio: range and period (to expect messages), failure and trust rules.
 
     ``lag``: steps after a broadcast instant before its silence counts (default: one period, which leaves an
-    asynchronous teammate that much slack).
+    asynchronous teammate that much slack; a ROS fleet whose boats drift apart in progress needs more: a
+    teammate more than ``(misses - 1) * comm_period + lag`` steps behind looks silent). ``intents``: how many
+    planned cells a lookahead boat adds to its broadcasts.
     """
 
     comm_range_cells: float = math.inf
@@ -101,6 +103,7 @@ class CoordinationSettings:
     misses: int = 3
     trust_steps: int = 20
     lag: int | None = None
+    intents: int = 4
 
     def __post_init__(self) -> None:
         if int(self.misses) != self.misses or self.misses < 1:
@@ -109,6 +112,8 @@ class CoordinationSettings:
             raise CoordinationError(f"trust_steps must be an integer >= 0, got {self.trust_steps!r}")
         if self.lag is not None and (int(self.lag) != self.lag or self.lag < 0):
             raise CoordinationError(f"lag must be an integer >= 0 (or None), got {self.lag!r}")
+        if int(self.intents) != self.intents or self.intents < 0:
+            raise CoordinationError(f"intents must be an integer >= 0, got {self.intents!r}")
 
 
 class TeamModel:
@@ -293,8 +298,13 @@ class TeamModel:
             self.belief.restore(arr, self.prior[arr[:, 0], arr[:, 1]])
             self._toggle(arr.tolist())
 
-    def reanchor(self, j: int, step: int, cell: Cell, heading: int, decisions: int | None) -> None:
-        """Boat j is at ``cell`` at path index ``step`` with ``decisions`` made: predict it from there."""
+    def reanchor(
+        self, j: int, step: int, cell: Cell, heading: int, decisions: int | None, intents: tuple[Cell, ...] = (),
+    ) -> None:
+        """Boat j is at ``cell`` at path index ``step`` with ``decisions`` made: predict it from there.
+
+        ``intents``: the cells it said it means to take next (a lookahead boat's plan), its incumbent from now.
+        """
         cell = (int(cell[0]), int(cell[1]))
         b = self.brains[j]
         b.cell, b.heading = cell, int(heading)
@@ -304,7 +314,7 @@ class TeamModel:
         if isinstance(b, MaximaBrain):
             b.target, b.plan = None, []
         if isinstance(b, LookaheadBrain):
-            b.plan, b.samples = [], step + 1
+            b.plan, b.samples = [(int(r), int(c)) for r, c in intents], step + 1
         path = self.paths[j][:step]
         path += [None] * (step - len(path))
         self.paths[j] = [*path, cell]
@@ -343,19 +353,10 @@ def _zobrist(shape: tuple[int, int]) -> np.ndarray:
     return np.random.default_rng(0x20B2157).integers(0, 2**63, size=shape, dtype=np.int64)
 
 
-class SharedBrain:
-    """Boat ``index``'s view of ONE team model shared by the whole simulated team: the full-information oracle.
+class _ModelBoat:
+    """A brain that is one boat of a team model: its position, heading and random stream are the model's."""
 
-    Boats decide in index order on one belief (each sees the lower-index boats' move of the step at once), so
-    this is the sequential full-information team. Simulator only: it needs no messages, and ignores any.
-    A boat behind the deciding boat in the step order has failed (the simulator stopped driving it): it leaves
-    the lookahead rollouts and the maxima claims.
-    """
-
-    def __init__(self, model: TeamModel, index: int) -> None:
-        self.model = model
-        self.index = index
-        self.own = model.brains[index]
+    own: PolicyBrain | MaximaBrain
 
     @property
     def cell(self) -> Cell:
@@ -368,6 +369,22 @@ class SharedBrain:
     @property
     def rng(self) -> np.random.Generator | None:
         return getattr(self.own, "rng", None)
+
+
+
+class SharedBrain(_ModelBoat):
+    """Boat ``index``'s view of ONE team model shared by the whole simulated team: the full-information oracle.
+
+    Boats decide in index order on one belief (each sees the lower-index boats' move of the step at once), so
+    this is the sequential full-information team. Simulator only: it needs no messages, and ignores any.
+    A boat behind the deciding boat in the step order has failed (the simulator stopped driving it): it leaves
+    the lookahead rollouts and the maxima claims.
+    """
+
+    def __init__(self, model: TeamModel, index: int) -> None:
+        self.model = model
+        self.index = index
+        self.own = model.brains[index]
 
     def propose(self) -> tuple[Cell, int] | None:
         m, i = self.model, self.index
@@ -405,7 +422,7 @@ class _Teammate:
     queued: VisitMessage | None = None  # a report from ahead of the model, checked when the model gets there
 
 
-class CoordinatedBrain:
+class CoordinatedBrain(_ModelBoat):
     """A boat executing its own part of its private :class:`TeamModel` (module docstring).
 
     The model is stepped by this boat's own decisions: before deciding path index t, the lower-index teammates
@@ -425,18 +442,6 @@ class CoordinatedBrain:
         self.declared: list[tuple[int, int]] = []  # (teammate, own step) of every failure declared
         self._checked = 0  # last broadcast instant whose silence was judged
         self._stayed = False  # the last proposal was "no valid move": the boat stayed one step
-
-    @property
-    def cell(self) -> Cell:
-        return self.own.cell
-
-    @property
-    def heading(self) -> int:
-        return self.own.heading
-
-    @property
-    def rng(self) -> np.random.Generator | None:
-        return getattr(self.own, "rng", None)
 
     @property
     def decisions(self) -> int:
@@ -559,7 +564,8 @@ class CoordinatedBrain:
         for cell in msg.cells:
             m.fact(cell)
         m.give_back(j)
-        m.reanchor(j, s, msg.position, msg.heading if msg.heading is not None else 0, msg.decisions)  # type: ignore[arg-type]
+        m.reanchor(j, s, msg.position, msg.heading if msg.heading is not None else 0,  # type: ignore[arg-type]
+                   msg.decisions, msg.intents)
         mate = self.mates[j]
         mate.trust_until = s + self.settings.trust_steps
         mate.queued = None
@@ -605,8 +611,12 @@ class CoordinatedBrain:
     def extras(self) -> dict:
         m, i = self.model, self.index
         step = int(m.steps[i]) + (1 if self._stayed else 0)
-        return {"position": self.cell, "step": max(step, 0), "heading": int(self.heading) % 8,
-                "decisions": self.decisions, "down": sorted(self.down)}
+        out = {"position": self.cell, "step": max(step, 0), "heading": int(self.heading) % 8,
+               "decisions": self.decisions, "down": sorted(self.down)}
+        plan = getattr(self.own, "plan", None)
+        if plan and not self._stayed:  # a lookahead boat's next cells: what a receiver off the model takes up
+            out["intents"] = plan[: self.settings.intents]
+        return out
 
     def at_broadcast_instant(self) -> None:
         return None

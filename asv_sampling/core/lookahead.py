@@ -60,7 +60,7 @@ class LookaheadConfig:
     rollouts: int = 2
     branches: int = 8
     targets: int = 8
-    terminal: float = 0.5
+    terminal: float = 0.1
     gamma: float = 0.99
     budget_ms: float | None = None
 

@@ -20,6 +20,7 @@ separate streams, so switching loss on does not change any boat's decisions. Rew
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -249,9 +250,8 @@ def simulate_team(
         raise TeamError(f"headings: {len(heads)} given for {n} boats")
     base = coordination if coordination is not None else CoordinationSettings()
     try:
-        settings = CoordinationSettings(
-            rng_cells if channel.enabled else 0.0, int(comm_period), base.misses, base.trust_steps, base.lag,
-        )
+        settings = dataclasses.replace(
+            base, comm_range_cells=rng_cells if channel.enabled else 0.0, comm_period=int(comm_period))
         opts = MethodOptions(
             greedy=greedy, shaping_refresh=0 if channel.enabled else int(shaping_refresh), horizon=h_steps,
             lookahead=lookahead if lookahead is not None else LookaheadConfig(), coordination=settings,

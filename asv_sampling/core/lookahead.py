@@ -48,7 +48,9 @@ class LookaheadConfig:
     greedy θ rollout per move, ``branches`` variations of the incumbent (follow it to a random step, take a
     random action there, then θ's argmax), shortest paths to the ``targets`` best places within reach (belief
     mass around a cell, discounted by its distance; :func:`target_paths`) followed by θ's argmax, and
-    ``rollouts`` sampled θ rollouts per move. ``terminal`` values what a rollout leaves around its end: the
+    ``rollouts`` sampled θ rollouts per move; with ``value_rollouts`` also one rollout per move that steps to
+    the best neighbour by belief (θ where no neighbour holds anything): a second base heuristic, which wins
+    on smooth fields where θ (trained on hotspots) is too cautious. ``terminal`` values what a rollout leaves around its end: the
     mean belief in a window round the boat's last cell, times ``terminal`` times the discounted number of steps
     left after the rollout (0 turns it off). Why: without it a rollout shorter than the mission prefers a
     small prize that leaves the boat far from everything else. ``gamma`` discounts the rollout reward per step
@@ -60,6 +62,7 @@ class LookaheadConfig:
     rollouts: int = 2
     branches: int = 8
     targets: int = 8
+    value_rollouts: bool = True
     terminal: float = 0.1
     gamma: float = 0.99
     budget_ms: float | None = None
@@ -159,12 +162,18 @@ def _adjacent_move(action_set, r, c, h, tr, tc, nav):
     return -1
 
 
+ROW_THETA = -1  # continuation codes of a candidate (cand_row): θ's argmax ...
+ROW_VALUE = -2  # ... or the best neighbour by belief; >= 0: θ sampled with that row of uniforms
+
+
 @njit(cache=True)
 def _own_move(
     prior_sat, nav_sat, fen, values, nav, levels, groups, scale, theta, perm, action_set, shared,
-    plan, plan_n, prefix, action, sampled, u, k, r, c, h, feats, scratch,
+    plan, plan_n, prefix, action, row, u, k, r, c, h, feats, scratch,
 ):
-    """Boat ``me``'s move at rollout step k: its plan while k < prefix, ``action`` at k == prefix, then θ.
+    """Boat ``me``'s move at rollout step k: its plan while k < prefix, ``action`` at k == prefix, then the
+    continuation ``row`` says: θ sampled with ``u`` (row >= 0), θ's argmax (ROW_THETA) or the best neighbour
+    by belief (ROW_VALUE; θ's argmax when no neighbour holds anything).
 
     Returns (moved, row, col, heading); an invalid plan cell or action falls back to θ's argmax, except for the
     very first move (k == 0), which then fails (the candidate is invalid).
@@ -187,9 +196,22 @@ def _own_move(
             return True, tr, tc, d
         if k == 0:
             return False, r, c, h
+    elif row == ROW_VALUE:
+        na = 4 if action_set == 0 else 3
+        best = 0.0
+        bd = -1
+        for b in range(na):
+            d, _, _ = action_geometry(action_set, shared, h, b)
+            tr = r + HEADING_DR[d]
+            tc = c + HEADING_DC[d]
+            if 0 <= tr < hh and 0 <= tc < ww and nav[tr, tc] and values[tr, tc] > best:
+                best = values[tr, tc]
+                bd = d
+        if bd >= 0:
+            return True, r + HEADING_DR[bd], c + HEADING_DC[bd], bd
     a, tr, tc, d = _policy_move(
         prior_sat, nav_sat, fen, values, nav, levels, groups, scale, theta, perm, action_set, shared,
-        r, c, h, u, not sampled, feats, scratch,
+        r, c, h, u, row < 0, feats, scratch,
     )
     return a >= 0, tr, tc, d
 
@@ -238,8 +260,7 @@ def evaluate_candidates(
 
     Candidate c: ``me`` follows its plan (``cand_plans[c, :cand_plan_len[c]]``: the incumbent, or a path to a
     target) for ``cand_prefix[c]`` steps, takes action
-    ``cand_action[c]`` (-1: none) at that step, then θ: sampled with ``uniforms[cand_row[c]]`` when
-    ``cand_row[c] >= 0``, its argmax otherwise. Teammates follow their plans (``plans[j, :plan_len[j]]``, the
+    ``cand_action[c]`` (-1: none) at that step, then the continuation ``cand_row[c]`` (see :func:`_own_move`). Teammates follow their plans (``plans[j, :plan_len[j]]``, the
     next cells from their current step) then θ's argmax. Step k = 0 is the rest of the current step (own move,
     then the active boats after ``me``), k >= 1 full steps in index order, weighted ``gamma**k``. ``out[c]`` =
     -inf when the first move is invalid. The belief (values, fen) is restored bit for bit after every
@@ -277,7 +298,7 @@ def evaluate_candidates(
                     u = uniforms[row, k] if row >= 0 else 0.0
                     moved, pr, pc, ph = _own_move(
                         prior_sat, nav_sat, fen, values, nav, levels, groups, scale, theta, perm, action_set,
-                        shared, own_plan, own_n, cand_prefix[ci], cand_action[ci], row >= 0, u, k, pr, pc, ph,
+                        shared, own_plan, own_n, cand_prefix[ci], cand_action[ci], row, u, k, pr, pc, ph,
                         feats, scratch,
                     )
                     traj[ci, k, 0] = pr
@@ -475,7 +496,12 @@ class LookaheadBrain(PolicyBrain):
         self.plan: list[Cell] = []  # incumbent: the next cells from the current one on
         self.last_scores: np.ndarray | None = None  # per candidate, for inspection
         na = policy.n_actions
-        self._n_cand = 1 + na + cfg.branches + cfg.targets + na * cfg.rollouts
+        # candidate table: incumbent | θ argmax per move | best-neighbour per move | branches | targets | sampled
+        nv = na if cfg.value_rollouts else 0
+        self._o_branch = 1 + na + nv
+        self._o_target = self._o_branch + cfg.branches
+        self._o_sample = self._o_target + cfg.targets
+        self._n_cand = self._o_sample + na * cfg.rollouts
         self._feats = np.empty(policy.layout.n_features())
         self._traj = np.empty((self._n_cand, cfg.depth + 1, 2), dtype=np.int64)
         self._out = np.empty(self._n_cand)
@@ -488,13 +514,14 @@ class LookaheadBrain(PolicyBrain):
         self._stride = max(1, round(side / 64))
         self._radius = max(3, self._stride)
         self._window = max(4, side // 8)  # terminal value window: an eighth of the map side each way
-        # fixed part of the candidate table: incumbent, greedy per move, (branches and targets filled per
-        # decision), sampled
+        # the fixed part of the table (branches and targets are filled per decision)
         self._prefix = np.zeros(self._n_cand, dtype=np.int64)
         self._action = np.full(self._n_cand, -1, dtype=np.int64)
-        self._row = np.full(self._n_cand, -1, dtype=np.int64)
+        self._row = np.full(self._n_cand, ROW_THETA, dtype=np.int64)
         self._action[1:1 + na] = np.arange(na)
-        base = 1 + na + cfg.branches + cfg.targets
+        self._action[1 + na: 1 + na + nv] = np.arange(nv)
+        self._row[1 + na: 1 + na + nv] = ROW_VALUE
+        base = self._o_sample
         for r in range(cfg.rollouts):
             for a in range(na):
                 self._action[base + r * na + a] = a
@@ -539,15 +566,15 @@ class LookaheadBrain(PolicyBrain):
         lens = plan_len.copy()
         lens[me] = 0
         no = len(own)
-        nb = 1 + na + cfg.branches
+        ob, nb = self._o_branch, self._o_target
         self._plan_len[:] = 0
         self._plans[0, :no] = own
-        self._plans[1 + na: nb, :no] = own
+        self._plans[ob: nb, :no] = own
         self._plan_len[0] = self._prefix[0] = no
-        self._plan_len[1 + na: nb] = no
+        self._plan_len[ob: nb] = no
         for q in range(cfg.branches):  # a branch needs an incumbent of 2+ cells; otherwise it repeats a move
-            self._prefix[1 + na + q] = 1 + int(pick[q, 0] * (no - 1)) if no > 1 else 0
-            self._action[1 + na + q] = int(pick[q, 1] * na)
+            self._prefix[ob + q] = 1 + int(pick[q, 0] * (no - 1)) if no > 1 else 0
+            self._action[ob + q] = int(pick[q, 1] * na)
         half = (cfg.targets + 1) // 2
         for lo, hi, radius in ((nb, nb + half, self._radius), (nb + half, nb + cfg.targets, self._window)):
             if hi > lo:  # hotspots (small windows) and rich regions (large ones)
@@ -567,8 +594,8 @@ class LookaheadBrain(PolicyBrain):
         tail = float(cfg.terminal) * steps_left
         t0 = time.perf_counter()
         done = 0
-        while done < n:  # chunks: incumbent and greedy first, then branches, then sampled rollouts
-            nxt = n if cfg.budget_ms is None else min(n, done + (1 + na if done == 0 else na))
+        while done < n:  # chunks: incumbent and one rollout per move first, then branches, targets, sampled
+            nxt = n if cfg.budget_ms is None else min(n, done + (self._o_branch if done == 0 else na))
             evaluate_candidates(
                 b._prior_sat, b._nav_sat, b._fen, b._values, b._nav, pol.layout.levels, pol.layout.groups, b.scale,
                 pol._theta2d, pol.perm, pol.action_set_code, pol.shared, cells, heads, active, plans, lens, me,

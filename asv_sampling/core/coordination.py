@@ -587,10 +587,10 @@ class CoordinatedBrain(_ModelBoat):
             for j in range(m.n):
                 if j == i or not m.alive[j] or u >= len(m.paths[j]):
                     continue
-                there = m.paths[j][u]
-                if me is None or there is None or not in_range(me, there, rc):
-                    continue
                 mate = self.mates[j]
+                there = m.paths[j][u]
+                if u > mate.trust_until or me is None or there is None or not in_range(me, there, rc):
+                    continue  # (a held teammate's position is a guess: its silence says nothing)
                 if any(u - k < s < u + k for s in mate.heard):
                     mate.misses = 0
                     continue

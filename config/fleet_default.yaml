@@ -9,7 +9,8 @@ n_boats: 3
 horizon: 80
 seed: 0
 gamma: 0.99
-start: corners                    # same | random | corners | "R,C;R,C"
+start: corners                    # same | random | corners | dock | "R,C;R,C"
+dock: [20, 35]                    # start: dock launches every boat here: [row, col] or {lat: L, lon: L}
 theta: null                       # null: config/theta_default.yaml
 autopilot: sim                    # sim | mavlink-sim | mavlink
 time_limit: 300                   # wall seconds after the clock starts

@@ -112,6 +112,38 @@ def test_starts_follow_the_core_rules():
         with_starts(fleet_from_dict({"start": "0,0"}), g)
 
 
+def test_start_dock_launches_every_boat_from_one_cell():
+    g = _grid()
+    f = with_starts(fleet_from_dict({"start": "dock", "dock": [4, 5], "n_boats": 3}), g)
+    assert [b.start for b in f.boats] == [(4, 5)] * 3 and f.to_dict()["dock"] == [4, 5]
+    f = with_starts(load_fleet(None, {"dock": "20,35"}), load_field(load_fleet()))  # --dock alone: start dock
+    assert f.start == "dock" and [b.start for b in f.boats] == [(20, 35)] * 3
+    f = with_starts(fleet_from_dict({"dock": [4, 5], "start": "corners", "n_boats": 2}), g)  # a dock unused
+    assert f.boats[0].start != (4, 5)
+    lat, lon = enu_to_geodetic(*g.cell_center((7, 2)), *g.geo_origin)  # a geodetic dock: its cell on the field
+    f = with_starts(fleet_from_dict({"start": "dock", "dock": {"lat": lat, "lon": lon}, "n_boats": 2}), g)
+    assert [b.start for b in f.boats] == [(7, 2), (7, 2)] and f.to_dict()["dock"] == {"lat": lat, "lon": lon}
+
+
+@pytest.mark.parametrize(
+    "raw, needle",
+    [
+        ({"start": "dock"}, "my_fleet.yaml: field 'start': 'dock' needs a launch point"),
+        ({"start": "dock", "dock": [0, 0]}, "field 'dock': cell [0, 0] is not navigable (land or too shallow) on the "
+                                            "10x12-cell field; the nearest navigable cell is [0, 1]"),
+        ({"start": "dock", "dock": [3, 40]}, "field 'dock': cell [3, 40] is outside the grid"),
+        ({"dock": [0, 0]}, "field 'dock': cell [0, 0] is not navigable"),  # checked even when unused
+        ({"start": "dock", "dock": {"lat": 13.0}}, "field 'dock': a geodetic dock needs both lat and lon"),
+        ({"start": "dock", "dock": {"lat": 0.0, "lon": 0.0}}, "outside the 10x12-cell field"),
+        ({"start": "dock", "dock": "here"}, "field 'dock': must be [row, col], got 'here'"),
+    ],
+)
+def test_bad_docks_are_named(raw, needle):
+    with pytest.raises(FleetConfigError) as exc:
+        with_starts(fleet_from_dict({"n_boats": 2, **raw}, src="my_fleet.yaml"), _grid())
+    assert needle in str(exc.value) and str(exc.value).startswith("my_fleet.yaml")
+
+
 def test_build_processes_sim_fleet():
     g = _grid()
     f = fleet_from_dict({"n_boats": 2, "start": "2,3;4,5", "sim": {"fail_at": {"boat1": 7.5}},
@@ -234,6 +266,7 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
         (["--start", "nowhere"], "'--start'"),
         (["--boats", "2", "--start", "1,1;2,2;3,3"], "3 cells given for 2 boats"),
         (["--fail-at", "boat0"], "BOAT=SECONDS"),
+        (["--dock", "5,38"], "command line: field '--dock': cell [5, 38] is not navigable"),
     ]:
         r = _cli(*args, "--out", str(tmp_path / "o"), cwd=tmp_path)
         assert r.returncode == 2, (args, r.stderr)

@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--comm-period", type=int, metavar="P", help="broadcast every P samples")
     p.add_argument("--horizon", type=int, metavar="H", help="samples after the start cell")
     p.add_argument("--seed", type=int, metavar="S", help="mission seed (per-boat RNG default_rng([S, i]))")
-    p.add_argument("--start", metavar="SPEC", help="same | random | corners | R,C[;R,C...]")
+    p.add_argument("--start", metavar="SPEC", help="same | random | corners | dock | R,C[;R,C...]")
+    p.add_argument("--dock", metavar="R,C", help="the launch cell of start: dock (alone: every boat from it)")
     p.add_argument("--autopilot", choices=AUTOPILOTS, help="sim (kinematic_sim), mavlink-sim, mavlink")
     p.add_argument("--method", choices=PLANNER_METHODS,
                    help="how the boats decide (planner parameter 'method'; default policy, the paper's)")
@@ -80,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             "horizon": args.horizon,
             "seed": args.seed,
             "start": args.start,
+            "dock": args.dock,
             "autopilot": args.autopilot,
             "connections": args.connections,
             "loss": args.loss,

@@ -12,7 +12,8 @@ processes of a mission. Every key is optional; a key left out takes the default 
     horizon: 80                     # samples after the start cell
     seed: 0
     gamma: 0.99
-    start: corners                  # same | random | corners | "R,C;R,C" (used for boats without 'start')
+    start: corners                  # same | random | corners | dock | "R,C;R,C" (for boats without 'start')
+    dock: null                      # the launch point of start: dock: [row, col] or {lat: L, lon: L}
     theta: null                     # θ file for every boat (null: the shipped config/theta_default.yaml)
     autopilot: sim                  # sim | mavlink-sim | mavlink (default of boats without one)
     time_limit: 600                 # wall seconds before fleet_mission stops waiting
@@ -93,6 +94,21 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class Dock:
+    """The fleet's one launch point (``start: dock``): a cell, or a geodetic point that needs a geo_origin.
+
+    Why a named point and not ``same``: a fleet leaves from a ramp or a pier, rarely from the map centre.
+    """
+
+    cell: Cell | None = None
+    lat_lon: tuple[float, float] | None = None
+    named_in: tuple[str, str] = ("<dict>", "dock")  # (source, field) for errors: the file's or --dock
+
+    def to_dict(self) -> list | dict:
+        return list(self.cell) if self.cell is not None else {"lat": self.lat_lon[0], "lon": self.lat_lon[1]}
+
+
+@dataclass(frozen=True)
 class FleetConfig:
     """A whole mission's description; ``boats`` have starts filled in by :func:`with_starts`."""
 
@@ -103,6 +119,7 @@ class FleetConfig:
     seed: int = 0
     gamma: float = 0.99
     start: str | list[Cell] = "corners"
+    dock: Dock | None = None
     theta: str | None = None
     time_limit: float = 600.0
     geo_origin: tuple[float, float] | None = None
@@ -129,6 +146,7 @@ class FleetConfig:
             "seed": self.seed,
             "gamma": self.gamma,
             "start": self.start if isinstance(self.start, str) else [list(c) for c in self.start],
+            "dock": self.dock.to_dict() if self.dock is not None else None,
             "theta": self.theta,
             "time_limit": self.time_limit,
             "comms": dict(self.comms.__dict__),
@@ -160,6 +178,7 @@ def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
     "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after",
+    "dock",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -207,19 +226,21 @@ def _cell(src: str, key: str, v: Any) -> Cell:
 
 
 def parse_start(value: Any, src: str = "--start", key: str = "start") -> str | list[Cell]:
-    """'same' | 'random' | 'corners' | 'R,C;R,C' | [[r,c], ...] -> kind or list of cells.
+    """'same' | 'random' | 'corners' | 'dock' | 'R,C;R,C' | [[r,c], ...] -> kind or list of cells.
 
-    Kinds and the "R,C;R,C" syntax are the team simulator's (``core.team.START_KINDS``, ``parse_cells``); a
-    TeamError becomes a FleetConfigError naming the field.
+    Kinds and the "R,C;R,C" syntax are the team simulator's (``core.team.START_KINDS``, ``parse_cells``), plus
+    the fleet's own ``dock`` (every boat from the ``dock`` point); a TeamError becomes a FleetConfigError naming
+    the field.
     """
     from ..core.team import START_KINDS, TeamError, parse_cells  # core.team pulls numba: not at --help time
 
+    kinds = (*START_KINDS, "dock")
     if isinstance(value, str):
         v = value.strip()
-        if v in START_KINDS:
+        if v in kinds:
             return v
         if not any(ch.isdigit() for ch in v):
-            raise field_error(src, key, f"must be one of {', '.join(START_KINDS)} or 'R,C[;R,C...]', got {value!r}")
+            raise field_error(src, key, f"must be one of {', '.join(kinds)} or 'R,C[;R,C...]', got {value!r}")
         try:
             cells = parse_cells(v)
         except TeamError as exc:
@@ -227,7 +248,22 @@ def parse_start(value: Any, src: str = "--start", key: str = "start") -> str | l
         return [_cell(src, f"{key}[{i}]", c) for i, c in enumerate(cells)]
     if isinstance(value, Sequence) and value:
         return [_cell(src, f"{key}[{i}]", c) for i, c in enumerate(value)]
-    raise field_error(src, key, f"must be one of {', '.join(START_KINDS)} or a list of [row, col], got {value!r}")
+    raise field_error(src, key, f"must be one of {', '.join(kinds)} or a list of [row, col], got {value!r}")
+
+
+def parse_dock(value: Any, src: str = OVERRIDES, key: str = "dock") -> Dock | None:
+    """``[row, col]`` / ``"R,C"`` (a cell) or ``{lat: L, lon: L}`` (degrees) -> Dock; None stays None."""
+    if value is None:
+        return None
+    if isinstance(value, Mapping):
+        _check_keys(src, key, value, {"lat", "lon"})
+        if set(value) != {"lat", "lon"}:
+            raise field_error(src, key, f"a geodetic dock needs both lat and lon, got {dict(value)!r}")
+        return Dock(lat_lon=(_num(src, f"{key}.lat", value["lat"], lo=-90, hi=90),
+                             _num(src, f"{key}.lon", value["lon"], lo=-180, hi=180)), named_in=(src, key))
+    if isinstance(value, str | Sequence):
+        return Dock(cell=_cell(src, key, value), named_in=(src, key))
+    raise field_error(src, key, f"must be [row, col] or {{lat: L, lon: L}}, got {value!r}")
 
 
 def _resolve_file(src_dir: Path | None, value: Any, src: str, key: str) -> str:
@@ -271,8 +307,9 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     """Read a fleet YAML (default ``config/fleet_default.yaml``) and apply CLI ``overrides``.
 
     Override keys (all optional, ``None`` = not given): ``scoremap``, ``boats`` (count), ``comm_range``
-    (fraction of D_max), ``comm_range_m``, ``comm_period``, ``horizon``, ``seed``, ``start``, ``autopilot``,
-    ``connections`` (list or 'C0;C1'), ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}).
+    (fraction of D_max), ``comm_range_m``, ``comm_period``, ``horizon``, ``seed``, ``start``, ``dock`` ('R,C';
+    implies start dock unless ``start`` is given), ``autopilot``, ``connections`` (list or 'C0;C1'),
+    ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}).
     Raises FleetConfigError naming the file, field and value.
     """
     p = Path(path) if path is not None else default_config_path()
@@ -316,6 +353,13 @@ def fleet_from_dict(
     start = parse_start(raw.get("start", "corners"), src, "start")
     if "start" in ov:
         start = parse_start(ov["start"], OVERRIDES, "--start")
+    dock = parse_dock(raw.get("dock"), src, "dock")
+    if "dock" in ov:  # --dock R,C: that dock, and every boat from it unless --start says otherwise
+        dock = parse_dock(ov["dock"], OVERRIDES, "--dock")
+        start = start if "start" in ov else "dock"
+    if start == "dock" and dock is None:
+        raise field_error(OVERRIDES if "start" in ov else src, "start",
+                          "'dock' needs a launch point: set 'dock: [row, col]' (or {lat: L, lon: L}) or --dock R,C")
     theta = raw.get("theta")
     if theta is not None:
         theta = _resolve_file(src_dir, theta, src, "theta")
@@ -331,11 +375,11 @@ def fleet_from_dict(
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
     if unknown_fail:
         raise field_error(src, "sim.fail_at", f"names boats not in the fleet: {unknown_fail}")
-    if "start" in ov:  # an explicit --start beats per-boat starts in the file
+    if "start" in ov or "dock" in ov:  # an explicit --start (or --dock) beats per-boat starts in the file
         boats = tuple(replace(b, start=None) for b in boats)
     return FleetConfig(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
-        start=start, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
+        start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
         planner=planner, source=src,
     )
@@ -522,8 +566,44 @@ def load_field(fleet: FleetConfig) -> Grid:
     return grid
 
 
+def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
+    """The dock's cell on ``grid`` (a geodetic dock through the field's geo_origin); an error names the dock
+    and, where it is land or off the field, the nearest navigable cell."""
+    from ..core.geodesy import GeodesyError, geodetic_to_enu
+    from ..core.team import nearest_navigable
+
+    dock = fleet.dock
+    if dock is None:
+        return None
+    src, key = dock.named_in
+    if dock.cell is not None:
+        cell, what = dock.cell, f"cell {list(dock.cell)}"
+    else:
+        lat, lon = dock.lat_lon  # type: ignore[misc]
+        what = f"lat/lon ({lat}, {lon})"
+        if grid.geo_origin is None:
+            raise field_error(src, key, f"{what} needs a geodetic origin: the field has none; set "
+                              "geo_origin: [lat, lon] or give the dock as [row, col]")
+        try:
+            x, y = geodetic_to_enu(lat, lon, *grid.geo_origin)
+        except GeodesyError as exc:
+            raise field_error(src, key, f"{what}: {exc}") from None
+        at = grid.cell_at(x, y)
+        if at is None:
+            raise field_error(src, key, f"{what} is {x:.0f} m E, {y:.0f} m N of the field's origin: "
+                              f"outside the {grid.shape[0]}x{grid.shape[1]}-cell field")
+        cell, what = at, f"{what} (cell {list(at)})"
+    if not grid.is_navigable(cell):
+        where = "outside the grid" if not grid.in_bounds(cell) else "not navigable (land or too shallow)"
+        near = nearest_navigable(grid, (float(cell[0]), float(cell[1])))
+        raise field_error(src, key, f"{what} is {where} on the {grid.shape[0]}x{grid.shape[1]}-cell "
+                          f"field; the nearest navigable cell is {list(near)}")
+    return (int(cell[0]), int(cell[1]))
+
+
 def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
-    """Fill every boat's start cell: per-boat starts win, the rest follow ``fleet.start`` as the core does.
+    """Fill every boat's start cell: per-boat starts win, the rest follow ``fleet.start`` as the core does
+    (``dock``: every one from the dock's cell).
 
     Random starts use the team simulator's start stream (``default_rng([seed, STARTS_STREAM, 0])``) so a
     mission and ``simulate_team`` with the same seed start from the same cells.
@@ -532,7 +612,10 @@ def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
 
     from ..core.team import STARTS_STREAM, TeamError, resolve_starts
 
+    dock = dock_cell(fleet, grid)  # checked whenever given, used by start: dock
     spec = fleet.start if isinstance(fleet.start, str) else [list(c) for c in fleet.start]
+    if spec == "dock":
+        spec = [list(dock)]  # type: ignore[arg-type]
     try:
         cells = resolve_starts(grid, spec, fleet.n_boats, np.random.default_rng([fleet.seed, STARTS_STREAM, 0]))
     except TeamError as exc:

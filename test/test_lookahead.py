@@ -28,7 +28,7 @@ def field() -> Grid:
 
 
 def _brain(grid, theta, cfg=SMALL, seed=0, start=(14, 14)) -> LookaheadBrain:
-    b = LookaheadBrain(grid, 0, start, np.random.default_rng([seed, 0]), theta, Belief(grid, theta.layout), 0, cfg)
+    b = LookaheadBrain(grid, 0, start, np.random.default_rng([seed, 0]), theta, Belief(grid, theta.layout), 0, config=cfg)
     b.sample(start, 0)
     return b
 

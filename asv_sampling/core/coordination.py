@@ -175,8 +175,8 @@ class TeamModel:
                 b = PolicyBrain(grid, j, start, rngs[j], GreedyPolicy(action_set), self.belief, h)
             elif kind == "lookahead":
                 cfg = self.lookahead if j == own else exact
-                b = LookaheadBrain(grid, j, start, rngs[j], policies[j], self.belief, h, cfg,  # type: ignore[index]
-                                   team=self, horizon=horizon)
+                b = LookaheadBrain(grid, j, start, rngs[j], policies[j], self.belief, h,  # type: ignore[index]
+                                   config=cfg, team=self, horizon=horizon)
             else:
                 assert labels is not None
                 b = MaximaBrain(grid, j, start, labels == labels[start], values=self.belief._values)
@@ -369,7 +369,6 @@ class _ModelBoat:
     @property
     def rng(self) -> np.random.Generator | None:
         return getattr(self.own, "rng", None)
-
 
 
 class SharedBrain(_ModelBoat):

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
 
 from .actions import HEADING_DC, HEADING_DR
-from .features import Belief, fen_prefix, ring_features
+from .features import fen_prefix, ring_features
 from .grid import Cell, Grid
 from .online import PolicyBrain
 from .policy import Policy, action_geometry, choose, policy_probs
@@ -476,19 +476,15 @@ class LookaheadBrain(PolicyBrain):
 
     def __init__(
         self,
-        grid: Grid,
-        index: int,
-        start: Cell,
-        rng: np.random.Generator,
-        policy: Policy,
-        belief: Belief,
-        heading: int = 0,
+        *seat: Any,
         config: LookaheadConfig | None = None,
-        *,
         team: TeamView | None = None,
         horizon: int | None = None,
     ) -> None:
-        super().__init__(grid, index, start, rng, policy, belief, heading)
+        """``seat``: PolicyBrain's (grid, index, start, rng, policy, belief, heading); θ sampling never enters."""
+        super().__init__(*seat)
+        grid, policy = self.grid, self.policy
+        assert isinstance(policy, Policy), "a lookahead boat rolls θ out: it needs a Policy"
         self.config = cfg = config if config is not None else LookaheadConfig()
         self.team = team
         self.horizon = horizon

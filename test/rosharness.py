@@ -136,6 +136,87 @@ class ThreadedProbe:
         self.thread.join(timeout=2.0)
 
 
+class LifecycleDriver:
+    """A node in this process that drives another process's lifecycle node over the lifecycle_msgs services
+    (``<target>/change_state``, ``<target>/get_state``) and collects its /diagnostics status, spun by hand."""
+
+    TRANSITIONS = ("configure", "activate", "deactivate", "cleanup")
+
+    def __init__(self, env: dict[str, str], monkeypatch: Any, target: str) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        for k in PROBE_ENV:
+            monkeypatch.setenv(k, env[k])
+        self.ctx = Context()
+        rclpy.init(args=[], context=self.ctx)
+        self.node = Node("lc_driver", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.change = self.node.create_client(ChangeState, f"{target}/change_state")
+        self.get = self.node.create_client(GetState, f"{target}/get_state")
+        self.diags: list = []  # (publisher's wall time in ns, DiagnosticStatus) of the target
+        self.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      lambda m, info: self._on_diag(m, info, target), 10)
+
+    def _on_diag(self, msg: Any, info: Any, target: str) -> None:
+        self.diags.extend((info["source_timestamp"], s) for s in msg.status if s.name == target)
+
+    def until(self, cond: Callable[[], bool], what: str, timeout: float = 60.0) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < end, f"timed out waiting for {what}"
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def call(self, client: Any, request: Any) -> Any:
+        self.until(lambda: client.service_is_ready(), f"service {client.srv_name}")
+        fut = client.call_async(request)
+        self.until(fut.done, f"reply of {client.srv_name}")
+        return fut.result()
+
+    def transition(self, label: str) -> bool:
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        ids = dict(zip(self.TRANSITIONS, (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE,
+                                          Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP),
+                       strict=True))
+        return bool(self.call(self.change, ChangeState.Request(transition=Transition(id=ids[label]))).success)
+
+    def state(self) -> str:
+        from lifecycle_msgs.srv import GetState
+
+        return self.call(self.get, GetState.Request()).current_state.label
+
+    def diag(self, lifecycle: str, where: Callable[[dict[str, str]], bool] = lambda _v: True,
+             timeout: float = 60.0) -> Any:
+        """The first /diagnostics status of the target published after this call whose lifecycle value is
+        ``lifecycle`` (and ``where`` holds on its values). By the publisher's send time: statuses that queued up
+        while another executor was spun are older."""
+        t0 = time.time_ns()
+
+        def hits() -> list:
+            return [s for t, s in self.diags if t >= t0 and diag_values(s).get("lifecycle") == lifecycle
+                    and where(diag_values(s))]
+
+        self.diags.clear()
+        self.until(lambda: bool(hits()), f"/diagnostics saying {lifecycle}", timeout)
+        return hits()[0]
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def diag_values(status: Any) -> dict[str, str]:
+    """A DiagnosticStatus's key/value pairs as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
 def start_node(env: dict[str, str], log: Path, module: str, *params: str, ns: str = "") -> subprocess.Popen:
     """``python -m <module>`` as its own process with ``-p NAME:=VALUE`` params, in namespace ``ns``; output to ``log``."""
     from asv_sampling.procs import spawn_module

@@ -47,7 +47,12 @@ def test_launch_plan_is_fleet_missions_processes_plus_the_recorder_whose_exit_en
     assert clock["parameters"][-1]["autostart"] is True
     held = fleet_launch_entries({"boats": "2", "autostart": "false"})
     assert next(e["node"] for e in held if e["node"]["executable"] == "sim_clock")["parameters"][-1]["autostart"] is False
-    assert all("autostart" not in e["node"]["parameters"][-1] for e in held if e["node"]["executable"] == "planner")
+    # planners and bridges are lifecycle nodes too: the same argument brings them up (or leaves them unconfigured)
+    for executable in ("planner", "sim_clock"):
+        assert all(e["node"]["parameters"][-1]["autostart"] is True for e in entries
+                   if e["node"]["executable"] == executable)
+        assert all(e["node"]["parameters"][-1]["autostart"] is False for e in held
+                   if e["node"]["executable"] == executable)
 
 
 def test_per_boat_values_come_after_a_shared_planner_params_file(tmp_path) -> None:
@@ -67,6 +72,11 @@ def test_mavlink_sim_entry(tmp_path) -> None:
     procs = [e for e in entries if e["kind"] == "process"]
     assert len(procs) == 1 and procs[0]["executable"] == "mavlink_boat_sim" and "ros2" not in procs[0]["args"]
     assert "--port" in procs[0]["args"] and procs[0]["name"] == "boat0_mavlink_boat_sim"
+    bridge = next(e["node"] for e in entries if e["kind"] == "node" and e["node"]["executable"] == "mavlink_bridge")
+    assert bridge["parameters"][-1]["autostart"] is True
+    held = fleet_launch_entries({"fleet": str(p), "autostart": "false"})
+    assert all(e["node"]["parameters"][-1]["autostart"] is False for e in held if e["kind"] == "node"
+               and e["node"]["executable"] in ("mavlink_bridge", "planner", "sim_clock"))
 
 
 @pytest.mark.parametrize("args, words", [

@@ -10,10 +10,10 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
+from rosharness import LifecycleDriver, diag_values
 
 PROBE = textwrap.dedent(
     """
@@ -63,60 +63,17 @@ PROBE = textwrap.dedent(
 )
 
 
-class Driver:
-    """This test's own rclpy node: lifecycle clients, a parameter client, /diagnostics and the counter."""
+class Driver(LifecycleDriver):
+    """The generic lifecycle driver plus the probe's counter and its ``path`` parameter."""
 
     def __init__(self, env: dict, monkeypatch, target: str = "/lc_probe") -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from lifecycle_msgs.srv import ChangeState, GetState
         from rcl_interfaces.srv import SetParameters
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from std_msgs.msg import Int32
 
-        for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "HOME"):
-            monkeypatch.setenv(k, env[k])
-        self.rclpy = rclpy
-        self.ctx = Context()
-        rclpy.init(args=[], context=self.ctx)
-        self.node = Node("lc_driver", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.change = self.node.create_client(ChangeState, f"{target}/change_state")
-        self.get = self.node.create_client(GetState, f"{target}/get_state")
+        super().__init__(env, monkeypatch, target)
         self.setp = self.node.create_client(SetParameters, f"{target}/set_parameters")
         self.counts: list[int] = []
-        self.diags: list = []
         self.node.create_subscription(Int32, "/lc_probe/count", lambda m: self.counts.append(m.data), 10)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics",
-                                      lambda m: self.diags.extend(s for s in m.status if s.name == target), 10)
-
-    def until(self, cond, what: str, timeout: float = 60.0) -> None:
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, f"timed out waiting for {what}"
-            self.ex.spin_once(timeout_sec=0.05)
-
-    def call(self, client, request):
-        self.until(lambda: client.service_is_ready(), f"service {client.srv_name}")
-        fut = client.call_async(request)
-        self.until(fut.done, f"reply of {client.srv_name}")
-        return fut.result()
-
-    def transition(self, label: str) -> bool:
-        from lifecycle_msgs.msg import Transition
-        from lifecycle_msgs.srv import ChangeState
-
-        ids = {"configure": Transition.TRANSITION_CONFIGURE, "activate": Transition.TRANSITION_ACTIVATE,
-               "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP}
-        return bool(self.call(self.change, ChangeState.Request(transition=Transition(id=ids[label]))).success)
-
-    def state(self) -> str:
-        from lifecycle_msgs.srv import GetState
-
-        return self.call(self.get, GetState.Request()).current_state.label
 
     def set_path(self, path: Path) -> None:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -124,22 +81,6 @@ class Driver:
 
         p = Parameter(name="path", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(path)))
         assert self.call(self.setp, SetParameters.Request(parameters=[p])).results[0].successful
-
-    def diag(self, lifecycle: str):
-        """The next /diagnostics status of the probe whose lifecycle value is ``lifecycle``."""
-        self.diags.clear()
-        self.until(lambda: any(_values(s).get("lifecycle") == lifecycle for s in self.diags),
-                   f"/diagnostics saying {lifecycle}")
-        return next(s for s in self.diags if _values(s).get("lifecycle") == lifecycle)
-
-    def close(self) -> None:
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
-
-
-def _values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
 
 
 @pytest.mark.timeout(120)
@@ -171,7 +112,7 @@ def test_lifecycle_transitions_over_services_and_diagnostics(ros_env, tmp_path, 
         d.until(lambda: len(d.counts) >= 3, "the counter while active")
         assert d.counts[0] == 101
         s = d.diag("active")
-        assert s.level == DiagnosticStatus.OK and s.message == "active: counting" and int(_values(s)["value"]) > 100
+        assert s.level == DiagnosticStatus.OK and s.message == "active: counting" and int(diag_values(s)["value"]) > 100
         assert d.transition("deactivate") and d.state() == "inactive"
         s = d.diag("inactive")  # a whole diagnostics period later: the counter held meanwhile
         held = list(d.counts)
@@ -182,7 +123,7 @@ def test_lifecycle_transitions_over_services_and_diagnostics(ros_env, tmp_path, 
         d.until(lambda: len(d.counts) > n, "the counter after resume")
         assert d.counts[n] == held[-1] + 1
         assert d.transition("deactivate") and d.transition("cleanup") and d.state() == "unconfigured"
-        assert _values(d.diag("unconfigured")).get("value") is None  # released: no values while unconfigured
+        assert diag_values(d.diag("unconfigured")).get("value") is None  # released: no values while unconfigured
     finally:
         d.close()
         proc.send_signal(2)
@@ -222,14 +163,14 @@ def test_comms_emulator_diagnostics_say_who_is_heard(ros_env, tmp_path, monkeypa
         d.until(lambda: bool(seen), "the emulator's /diagnostics")
         s = seen[-1]
         assert s.level == DiagnosticStatus.WARN and "not hearing boat0, boat1" in s.message
-        assert s.hardware_id == "fleet" and _values(s)["sent_messages"] == "0" and _values(s)["alive"] == "none"
+        assert s.hardware_id == "fleet" and diag_values(s)["sent_messages"] == "0" and diag_values(s)["alive"] == "none"
 
         def heard_boat0() -> bool:
             msg = PoseStamped()
             msg.header.frame_id = "map"
             msg.header.stamp = d.node.get_clock().now().to_msg()
             pose_pub.publish(msg)
-            return bool(seen) and _values(seen[-1])["alive"] == "boat0"
+            return bool(seen) and diag_values(seen[-1])["alive"] == "boat0"
 
         d.until(heard_boat0, "boat0 heard in /diagnostics")
         assert seen[-1].level == DiagnosticStatus.WARN and seen[-1].message == "relaying; not hearing boat1"
@@ -263,17 +204,17 @@ def test_sim_clock_deactivate_holds_the_fleets_time_and_activate_resumes_it(ros_
         d.until(lambda: bool(ticks) and ticks[-1] > 1.0, "simulated time running")
         assert d.transition("deactivate") and d.state() == "inactive"
         s = d.diag("inactive")
-        held = float(_values(s)["time_s"])
+        held = float(diag_values(s)["time_s"])
         n = len(ticks)
         d.diag("inactive")  # a whole diagnostics period later
-        assert len(ticks) <= n + 1 and float(_values(d.diag("inactive"))["time_s"]) == held
+        assert len(ticks) <= n + 1 and float(diag_values(d.diag("inactive"))["time_s"]) == held
         assert d.transition("activate")
         d.until(lambda: len(ticks) > n + 3, "time again after activate")
         resumed = ticks[n + 1:]
         assert min(resumed) >= held - 1e-6 and all(b >= a for a, b in zip(resumed, resumed[1:], strict=False))
         assert min(resumed) < held + 2.0  # continues from the held time (5 x wall, not the time it was held)
         s = d.diag("active")
-        assert s.message == "active: running" and _values(s)["time_scale"] == "5"
+        assert s.message == "active: running" and diag_values(s)["time_scale"] == "5"
     finally:
         d.close()
         proc.send_signal(2)

@@ -198,3 +198,71 @@ def test_help_and_bad_parameter(ros_env) -> None:
     bad = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mavlink_bridge", "--ros-args", "-p",
                           "connection:=bogus"], capture_output=True, text=True, env=ros_env, timeout=30)
     assert bad.returncode == 2 and "bogus" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.timeout(180)
+def test_lifecycle_configure_watches_deactivate_holds_activate_resumes(harness, ros_env, tmp_path, monkeypatch) -> None:
+    """Driven over lifecycle_msgs from this process against the MAVLink boat simulator: nothing is opened before
+    configure; configure opens the link and only watches (poses, no arming, a waypoint is held); activate engages
+    and forwards it; deactivate mid-leg puts the boat in HOLD and forwards nothing; activate sends the held target
+    again and the boat gets there; after the mission's end_action (loiter) a deactivate leaves the boat in GUIDED."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rosharness import LifecycleDriver, diag_values
+
+    wire: list = []
+    srv = sim_at(12.5, 12.5, wire, speedup=2.0)  # slow enough to stop the boat mid-leg
+    proc = start_bridge(ros_env, tmp_path, srv.port, "autostart:=false")
+    d = LifecycleDriver(ros_env, monkeypatch, "/boat0/mavlink_bridge")
+    h = harness
+    try:
+        assert d.state() == "unconfigured"
+        assert d.diag("unconfigured").level == DiagnosticStatus.WARN
+        assert srv.sim.last_gcs_heartbeat is None  # no link before configure
+
+        assert d.transition("configure") and d.state() == "inactive"
+        s = d.diag("inactive", lambda v: v["position_valid"] == "true")
+        v = diag_values(s)
+        assert s.level == DiagnosticStatus.WARN and s.message.endswith("; holding, not forwarding")
+        assert v["link_up"] == "true" and v["armed"] == "false" and int(v["fix_type"]) >= 3
+        h.spin_until(lambda: len(h.poses) > 3, 20.0, "poses while inactive")
+        goal = (42.5, 27.5)
+        h.waypoint(*goal)
+        h.spin_until(lambda: h.state.get("pending") is True, 10.0, "the waypoint held while inactive")
+        assert wire == [] and not srv.sim.armed and srv.sim.mode != MODE_GUIDED  # watched, not commanded
+
+        assert d.transition("activate")
+        h.spin_until(lambda: h.reached == [goal], 60.0, "the held waypoint reached after activate")
+        s = d.diag("active", lambda v: v["mode"] == "GUIDED")
+        assert s.level == DiagnosticStatus.OK and s.message.startswith("active: GUIDED, armed, GPS fix "), s.message
+        assert len(wire) == 1
+
+        far = (12.5, 52.5)  # 40 m away
+        h.waypoint(*far)
+        h.spin_until(lambda: len(wire) == 2, 10.0, "the second target on the wire")
+        assert d.transition("deactivate")
+        h.spin_until(lambda: srv.sim.mode == MODE_HOLD, 20.0, "HOLD on the simulator after deactivate")
+        s = d.diag("inactive", lambda v: v["mode"] == "HOLD")
+        assert s.message.startswith("inactive: HOLD, armed") and h.reached == [goal]  # stopped short of it
+        d.diag("inactive")  # a whole diagnostics period: nothing forwarded meanwhile
+        assert len(wire) == 2 and srv.sim.mode == MODE_HOLD
+
+        assert d.transition("activate")
+        h.spin_until(lambda: h.reached == [goal, far], 60.0, "the held target reached after the resume")
+        flat, flon = enu_to_geodetic(*far, LAT0, LON0)
+        assert len(wire) == 3 and abs(wire[2].lat_int - flat * 1e7) <= 1 and abs(wire[2].lon_int - flon * 1e7) <= 1
+
+        h.planner_state("done")  # end_action loiter: the boat stays in GUIDED; a deactivate must not set it adrift
+        h.spin_until(lambda: h.state.get("end_action_done") is True, 10.0, "end_action done")
+        assert d.transition("deactivate")
+        h.spin_until(lambda: h.state.get("active") is False, 10.0, "the bridge inactive")
+        d.diag("inactive")
+        assert srv.sim.mode == MODE_GUIDED
+        assert d.transition("cleanup") and d.state() == "unconfigured"
+    finally:
+        d.close()
+        rc = stop_process(proc)
+        srv.stop()
+    assert rc == 0
+    log = bridge_log(tmp_path)
+    assert "inactive: HOLD confirmed" in log and "Traceback" not in log and "listener failed" not in log
+    assert "link closed: mission done, end_action loiter done; boat left in GUIDED" in log

@@ -627,3 +627,62 @@ def test_autopilot_arrival_counts_off_centre_and_measurements_are_recorded(tmp_p
         assert h.status["values"] == [h.value_of(c) for c in visited]
     finally:
         h.close()
+
+
+@pytest.mark.timeout(240)
+def test_lifecycle_pause_and_resume_keep_the_mission(tmp_path, ros_env, env_harness, monkeypatch):
+    """Driven over lifecycle_msgs from this process: configure refuses a θ file that is not there (the node stays
+    unconfigured and alive), then loads it; activate plans; deactivate mid-mission: no sample and no waypoint while
+    the boat goes on to its target, status ``paused``; activate: the held target is sampled at once and the mission
+    ends on exactly the uninterrupted path. /diagnostics says so at every step."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rosharness import LifecycleDriver, diag_values
+
+    make, procs = env_harness
+    grid, start, horizon = make_grid(), (2, 3), 12
+    theta = tmp_path / "theta.yaml"  # written only after the first configure
+    h = make(grid, start)
+    proc = start_planner(ros_env, procs, tmp_path, theta, horizon=horizon, arrival_radius=0.5, autostart="false")
+    d = LifecycleDriver(ros_env, monkeypatch, f"{NS}/planner")
+    try:
+        assert d.state() == "unconfigured"
+        assert not d.transition("configure")
+        s = d.diag("unconfigured")
+        assert s.level == DiagnosticStatus.ERROR and "cannot read theta file" in s.message and str(theta) in s.message
+        assert d.state() == "unconfigured" and proc.poll() is None
+        policy = make_theta(theta)
+        assert d.transition("configure") and d.state() == "inactive"
+        h.wait_matched()
+        assert h.status["state"] == "waiting_scoremap" and h.status["lifecycle"] == "inactive"
+        assert d.transition("activate") and d.state() == "active"
+        h.publish_map(grid, 1)
+        s = d.diag("active", lambda v: v["map_version"] == "1")
+        assert s.level == DiagnosticStatus.WARN and s.message == "active: scoremap v1 accepted; waiting for /boat0/pose"
+
+        h.run_until(4)  # start + 3 samples; the 4th target is published, the boat holds short of it
+        n_waypoints = len(h.waypoints)
+        assert d.transition("deactivate") and d.state() == "inactive"
+        h.wait(lambda: h.status["state"] == "paused", 10, "the paused status")
+        assert h.status["lifecycle"] == "inactive" and h.status["samples"] == 4
+        h.go()  # the boat reaches its target and keeps reporting poses there: no sample, no decision while held
+        d.diag("inactive")
+        s = d.diag("inactive")  # a whole diagnostics period later
+        assert h.samples() == 4 and len(h.waypoints) == n_waypoints
+        assert s.level == DiagnosticStatus.WARN and s.message == f"inactive: paused: 4 of {horizon + 1} samples"
+        assert d.transition("activate")
+        h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish after the resume")
+        visited = [tuple(c) for c in h.status["visited"]]
+        assert visited == core_path(grid, policy, start, horizon, SEED)  # the same samples as without the pause
+        assert h.waypoints == [grid.cell_center(c) for c in visited[1:]]  # each target sent once
+        s = d.diag("active", lambda v: v["state"] == "done")
+        v = diag_values(s)
+        assert s.level == DiagnosticStatus.OK and s.message == f"active: mission done (horizon reached): {horizon + 1} samples"
+        assert v["samples"] == str(horizon + 1) and v["refused_poses"] == "0" and v["refused_visits"] == "0"
+        assert 0.0 < float(v["decision_ms_mean"]) <= float(v["decision_ms_max"])
+        assert d.transition("deactivate") and d.transition("cleanup") and d.state() == "unconfigured"
+        h.wait(lambda: h.visits_sub.get_publisher_count() == 0, 10, "cleanup to drop the planner's topics")
+    finally:
+        d.close()
+    assert stop_process(proc) == 0
+    log = planner_log(tmp_path)
+    assert "scoremap v1 12x12 accepted; waiting for /boat0/pose" in log and "Traceback" not in log

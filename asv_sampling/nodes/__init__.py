@@ -22,7 +22,7 @@ NODE_EXECUTABLES = frozenset(
      "mission_recorder", "sensor_sim"}
 )
 # Nodes built on nodes/lifecycle.ManagedNode (they take ``autostart``); add a node here when it becomes one.
-LIFECYCLE_NODES = frozenset({"sim_clock"})
+LIFECYCLE_NODES = frozenset({"sim_clock", "planner", "mavlink_bridge"})
 
 
 def quiet_sigint(signum: int, frame: Any) -> None:

@@ -26,6 +26,16 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
   after a reconnect.
 - the MAVLink I/O and this supervision run in their own threads; SIGINT before the mission is over puts the boat
   in HOLD (``hold_on_exit``) and exits; the last log line says what was really done.
+- a lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`). **configure** checks the parameters
+  (the signing key is read), opens the link and *watches*: pose, fix, vehicle_state and /diagnostics flow, our
+  heartbeat keeps the vehicle's GCS failsafe quiet, but nothing is commanded, so an operator can check link, GPS
+  and EKF before handing the boat over. **activate** drives: engage (``auto_arm``), forward waypoints (a waypoint
+  that came while inactive, or the target held at deactivate, goes out then), end_action. **deactivate** stops
+  forwarding and puts the boat in HOLD, the same as ``hold_on_exit``, unless end_action already decided where the
+  boat stays (loiter at its last target, RTL, HOLD): that is left alone. The link stays open while inactive (a
+  closed link would let the GCS failsafe take the boat, and telemetry keeps the boat visible to the mission).
+  **cleanup** closes the link as an exit does. Why the link opens at configure, not at activate: "inactive"
+  then means the same before the first activate and after a deactivate (link up, boat watched, not driven).
 """
 
 from __future__ import annotations
@@ -41,7 +51,6 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.impl.rcutils_logger import RcutilsLogger
-from rclpy.node import Node
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from std_msgs.msg import Float64MultiArray, String
 
@@ -58,11 +67,11 @@ from asv_sampling.mavlink.client import (
 from asv_sampling.mavlink.targets import same_point
 
 from . import conversions, topics
+from .diagnostics import Health
+from .lifecycle import ManagedNode
 from .params import (
-    ParamError,
     ParamSpec,
     Validator,
-    declare_specs,
     node_main,
     non_negative,
     non_negative_int,
@@ -143,12 +152,12 @@ class _RosLogHandler(logging.Handler):
             self._log.info(msg)
 
 
-class MavlinkBridge(Node):
+class MavlinkBridge(ManagedNode):
     """One boat's bridge. State shared between threads is guarded by ``self._lock``."""
 
     def __init__(self) -> None:
-        super().__init__(NAME)
-        self.p = declare_specs(self, SPECS, on_change=self._on_param)
+        super().__init__(NAME, SPECS, domain_errors=(MavlinkError,))
+        self.p = self.params
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()  # one _try_send at a time (ROS callbacks and the supervisor both call it)
         self._geo = parse_lat_lon(self.p["geo_origin"])
@@ -161,46 +170,128 @@ class MavlinkBridge(Node):
         self._end_done = False  # end_action carried out
         self._refused = 0
         self._engaged_session = False
+        self._driving = False  # active: engage, forward waypoints, end_action
+        self._hold_due = False  # deactivated: the supervisor puts the boat in HOLD
         self._stop = threading.Event()
+        self._stop.set()  # no link until configure
         self._last_state_json = ""
         self._last_state_pub = 0.0
+        self.client: MavlinkClient | None = None  # made by configure; kept (closed) after cleanup
+        self._link_closed = True
+        self._thread: threading.Thread | None = None
+        self._pose_pub: Any = None
+        self._fix_pub: Any = None
+        self._state_pub: Any = None
+        self._reached_pub: Any = None
+        self._subs: list[Any] = []
         self._handler = _RosLogHandler(self.get_logger())
         logging.getLogger("asv_sampling.mavlink").addHandler(self._handler)
         logging.getLogger("asv_sampling.mavlink").setLevel(logging.INFO)
-        try:
-            cfg = ClientConfig(
-                connection=self.p["connection"], source_system=self.p["source_system"],
-                source_component=self.p["source_component"], target_system=self.p["target_system"],
-                target_component=self.p["target_component"], heartbeat_hz=self.p["heartbeat_rate"],
-                link_timeout_s=self.p["link_timeout"], position_rate_hz=self.p["telemetry_rate"],
-                progress_timeout_s=self.p["progress_timeout"], arrival_radius=self.p["arrival_radius"],
-                signing_key_file=self.p["signing_key_file"] or None,
-            )
-            self.client = MavlinkClient(cfg)
-        except (MavlinkError, ValueError) as exc:
-            raise ParamError(f"{NAME}: {exc}") from None
-        self._pose_pub = self.create_publisher(PoseStamped, topics.POSE, topics.pose_qos())
-        self._fix_pub = self.create_publisher(NavSatFix, topics.FIX, topics.pose_qos())  # a stream, like the pose
-        self._state_pub = self.create_publisher(String, topics.VEHICLE_STATE, topics.latched_qos())
-        self._reached_pub = self.create_publisher(PoseStamped, topics.WAYPOINT_REACHED, topics.latched_qos())
-        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos())
-        self.create_subscription(String, topics.STATUS, self._on_planner_status, topics.latched_qos())
-        self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
         self._vehicle_handlers: dict[str, Callable[[Any], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
             "HEARTBEAT": lambda _msg: self._publish_state(),
             "STATUSTEXT": self._on_statustext,
         }
+        self.autostart()
+
+    # ----- lifecycle ---------------------------------------------------------------------------------------
+    def load(self) -> None:
+        """configure: the client from the parameters (a bad one refuses), the topics, then open the link and watch."""
+        cfg = ClientConfig(
+            connection=self.p["connection"], source_system=self.p["source_system"],
+            source_component=self.p["source_component"], target_system=self.p["target_system"],
+            target_component=self.p["target_component"], heartbeat_hz=self.p["heartbeat_rate"],
+            link_timeout_s=self.p["link_timeout"], position_rate_hz=self.p["telemetry_rate"],
+            progress_timeout_s=self.p["progress_timeout"], arrival_radius=self.p["arrival_radius"],
+            signing_key_file=self.p["signing_key_file"] or None,
+        )
+        self.client = MavlinkClient(cfg)
+        self._pose_pub = self.create_publisher(PoseStamped, topics.POSE, topics.pose_qos())
+        self._fix_pub = self.create_publisher(NavSatFix, topics.FIX, topics.pose_qos())  # a stream, like the pose
+        self._state_pub = self.create_publisher(String, topics.VEHICLE_STATE, topics.latched_qos())
+        self._reached_pub = self.create_publisher(PoseStamped, topics.WAYPOINT_REACHED, topics.latched_qos())
+        self._subs = [
+            self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos()),
+            self.create_subscription(String, topics.STATUS, self._on_planner_status, topics.latched_qos()),
+            self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos()),
+        ]
         self.client.add_listener(self._on_mavlink)
         self.client.add_link_listener(self._on_link)
         self.client.add_arrival_listener(self._on_arrival)
-        self._thread = threading.Thread(target=self._supervise, name="mavlink_supervisor", daemon=True)
+        self._stop = threading.Event()
+        self._link_closed = False
+        self._thread = threading.Thread(target=self._supervise, args=(self.client, self._stop),
+                                        name="mavlink_supervisor", daemon=True)
         self._thread.start()
 
-    def _on_param(self, name: str, value: Any) -> None:
+    def start(self) -> None:
+        """activate: engage again (after a HOLD the boat needs GUIDED) and forward; the held target goes out again."""
         with self._lock:
-            self.p[name] = value
-        if name == "arrival_radius":
+            self._driving, self._hold_due, self._engaged_session = True, False, False
+            if self._pending is None and self._sent is not None and self._mission_over is None:
+                self._pending = self._sent  # HOLD dropped it from the autopilot
+        self.get_logger().info("active: engaging the vehicle and forwarding waypoints")
+        self._publish_state(force=True)
+
+    def hold(self) -> None:
+        """deactivate: stop forwarding; the supervisor puts the boat in HOLD (unless end_action placed it)."""
+        with self._lock:
+            self._driving = False
+            self._hold_due = not self._end_done
+        if self.context.ok():
+            self.get_logger().info("inactive: no waypoints forwarded; " + (
+                "HOLD requested" if self._hold_due else "end_action done: the boat is left as it is"))
+
+    def release(self) -> None:
+        """cleanup / shutdown / exit: stop the supervisor, close the link (HOLD per hold_on_exit), drop the topics."""
+        self._driving = False
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(3.0)
+            self._thread = None
+        if self.client is not None and not self._link_closed:
+            self._link_closed = True
+            self._close_link(self.client)
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        for pub in (self._pose_pub, self._fix_pub, self._state_pub, self._reached_pub):
+            if pub is not None:
+                self.destroy_publisher(pub)
+        self._subs = []
+        self._pose_pub = self._fix_pub = self._state_pub = self._reached_pub = None
+        with self._lock:  # a later configure starts afresh (the planner's latched topics come again)
+            self._engaged_session, self._hold_due, self._end_done = False, False, False
+            self._pending = self._sent = self._sent_geo = self._mission_over = None
+            self._grid = None
+            if not self._geo_from_param:
+                self._geo = None
+
+    def health(self) -> Health:
+        d = self.state_dict()
+        keys = ("link_up", "mode", "armed", "fix_type", "position_valid", "ekf_ok", "ready", "target",
+                "distance_to_target", "reached", "stuck", "waypoints_refused", "reconnects", "mission",
+                "end_action_done")
+        values = {k: "" if d.get(k) is None else d[k] for k in keys}
+        if not d["link_up"]:
+            return Health("error", f"link down: no heartbeat on {self.p['connection']}", values)
+        if not d["position_valid"]:
+            return Health("warn", f"no GPS position yet (fix type {d['fix_type']}, EKF ok {d['ekf_ok']})", values)
+        if d["stuck"]:
+            return Health("warn", "stuck: no progress towards the target", values)
+        drive = f"{d['mode']}, {'armed' if d['armed'] else 'disarmed'}, GPS fix {d['fix_type']}"
+        if self._driving and d["mission"] is None and not (d["mode"] == "GUIDED" and d["armed"]):
+            return Health("warn", f"{drive}: waiting for GUIDED and armed", values)
+        return Health("ok", drive if self._driving else f"{drive}; holding, not forwarding", values)
+
+    def close(self) -> None:
+        """SIGINT / the node's end: close as ``hold_on_exit`` says (no deactivate HOLD first), log the outcome."""
+        self.release()
+        logging.getLogger("asv_sampling.mavlink").removeHandler(self._handler)
+
+    def on_param(self, name: str, value: Any) -> None:
+        with self._lock:
+            super().on_param(name, value)
+        if name == "arrival_radius" and self.client is not None:
             self.client.cfg.arrival_radius = float(value)
 
     # ----- ROS inputs ---------------------------------------------------------------------------------
@@ -288,8 +379,8 @@ class MavlinkBridge(Node):
                          f"{self.fence_violation(grid, *pending)}")
             return
         st = self.client.state()
-        if not (st.link_up and st.mode == MODE_GUIDED and st.armed) or self._ended_away():
-            return
+        if not (self._driving and st.link_up and st.mode == MODE_GUIDED and st.armed) or self._ended_away():
+            return  # inactive, or the vehicle would not act on it: kept pending
         lat, lon = enu_to_geodetic(pending[0], pending[1], geo[0], geo[1])
         try:
             self.client.set_target(lat, lon)
@@ -307,46 +398,72 @@ class MavlinkBridge(Node):
             self._new_session()  # re-engage and re-send after the link (or the vehicle) comes back
         self._publish_state(force=True)
 
-    def _supervise(self) -> None:
-        """Connect, engage (ready -> GUIDED -> arm) once per link session, push pending targets."""
+    def _supervise(self, client: MavlinkClient, stop: threading.Event) -> None:
+        """Connect; while active engage (ready -> GUIDED -> arm) once per link session and push pending targets;
+        while inactive put the boat in HOLD once after a deactivate."""
         log = self.get_logger()
-        while not self._stop.is_set():
+        while not stop.is_set():
             try:
-                self.client.connect(self.p["connect_timeout"])
+                client.connect(self.p["connect_timeout"])
                 break
             except MavlinkError as exc:
                 log.warning(f"{exc}; retrying")
                 self._publish_state(force=True)
-                self.client.close(hold=False)
-                self._stop.wait(1.0)
-        while not self._stop.is_set():
-            st = self.client.state()
+                client.close(hold=False)
+                stop.wait(1.0)
+        while not stop.is_set():
+            st = client.state()
             with self._lock:
-                engaged = self._engaged_session
-            if st.link_up and not engaged and self._ended_away():
+                engaged, driving, hold_due = self._engaged_session, self._driving, self._hold_due
+            if not driving:
+                if hold_due and st.link_up:
+                    self._hold_now(client, st.mode)
+            elif st.link_up and not engaged and self._ended_away():
                 with self._lock:
                     self._engaged_session = True  # the mission is over and the boat was sent away: leave it
             elif st.link_up and not engaged and self.p["auto_arm"]:
                 try:
-                    self.client.engage(ready_timeout_s=self.p["ready_timeout"],
-                                       mode_timeout_s=self.p["command_timeout"],
-                                       retries=max(1, self.p["command_retries"]))
+                    client.engage(ready_timeout_s=self.p["ready_timeout"],
+                                  mode_timeout_s=self.p["command_timeout"],
+                                  retries=max(1, self.p["command_retries"]))
                     with self._lock:
                         self._engaged_session = True
                     log.info("vehicle ready, GUIDED and armed")
                 except MavlinkError as exc:
                     log.error(f"could not engage the vehicle: {exc}")
-                    self._stop.wait(1.0)
+                    stop.wait(1.0)
             elif st.link_up and not engaged:
                 with self._lock:
                     self._engaged_session = True  # operator-driven: nothing to do but wait for GUIDED
-            self._try_send()
-            with self._lock:
-                end_due = self._mission_over is not None and not self._end_done
-            if end_due and st.link_up:
-                self._apply_end_action()
+            if driving:
+                self._try_send()
+                with self._lock:
+                    end_due = self._mission_over is not None and not self._end_done
+                if end_due and st.link_up:
+                    self._apply_end_action()
             self._publish_state()
-            self._stop.wait(0.05)
+            stop.wait(0.05)
+
+    def _hold_now(self, client: MavlinkClient, mode: int | None) -> None:
+        """After a deactivate (supervisor thread): HOLD, and forget the target so that a GUIDED switched on by
+        hand does not resume it; activate sends it again."""
+        try:
+            if mode is None:
+                outcome = "the vehicle is still initialising: nothing to hold"
+            elif mode == MODE_HOLD:
+                client.clear_target()
+                outcome = "the boat is already in HOLD"
+            else:
+                client.hold(timeout_s=self.p["command_timeout"])
+                outcome = "HOLD confirmed: motors off, the boat drifts with wind and current until activate"
+        except MavlinkError as exc:
+            self.get_logger().error(f"inactive: HOLD failed: {exc}; retrying")
+            self._stop.wait(1.0)
+            return
+        with self._lock:
+            self._hold_due = False
+        self.get_logger().info(f"inactive: {outcome}")
+        self._publish_state(force=True)
 
     def _ended_away(self) -> bool:
         """The mission is over and end_action took the boat out of GUIDED (rtl, hold): no more engaging."""
@@ -487,6 +604,7 @@ class MavlinkBridge(Node):
             "reached": ts.reached, "reached_by": ts.reached_by, "stuck": ts.stuck, "target_resends": ts.resends,
             "last_resend": ts.last_resend, "wp_radius": st.wp_radius, "loit_radius": st.loit_radius,
             "mission": over, "end_action": self.p["end_action"], "end_action_done": end_done,
+            "active": self._driving,
         }
 
     def _publish_state(self, force: bool = False) -> None:
@@ -506,34 +624,37 @@ class MavlinkBridge(Node):
         except Exception:  # noqa: BLE001 - publisher destroyed at shutdown
             pass
 
-    def close(self) -> None:
-        """SIGINT / shutdown: HOLD (if asked), stop the threads and the link."""
-        self._stop.set()
-        self._thread.join(3.0)
-        # rclpy's context is shut down by now: log the last words to stderr instead of /rosout.
+    def _close_link(self, client: MavlinkClient) -> None:
+        """Close the link (HOLD per ``hold_on_exit``, unless end_action placed the boat) and say what was done.
+
+        On a signal the ROS context is gone by now: the last words then go to stderr instead of /rosout.
+        """
         mlog = logging.getLogger("asv_sampling.mavlink")
-        mlog.removeHandler(self._handler)
-        plain = logging.StreamHandler(sys.stderr)
-        plain.setFormatter(logging.Formatter(f"[{NAME} boat {self.p['boat_index']}] %(message)s"))
-        mlog.addHandler(plain)
+        plain = None
+        if not self.context.ok():
+            mlog.removeHandler(self._handler)
+            plain = logging.StreamHandler(sys.stderr)
+            plain.setFormatter(logging.Formatter(f"[{NAME} boat {self.p['boat_index']}] %(message)s"))
+            mlog.addHandler(plain)
         try:
             with self._lock:
                 over, end_done = self._mission_over, self._end_done
-            st = self.client.state()
+            st = client.state()
             if over is not None and end_done:
                 # The mission is over and end_action decided where the boat stays: a HOLD now would set it adrift.
-                outcome = self.client.close(hold=False, timeout_s=3.0)
+                outcome = client.close(hold=False, timeout_s=3.0)
                 outcome = (f"mission {over}, end_action {self.p['end_action']} done; boat left in {st.mode_name}"
                            + (" loitering at its last target (once our heartbeat stops, the vehicle's GCS failsafe, "
                               "if FS_GCS_ENABLE, applies FS_ACTION)" if st.mode == MODE_GUIDED else ""))
             else:
-                outcome = self.client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
+                outcome = client.close(hold=bool(self.p["hold_on_exit"]), timeout_s=3.0)
                 if over is None:
                     outcome += " (stopped before the mission was over)"
             mlog.info(f"link closed: {outcome}")
         finally:
-            mlog.removeHandler(plain)
-
+            if plain is not None:
+                mlog.removeHandler(plain)
+                mlog.addHandler(self._handler)
 
 
 def main(argv: list[str] | None = None) -> int:

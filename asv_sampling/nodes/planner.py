@@ -11,6 +11,15 @@ Why it is built this way:
   planner killed with SIGKILL and restarted with the same journal resumes the same mission.
 - Bad input (a malformed /scoremap, junk visit bytes, out-of-range cells, poses in another frame) is refused with a
   log line; the node keeps its last good state and keeps planning.
+- A lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`), so an operator can pause one boat without
+  killing its process: **configure** loads θ, checks the parameters that need no map, warms up the brain (numba)
+  and subscribes (a bad θ or roster refuses the transition with its reason); **activate** starts planning (and
+  decides at once when the mission had started and has no target); **deactivate** holds the mission: no decision,
+  no sample, no waypoint, status ``state: paused``; scoremaps, teammates' visits, poses and sensor readings are
+  still taken in, so the next **activate** resumes the same mission (a boat that reached its target meanwhile
+  samples it then); **cleanup** closes the journal and forgets the mission (a later configure resumes it from
+  the journal, if there is one). ``autostart`` (default true) configures and activates at start-up, as before.
+  /diagnostics: lifecycle and mission state, samples, refused counts, decision latency.
 """
 
 from __future__ import annotations
@@ -25,7 +34,6 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
-from rclpy.node import Node
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 
@@ -40,9 +48,10 @@ from asv_sampling.core.policy import ThetaError, default_theta_path, load_theta
 from asv_sampling.core.team import TeamError, parse_cells
 from asv_sampling.nodes import conversions as conv
 from asv_sampling.nodes import topics
+from asv_sampling.nodes.diagnostics import Health
+from asv_sampling.nodes.lifecycle import ManagedNode
 from asv_sampling.nodes.params import (
     ParamSpec,
-    declare_specs,
     in_range,
     node_main,
     non_negative,
@@ -126,18 +135,30 @@ def _fails_on_error(callback: Callable[..., None]) -> Callable[..., None]:
     return run
 
 
-class Planner(Node):
+class Planner(ManagedNode):
     """Per-boat planner; see the module docstring."""
 
     def __init__(self) -> None:
-        super().__init__("planner")
+        super().__init__("planner", SPECS, domain_errors=(ThetaError, MissionError))
         self.exit_code: int | None = None
-        self.p = declare_specs(self, SPECS, on_change=self._on_param)
-        theta_file = str(self.p["theta_file"]) or str(default_theta_path())
-        self.policy = load_theta(theta_file)  # ThetaError -> node_main prints the reason, exit 2
-        warm_up(self.policy)
+        self.p = self.params
         self.boat = int(self.p["boat_index"])
         self.name_ = self.get_namespace().strip("/") or f"boat{self.boat}"
+        self.pose_topic = f"{self.get_namespace().rstrip('/')}/{topics.POSE}"
+        self.policy: Any = None
+        self.wp_pub: Any = None
+        self.path_pub: Any = None
+        self.status_pub: Any = None
+        self.visits_pub: Any = None
+        self._io: list[tuple[str, Any]] = []  # ("subscription" | "timer", handle) made by configure
+        # planning on (between activate and deactivate); our own flag, because during a transition callback the
+        # lifecycle state is the transition's ("activating"), not the one being entered
+        self._on = False
+        self._forget()
+        self.autostart()
+
+    def _forget(self) -> None:
+        """No mission: the state before configure and after cleanup."""
         self.mission: BoatMission | None = None
         self.map_version = -1
         self.pending: list[VisitMessage] = []  # heard before the first scoremap
@@ -150,37 +171,116 @@ class Planner(Node):
         self._path: PathMsg | None = None
         self._path_dirty, self._path_sent = False, -1e9
 
+    # --- lifecycle -----------------------------------------------------------------------------------------------
+    def load(self) -> None:
+        """configure: θ, the parameters that need no map (roster), numba warm-up; then the topics."""
+        theta_file = str(self.p["theta_file"]) or str(default_theta_path())
+        self.policy = load_theta(theta_file)  # ThetaError: configure refused with the reason (autostart: exit 2)
+        self._check_roster()
+        warm_up(self.policy)
         latched = topics.latched_qos()
         self.wp_pub = self.create_publisher(PoseStamped, topics.WAYPOINT, latched)
         self.path_pub = self.create_publisher(PathMsg, topics.PATH, latched)
         self.status_pub = self.create_publisher(String, topics.STATUS, latched)
         self.visits_pub = self.create_publisher(UInt8MultiArray, topics.VISITS_OUT, topics.visits_qos())
-        self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, latched)
-        self.create_subscription(PoseStamped, topics.POSE, self._on_pose, topics.pose_qos())
-        self.create_subscription(UInt8MultiArray, topics.VISITS_IN, self._on_visits, topics.visits_qos())
-        self.create_subscription(PoseStamped, topics.WAYPOINT_REACHED, self._on_reached, latched)
-        self.create_subscription(Temperature, topics.SENSOR, self._on_sensor, topics.sensor_qos())
-        self.create_timer(PATH_PERIOD, self._flush_path)
+        subs = (
+            (Float64MultiArray, topics.SCOREMAP, self._on_scoremap, latched),
+            (PoseStamped, topics.POSE, self._on_pose, topics.pose_qos()),
+            (UInt8MultiArray, topics.VISITS_IN, self._on_visits, topics.visits_qos()),
+            (PoseStamped, topics.WAYPOINT_REACHED, self._on_reached, latched),
+            (Temperature, topics.SENSOR, self._on_sensor, topics.sensor_qos()),
+        )
+        self._io = [("subscription", self.create_subscription(*sub)) for sub in subs]
+        self._io.append(("timer", self.create_timer(PATH_PERIOD, self._flush_path)))
         self.get_logger().info(
             f"planner boat {self.boat} ({self.name_}): θ {theta_file} [{self.policy.action_set}, "
             f"{self.policy.parametrization}], horizon {self.p['horizon']}, seed {self.p['seed']}; waiting for /scoremap"
         )
         self.publish_status()
 
+    @_fails_on_error
+    def start(self) -> None:
+        """activate: plan. A started mission without a target (resumed while inactive, or its target became
+        non-navigable) decides now; one whose boat reached its target while held samples it."""
+        self._on = True
+        m = self.mission
+        if m is not None and self.running and m.started and not self._check_end():
+            if m.target is None or not m.grid.is_navigable(m.target):
+                self._decide()
+            elif self.last_xy is not None and self.last_stamp is not None:
+                self._advance_at(m, self.last_xy, self.last_stamp)
+        if m is not None and self.running:
+            self.get_logger().info(f"active: planning ({len(m.visited)} samples so far)")
+        self.publish_status()
+
+    def hold(self) -> None:
+        """deactivate: no decision, sample or waypoint until activate; the mission and its inputs are kept."""
+        self._on = False
+        if not self.context.ok():  # a signal stopped us: nothing to tell, rosout is gone
+            return
+        m = self.mission
+        self.get_logger().info(f"inactive: mission held at {len(m.visited) if m else 0} samples, no more waypoints "
+                               "until activate")
+        self.publish_status()
+
+    def release(self) -> None:
+        """cleanup / shutdown: close the journal, drop the topics and the mission."""
+        if self.mission is not None and self.mission.journal is not None:
+            self.mission.journal.close()
+        for kind, handle in self._io:
+            (self.destroy_timer if kind == "timer" else self.destroy_subscription)(handle)
+        for pub in (self.wp_pub, self.path_pub, self.status_pub, self.visits_pub):
+            if pub is not None:
+                self.destroy_publisher(pub)
+        self._io, self.policy = [], None
+        self.wp_pub = self.path_pub = self.status_pub = self.visits_pub = None
+        self._forget()
+
+    def health(self) -> Health:
+        st = self.status()
+        ms = st["decision_ms"]
+        values = {"state": st["state"], "samples": st["samples"], "horizon": st["horizon"],
+                  "map_version": st["map_version"], "heard": st["heard"], "messages_sent": st["messages_sent"],
+                  **{f"refused_{k}": v for k, v in self.refused.items()},
+                  **{f"decision_ms_{k}": "" if v is None else v for k, v in ms.items()}}
+        m = self.mission
+        if st["state"] == "failed":
+            return Health("error", f"failed: {st['reason']}", values)
+        if m is None:
+            return Health("warn", "waiting for /scoremap", values)
+        if m.state == "running" and not m.started:
+            return Health("warn", f"scoremap v{self.map_version} accepted; waiting for {self.pose_topic}", values)
+        if m.state == "done":
+            return Health("ok", f"mission done ({st['reason']}): {st['samples']} samples", values)
+        return Health("ok", f"{st['state']}: {st['samples']} of {int(self.p['horizon']) + 1} samples", values)
+
+    def _check_roster(self) -> None:
+        """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""
+        starts = _roster_cells(self.p["fleet_starts"])
+        if not starts and str(self.p["method"]) in MODELS_TEAMMATES:
+            raise MissionError(f"method {self.p['method']!r} needs fleet_starts (every boat's start cell)")
+        if starts and self.boat >= len(starts):
+            raise MissionError(f"fleet_starts lists {len(starts)} boats but boat_index is {self.boat}")
+
     @property
     def running(self) -> bool:
         return self.mission is not None and self.mission.state == "running" and self.exit_code is None
+
+    @property
+    def planning(self) -> bool:
+        """Running and active: decisions, samples and waypoints happen only then."""
+        return self.running and self._on
 
     def _options(self) -> dict[str, Any]:
         p = self.p
         return {"comm_period": int(p["comm_period"]), "horizon": int(p["horizon"]), "n_boats": int(p["n_boats"]),
                 "arrival_radius": float(p["arrival_radius"])}
 
-    def _on_param(self, name: str, value: Any) -> None:
-        self.p[name] = value
+    def on_param(self, name: str, value: Any) -> None:
+        super().on_param(name, value)
         if self.mission is not None:
             self.mission.configure(**self._options())
-            if self.running and self.mission.started:
+            if self.planning and self.mission.started:
                 self._check_end()
         self.publish_status()
 
@@ -200,10 +300,12 @@ class Planner(Node):
                 f"{m.grid.origin}; keeping v{self.map_version}"
             )
         self.map_version = version
-        self.get_logger().info(f"scoremap v{version} {grid.shape[0]}x{grid.shape[1]} accepted")
+        waiting = "" if m is not None and m.started else (
+            f"; waiting for {self.pose_topic}" if self._on else "; inactive: planning starts on activate")
+        self.get_logger().info(f"scoremap v{version} {grid.shape[0]}x{grid.shape[1]} accepted{waiting}")
         if m is not None and conv.same_geometry(m.grid, grid):
             m.rebase(grid)
-            if self.running and m.target is not None and not grid.is_navigable(m.target):
+            if self.planning and m.target is not None and not grid.is_navigable(m.target):
                 self.get_logger().warning(f"target {m.target} is not navigable in the new map: deciding again")
                 self._decide()
         else:
@@ -229,7 +331,7 @@ class Planner(Node):
                 f"resumed journal {path}: {len(m.visited)} samples, {len(m.heard)} heard cells, {m.decisions} decisions"
             )
             self._publish_path(now=True)
-            if not self._check_end():
+            if not self._check_end() and self._on:  # inactive: activate decides
                 self._decide()
 
     def _roster(self, grid: Grid) -> Roster:
@@ -237,14 +339,9 @@ class Planner(Node):
 
         Own start: the first pose brings the real one (``BoatMission.start``); the roster's entry is the plan.
         """
-        starts = _roster_cells(self.p["fleet_starts"])
-        heading = int(self.p["initial_heading"])
-        if not starts:
-            if str(self.p["method"]) in MODELS_TEAMMATES:
-                raise MissionError(f"method {self.p['method']!r} needs fleet_starts (every boat's start cell)")
-            starts = [(0, 0)] * (self.boat + 1)  # placeholders: the policy never looks at them
-        if self.boat >= len(starts):
-            raise MissionError(f"fleet_starts lists {len(starts)} boats but boat_index is {self.boat}")
+        self._check_roster()
+        starts = _roster_cells(self.p["fleet_starts"]) or [(0, 0)] * (self.boat + 1)  # placeholders: the
+        heading = int(self.p["initial_heading"])  # policy never looks at them
         if any(not grid.is_navigable(c) for c in starts) and str(self.p["method"]) in MODELS_TEAMMATES:
             bad = next(c for c in starts if not grid.is_navigable(c))
             raise MissionError(f"fleet_starts cell {bad} is not navigable in this scoremap")
@@ -294,13 +391,14 @@ class Planner(Node):
             return self.publish_status()
         self.last_stamp = stamp = conv.stamp_to_sec(msg.header.stamp)
         self.last_xy = conv.pose_xy(msg)
-        self._advance(m, msg, stamp)
+        if self._on:  # inactive: only remembered (activate looks at the latest pose)
+            self._advance(m, msg, stamp)
 
     def _on_reached(self, msg: PoseStamped) -> None:
         """The autopilot says it arrived at a waypoint: the sample counts once the boat is in the target cell."""
         self.arrived = conv.pose_xy(msg)
         m = self.mission
-        if m is not None and self.running and m.started and self.last_xy is not None and self.last_stamp is not None:
+        if m is not None and self.planning and m.started and self.last_xy is not None and self.last_stamp is not None:
             self._advance_at(m, self.last_xy, self.last_stamp)
 
     @_fails_on_error
@@ -430,22 +528,23 @@ class Planner(Node):
             self._publish_path()
 
     def status(self) -> dict[str, Any]:
+        """The status message; ``state`` is ``paused`` for a running mission while the node is not active."""
         m = self.mission
         st = m.status(float(self.p["gamma"]), self.last_stamp) if m is not None else idle_status(self.boat, self.failure)
+        if st["state"] == "running" and not self._on:
+            st["state"] = "paused"
         st.update(name=self.name_, horizon=int(self.p["horizon"]), map_version=self.map_version,
-                  refused=dict(self.refused))
+                  refused=dict(self.refused), lifecycle="active" if self._on else "inactive")
         return st
 
     def publish_status(self) -> None:
-        self.status_pub.publish(String(data=json.dumps(self.status())))
-
-    def close(self) -> None:
-        if self.mission is not None and self.mission.journal is not None:
-            self.mission.journal.close()
+        """Only while configured: the status topic exists from configure to cleanup."""
+        if self.status_pub is not None:
+            self.status_pub.publish(String(data=json.dumps(self.status())))
 
 
 def main(argv: list[str] | None = None) -> int:
-    return node_main(argv, "planner", __doc__.strip().splitlines()[0], SPECS, Planner, (ThetaError,))
+    return node_main(argv, "planner", __doc__.strip().splitlines()[0], SPECS, Planner, (ThetaError, MissionError))
 
 
 if __name__ == "__main__":

@@ -210,7 +210,10 @@ class Planner(ManagedNode):
             elif self.last_xy is not None and self.last_stamp is not None:
                 self._advance_at(m, self.last_xy, self.last_stamp)
         if m is not None and self.running:
-            self.get_logger().info(f"active: planning ({len(m.visited)} samples so far)")
+            self.get_logger().info(f"active: planning, {len(m.visited)} samples so far" if m.started else
+                                   f"active: scoremap v{self.map_version} in hand; waiting for {self.pose_topic}")
+        elif m is None:
+            self.get_logger().info("active: waiting for /scoremap")
         self.publish_status()
 
     def hold(self) -> None:
@@ -235,6 +238,13 @@ class Planner(ManagedNode):
         self._io, self.policy = [], None
         self.wp_pub = self.path_pub = self.status_pub = self.visits_pub = None
         self._forget()
+
+    def close(self) -> None:
+        """node_main's stop (SIGINT, exit): release only. No "paused" status on the way out: a mission stopped by
+        its end (time limit, abort) keeps its last real state for the recorder's report."""
+        self._on = False
+        if self.lifecycle_state in ("active", "inactive"):
+            self.release()
 
     def health(self) -> Health:
         st = self.status()

@@ -189,8 +189,7 @@ def map_figure(
     extent = (x0, x0 + w * res, y0, y0 + h * res)
     fig, ax = plt.subplots(figsize=(6.5, 6))
     shown = np.ma.masked_where(~np.asarray(grid.navigable), np.asarray(grid.scores))
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.6")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.6")  # land / not navigable in grey
     im = ax.imshow(shown, origin="lower", cmap=cmap, extent=extent, interpolation="nearest")
     fig.colorbar(im, ax=ax, shrink=0.8, label=values_label)
     for i, (label, xy) in enumerate(paths):

@@ -35,7 +35,8 @@ sim:
 mavlink:
   base_port: 5760                 # mavlink-sim boat i listens on base_port + port_step * i
   port_step: 10
-planner: {}                       # extra planner parameters, e.g. {time_budget: 600.0}
+planner: {}                       # extra planner parameters, e.g. {method: policy, time_budget: 600.0};
+                                  # method: coordinated (fleet default) | policy (the paper's) | lookahead | ...
 truth:                            # rehearsal: a sensor_sim per boat measures this field on /<boat>/sensor
   field: null                     # null: off | a scoremap file | prior | shifted:DX,DY | perturbed:S | gauss_a ...
   noise_std: 0.0                  # Gaussian measurement noise (truth units), keyed on (seed, boat, cell)

@@ -41,7 +41,8 @@ def theta_file(tmp_path_factory) -> Path:
 
 
 def _fleet_yaml(tmp_path: Path, theta: Path, **extra) -> Path:
-    doc = {"theta": str(theta), "field": str(FIELD), "start": "same", "time_limit": 120, "sim": {"time_scale": 20.0}}
+    doc = {"theta": str(theta), "field": str(FIELD), "start": "same", "time_limit": 120, "sim": {"time_scale": 20.0},
+           "planner": {"method": "policy"}}  # compared with the core's policy team; --method overrides
     for k, v in extra.items():
         if isinstance(v, dict):
             doc.setdefault(k, {}).update(v)

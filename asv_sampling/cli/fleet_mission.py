@@ -43,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dock", metavar="R,C", help="the launch cell of start: dock (alone: every boat from it)")
     p.add_argument("--autopilot", choices=AUTOPILOTS, help="sim (kinematic_sim), mavlink-sim, mavlink")
     p.add_argument("--method", choices=PLANNER_METHODS,
-                   help="how the boats decide (planner parameter 'method'; default policy, the paper's)")
+                   help="how the boats decide (planner parameter 'method'; default: the fleet file's planner.method, "
+                        "else coordinated; policy is the paper's scheme)")
     p.add_argument("--connections", metavar="C0;C1;...", help="per-boat MAVLink connection strings (boat order)")
     p.add_argument("--loss", type=float, metavar="P", help="comms message loss probability (0..1)")
     p.add_argument("--fail-at", action="append", default=[], metavar="BOAT=SECONDS",

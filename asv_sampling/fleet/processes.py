@@ -202,8 +202,20 @@ def _sensor_sim(fleet: FleetConfig, b: BoatConfig) -> ProcessSpec:
     )
 
 
+FLEET_METHOD = "coordinated"
+
+
+def fleet_method(fleet: FleetConfig) -> str:
+    """How this fleet's planners decide: its ``planner.method``, else ``FLEET_METHOD``."""
+    return str(fleet.planner.get("method", FLEET_METHOD))
+
+
 def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | Path | None) -> dict[str, Any]:
     """The planner's parameters for one boat (names from nodes/planner.py), fleet 'planner' extras last.
+
+    A fleet plans with ``FLEET_METHOD`` unless its ``planner.method`` says otherwise: boats that model their
+    teammates from the roster share the work, where the paper's ``policy`` (the planner node's own default, for a
+    boat run alone) lets boats from one dock shadow each other.
 
     With the radios off (range 0) planners do not broadcast (comm_period 0), so nothing is sent or counted,
     exactly like ``simulate_team``'s disabled channel.
@@ -221,6 +233,7 @@ def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | 
         "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
         "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
         "use_sim_time": True,
+        "method": fleet_method(fleet),
     }
     if theta:
         params["theta_file"] = str(theta)

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from .bag import BagWriter
+from .processes import fleet_method
 from .report import build_report, plot_report, write_report
 
 READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 shared cores, numba warm-up)
@@ -431,6 +432,7 @@ class MissionRecorder(MissionJudge):
             "wall_time_s": wall,
             "mission_wall_s": (time.monotonic() - self.t_clock0) if self.t_clock0 is not None else 0.0,
             "mission_time_s": self.sim_now or 0.0,
+            "method": fleet_method(self.fleet),
             "seed": self.fleet.seed,
             "horizon": self.fleet.horizon,
             "starts": starts,

@@ -35,7 +35,8 @@ LAUNCH_ARGUMENTS = {
     "fleet": ("", "fleet YAML ('' = the shipped config/fleet_default.yaml)"),
     "boats": ("", "number of boats overriding the YAML ('' = the YAML's)"),
     "out_dir": ("", "folder for report.json, plots and bag ('' = fleet_mission_out/<date-time>)"),
-    "planner_params": ("", "a shared planner params file applied to every planner before its per-boat values"),
+    "planner_params": ("", "a shared planner params file applied to every planner before the fleet file's values "
+                       "(horizon, seed, method, ...: those win; set them in the fleet file)"),
     "record": ("true", "write the rosbag2 bag (true | false)"),
     "autostart": ("true", "lifecycle nodes configure + activate themselves (false: bring them up with "
                   "`ros2 lifecycle set <node> configure|activate`; the mission starts once they are active)"),

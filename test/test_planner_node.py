@@ -295,6 +295,29 @@ def test_mission_matches_core_simulation(tmp_path, ros_env, env_harness):
 
 
 @pytest.mark.timeout(150)
+def test_a_boat_launched_off_the_field_is_sent_onto_it(tmp_path, ros_env, env_harness):
+    """A boat whose first pose is west of the grid (a ramp ashore) gets the nearest navigable cell as its first
+    waypoint; its mission starts there and is then the core's mission from that cell."""
+    make, procs = env_harness
+    grid, horizon = make_grid(), 8
+    policy = make_theta(tmp_path / "theta.yaml")
+    entry = (2, 0)
+    h = make(grid, entry)
+    h.pos = (grid.origin[0] - 7.0, grid.cell_center(entry)[1] + 0.3)  # 7 m west of the field's edge
+    h.publish_map(grid, 1)
+    start_planner(ros_env, procs, tmp_path, tmp_path / "theta.yaml", horizon=horizon, arrival_radius=0.5)
+    h.wait_matched()
+    h.wait(lambda: h.status["map_version"] == 1, 20, "the scoremap")
+    h.go()
+    h.wait(lambda: h.status["state"] == "done", 60, "the mission to finish")
+    visited = [tuple(c) for c in h.status["visited"]]
+    assert h.waypoints[0] == grid.cell_center(entry)  # onto the field first ...
+    assert visited == core_path(grid, policy, entry, horizon, SEED)  # ... then the mission from where it entered
+    assert "heading for the nearest navigable cell (2, 0)" in planner_log(tmp_path)
+    assert stop_process(procs[0]) == 0
+
+
+@pytest.mark.timeout(150)
 def test_time_budget_ends_the_mission(tmp_path, ros_env, env_harness):
     make, procs = env_harness
     grid, start = make_grid(), (2, 3)

@@ -6,7 +6,9 @@ Why it is built this way:
   ROS mission reproduces ``simulate_team`` of the same seed step for step. This node only converts messages and
   parameters and calls it.
 - A cell counts as sampled only when the boat's pose is really in it (``BoatMission.reached``: inside the cell and
-  within ``arrival_radius``).
+  within ``arrival_radius``, or inside it with the autopilot's own arrival).
+- The mission starts in the first navigable cell the boat's pose is in; a boat launched off the field (a ramp
+  ashore, a pier, an autopilot's boot creep past the edge) is first sent to the nearest navigable cell.
 - With ``journal_path`` every sample, heard message and broadcast is on disk before the mission acts on it, so a
   planner killed with SIGKILL and restarted with the same journal resumes the same mission.
 - Bad input (a malformed /scoremap, junk visit bytes, out-of-range cells, poses in another frame) is refused with a
@@ -40,12 +42,12 @@ from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from asv_sampling.core.brains import ONLINE, MethodOptions
 from asv_sampling.core.comms import CommsError, VisitMessage, decode_visits
 from asv_sampling.core.coordination import CoordinationSettings, Roster
-from asv_sampling.core.grid import Grid
+from asv_sampling.core.grid import Cell, Grid
 from asv_sampling.core.journal import JournalError
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.mission import BoatMission, MissionError, idle_status, warm_up
 from asv_sampling.core.policy import ThetaError, default_theta_path, load_theta
-from asv_sampling.core.team import TeamError, parse_cells
+from asv_sampling.core.team import TeamError, nearest_navigable, parse_cells
 from asv_sampling.nodes import conversions as conv
 from asv_sampling.nodes import topics
 from asv_sampling.nodes.diagnostics import Health
@@ -165,6 +167,7 @@ class Planner(ManagedNode):
         self.failure = ""  # why the node failed before a mission existed
         self.last_stamp: float | None = None
         self.last_xy: tuple[float, float] | None = None
+        self._entry: Cell | None = None  # the cell a boat off the field was sent to (its way onto the field)
         self.arrived: tuple[float, float] | None = None  # the waypoint the autopilot last said it reached
         self.measured: tuple[float, float] | None = None  # (stamp, value) of the latest sensor message
         self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
@@ -439,16 +442,29 @@ class Planner(ManagedNode):
         if not m.started:
             cell = conv.pose_cell(m.grid, msg)
             if cell is None or not m.grid.is_navigable(cell):
-                self.get_logger().warning(
-                    f"first pose {conv.pose_xy(msg)} is not in a navigable cell; waiting for one", throttle_duration_sec=5.0
-                )
-                return
+                return self._head_for_the_field(m, conv.pose_xy(msg), cell)
             if self.p["journal_path"]:  # also takes over heard cells of a run killed before its first sample
                 m.open_journal(str(self.p["journal_path"]), self._header())
             m.start(cell, stamp, self._value_at(stamp))
             self._continue()
         elif not self._check_end() and m.reached(*conv.pose_xy(msg), self._autopilot_arrived(m)):
             self._sample_and_continue(m, stamp)
+
+    def _head_for_the_field(self, m: BoatMission, xy: tuple[float, float], cell: Cell | None) -> None:
+        """A boat launched off the navigable field (a ramp on the shore, a pier, boot creep past the edge) is sent
+        to the nearest navigable cell; its mission starts at the first navigable cell it enters.
+
+        Why: the first sample is where the boat is, so the planner has nothing to plan until it is on the field;
+        without a waypoint an autopilot would loiter where it booted for good.
+        """
+        res, (ox, oy) = m.grid.resolution, m.grid.origin
+        entry = nearest_navigable(m.grid, ((xy[1] - oy) / res - 0.5, (xy[0] - ox) / res - 0.5))
+        if entry != self._entry:
+            self._entry = entry
+            where = "outside the field" if cell is None else f"in non-navigable cell {cell}"
+            self.get_logger().info(f"first pose ({xy[0]:.1f}, {xy[1]:.1f}) is {where}: heading for the nearest "
+                                   f"navigable cell {entry}; the mission starts in the first navigable cell entered")
+            self.wp_pub.publish(conv.cell_pose(m.grid, entry, self.get_clock().now().to_msg()))
 
     def _sample_and_continue(self, m: BoatMission, stamp: float) -> None:
         m.sample(None, stamp, value=self._value_at(stamp))

@@ -75,6 +75,8 @@ def test_sigint_while_a_node_module_imports_exits_quietly(ros_env, argv0: str) -
     code = textwrap.dedent(
         f"""
         import os, signal, sys, time
+        # a foreground start: SIGINT as Python sets it up (a suite run from a background job inherits it ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         sys.argv[0] = {argv0!r}  # what the interpreter shows while the node's module is being imported
         import asv_sampling.nodes
         assert signal.getsignal(signal.SIGINT) is asv_sampling.nodes.quiet_sigint

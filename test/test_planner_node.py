@@ -645,6 +645,8 @@ def test_autopilot_arrival_counts_off_centre_and_measurements_are_recorded(tmp_p
         with h.lock:
             h.announce = True
         h.wait(lambda: h.status["state"] == "done", 40, "the mission to finish")
+        # the last sample's reading may come just after it (the first reading at or after the sample)
+        h.wait(lambda: None not in h.status["values"], 20, "a value for every sample")
         visited = [tuple(c) for c in h.status["visited"]]
         assert visited == core_path(grid, policy, start, horizon, SEED)
         assert h.status["values"] == [h.value_of(c) for c in visited]

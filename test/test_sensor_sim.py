@@ -12,7 +12,7 @@ from asv_sampling.procs import spawn_module, stop_process
 
 rclpy = pytest.importorskip("rclpy")
 
-from rosharness import Probe, map_pose  # noqa: E402
+from rosharness import Probe, diag_values, map_pose  # noqa: E402
 
 from asv_sampling.nodes import topics  # noqa: E402
 
@@ -28,8 +28,13 @@ def test_measures_the_truth_at_each_pose(monkeypatch, ros_env, tmp_path):
 
     prior = demo_bay()
     probe = Probe(monkeypatch, ros_env, "sensor_probe")
+    from diagnostic_msgs.msg import DiagnosticArray
+
     got: list = []
+    diags: list = []
     probe.node.create_subscription(Temperature, "/boat1/sensor", got.append, topics.sensor_qos())
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: diags.extend(st for st in m.status if st.name == "/boat1/sensor_sim"), 10)
     pose_pub = probe.node.create_publisher(type(map_pose(0, 0)), "/boat1/pose", topics.pose_qos())
     map_pub = probe.node.create_publisher(Float64MultiArray, topics.SCOREMAP, topics.latched_qos())
     map_pub.publish(grid_to_msg(prior))
@@ -64,6 +69,10 @@ def test_measures_the_truth_at_each_pose(monkeypatch, ros_env, tmp_path):
         pose_pub.publish(pose(cells[0], 51))
         probe.spin_until(lambda: answer(51), 10, "the measurement after the land pose")
         assert answer(50) is None
+        # /diagnostics: OK, naming the truth field, counting the readings sent (4 answered poses at least)
+        probe.spin_until(lambda: diags and int(diag_values(diags[-1]).get("readings", 0)) >= 4, 10,
+                         "sensor_sim diagnostics with the readings")
+        assert diags[-1].level == b"\x00" and "shifted" in diags[-1].message, diags[-1]
     finally:
         assert stop_process(proc) == 0
         probe.close()

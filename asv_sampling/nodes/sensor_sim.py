@@ -13,7 +13,8 @@ case; for other quantities the field name is a misnomer, the units are the truth
 is ``map``. No message is sent for a pose off the grid or on land. Noise is keyed on (seed, boat, cell): reruns
 give the same values. The ``sensor`` publisher is created once the first truth field is built, so a publisher
 in the graph means readings will follow every pose (the mission recorder waits for it before starting the clock:
-at x20 a boat's first sample lasts a fraction of a wall second).
+at x20 a boat's first sample lasts a fraction of a wall second). /diagnostics: the truth field and the count of
+readings published (WARN while there is no truth field yet).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from typing import Any
 from rclpy.node import Node
 
 from . import topics
+from .diagnostics import Diagnostics, Health
 from .params import ParamSpec, declare_specs, node_main, non_negative, non_negative_int, publish_safely
 
 NAME = "sensor_sim"
@@ -57,8 +59,17 @@ class SensorSim(Node):
         self.pub: Any = None  # created with the first truth field (see the module docstring)
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
         self.create_subscription(PoseStamped, topics.POSE, self._on_pose, topics.pose_qos())
+        self.truth_source = ""
+        self.diagnostics = Diagnostics(self, self._health)
         self.get_logger().info(f"sensor_sim boat {self.p['boat_index']}: truth {self.p['truth']!r}, "
                                f"noise_std {self.p['noise_std']}; waiting for {topics.SCOREMAP}")
+
+    def _health(self) -> Health:
+        """/diagnostics: which truth field is measured and how many readings went out."""
+        if self.sensor is None:
+            return Health("warn", f"waiting for {topics.SCOREMAP} to build the truth field {self.p['truth']!r}")
+        return Health("ok", f"measuring {self.truth_source}", {"readings": self.published,
+                                                                 "noise_std": float(self.p["noise_std"])})
 
     def _on_scoremap(self, msg: Any) -> None:
         from asv_sampling.core.grid import GridError
@@ -73,6 +84,7 @@ class SensorSim(Node):
             return
         self.sensor = TruthSensor(truth, noise_std=float(self.p["noise_std"]), seed=int(self.p["seed"]),
                                   boat_index=int(self.p["boat_index"]))
+        self.truth_source = str(truth.source)
         if self.pub is None:
             self.pub = self.create_publisher(self._Temperature, topics.SENSOR, topics.sensor_qos())
         self.get_logger().info(f"truth field {truth.source} on scoremap version {version} ({prior.shape[0]}x{prior.shape[1]})")

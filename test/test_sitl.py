@@ -9,8 +9,8 @@ the pre-EKF zero position, HOLD drift).
 Each SITL instance I runs in its own scratch folder with ``--model motorboat --defaults ... -I I --home
 LAT,LON,0,HDG --speedup S`` and serves MAVLink on tcp:127.0.0.1:5760 + 10 I; homes are the boats' start cells.
 SITL's motorboat creeps astern ~6-8 m after boot (its model sees full reverse before the firmware drives the
-servos), which takes a boat homed on a corner cell out of the field, where the planner waits for a navigable
-first pose for good; so each home *faces away from the field centre* (HDG) and the creep carries the boat
+servos), which takes a boat homed on a corner cell out of the field (the planner would first send it back to
+the nearest navigable cell); so each home *faces away from the field centre* (HDG) and the creep carries the boat
 inwards. The planner starts from the cell the boat is really in (the report's start cell).
 The mission clock runs at the same rate as SITL (``mavlink.speedup`` = SITL ``--speedup``). Stock parameters
 (rover.parm + motorboat.parm: WP_RADIUS 3, LOIT_RADIUS 2, SIM_WIND_SPD 3 and SIM_WAVE_ENABLE 1, which do not move

@@ -280,6 +280,8 @@ class MavlinkBridge(ManagedNode):
         with self._lock:  # a later configure starts afresh (the planner's latched topics come again)
             self._engaged_session, self._hold_due, self._end_done = False, False, False
             self._pending = self._sent = self._sent_geo = self._mission_over = None
+            self._arrived_for = self._through_for = None
+            self._through_tries = 0
             self._grid = None
             if not self._geo_from_param:
                 self._geo = None

@@ -352,9 +352,10 @@ class Planner(ManagedNode):
 
         Own start: the first pose brings the real one (``BoatMission.start``); the roster's entry is the plan.
         """
-        self._check_roster()
-        starts = _roster_cells(self.p["fleet_starts"]) or [(0, 0)] * (self.boat + 1)  # placeholders: the
-        heading = int(self.p["initial_heading"])  # policy never looks at them
+        # fleet_starts and method are read-only and were checked at configure (_check_roster); no roster:
+        # placeholders, the policy never looks at them
+        starts = _roster_cells(self.p["fleet_starts"]) or [(0, 0)] * (self.boat + 1)
+        heading = int(self.p["initial_heading"])
         if any(not grid.is_navigable(c) for c in starts) and str(self.p["method"]) in MODELS_TEAMMATES:
             bad = next(c for c in starts if not grid.is_navigable(c))
             raise MissionError(f"fleet_starts cell {bad} is not navigable in this scoremap")

@@ -59,7 +59,6 @@ class SensorSim(Node):
         self.pub: Any = None  # created with the first truth field (see the module docstring)
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos())
         self.create_subscription(PoseStamped, topics.POSE, self._on_pose, topics.pose_qos())
-        self.truth_source = ""
         self.diagnostics = Diagnostics(self, self._health)
         self.get_logger().info(f"sensor_sim boat {self.p['boat_index']}: truth {self.p['truth']!r}, "
                                f"noise_std {self.p['noise_std']}; waiting for {topics.SCOREMAP}")
@@ -68,7 +67,7 @@ class SensorSim(Node):
         """/diagnostics: which truth field is measured and how many readings went out."""
         if self.sensor is None:
             return Health("warn", f"waiting for {topics.SCOREMAP} to build the truth field {self.p['truth']!r}")
-        return Health("ok", f"measuring {self.truth_source}", {"readings": self.published,
+        return Health("ok", f"measuring {self.sensor.truth.source}", {"readings": self.published,
                                                                  "noise_std": float(self.p["noise_std"])})
 
     def _on_scoremap(self, msg: Any) -> None:
@@ -84,7 +83,6 @@ class SensorSim(Node):
             return
         self.sensor = TruthSensor(truth, noise_std=float(self.p["noise_std"]), seed=int(self.p["seed"]),
                                   boat_index=int(self.p["boat_index"]))
-        self.truth_source = str(truth.source)
         if self.pub is None:
             self.pub = self.create_publisher(self._Temperature, topics.SENSOR, topics.sensor_qos())
         self.get_logger().info(f"truth field {truth.source} on scoremap version {version} ({prior.shape[0]}x{prior.shape[1]})")

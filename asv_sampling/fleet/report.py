@@ -28,17 +28,22 @@ def _evaluate(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: flo
     return evaluate_paths(grid, paths, gamma), nonempty
 
 
+def _by_boat(m: dict[str, Any] | None, nonempty: list[int], n: int, key: str, empty: Any = 0.0) -> list[Any]:
+    """``m[key]`` (one entry per boat that sampled, from :func:`_evaluate`) spread over all ``n`` boats."""
+    out = [empty] * n
+    if m is not None:
+        for k, i in enumerate(nonempty):
+            out[i] = m[key][k]
+    return out
+
+
 def sample_credits(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> list[np.ndarray]:
     """Discounted score each sample earned (``evaluate_paths``' per-sample gains), per boat, per sample index.
 
     Used only to draw reward against mission time.
     """
-    credits = [np.zeros(len(v)) for v in visited]
     m, nonempty = _evaluate(grid, visited, gamma)
-    if m is not None:
-        for k, i in enumerate(nonempty):
-            credits[i] = m["per_sample_discounted"][k]
-    return credits
+    return _by_boat(m, nonempty, len(visited), "per_sample_discounted", np.zeros(0))
 
 
 def build_report(
@@ -58,14 +63,11 @@ def build_report(
     beside ``truth.discounted_reward`` (what the boats really found); ``truth_info`` (spec, noise) is kept with it.
     """
     visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
-    per_disc = [0.0] * len(boats)
-    per_total = [0.0] * len(boats)
     team = {"discounted_reward": 0.0, "total_reward": 0.0, "overlap": 0.0, "repeat_visits": 0, "reward_curve": []}
     m, nonempty = _evaluate(grid, visited, gamma)
+    per_disc = _by_boat(m, nonempty, len(boats), "per_boat_discounted")
+    per_total = _by_boat(m, nonempty, len(boats), "per_boat_total")
     if m is not None:
-        for k, i in enumerate(nonempty):
-            per_disc[i] = m["per_boat_discounted"][k]
-            per_total[i] = m["per_boat_total"][k]
         team = {
             "discounted_reward": m["discounted_reward"],
             "total_reward": m["total_reward"],
@@ -113,11 +115,9 @@ def build_report(
     }
     if truth is not None:
         mt, _ = _evaluate(truth, visited, gamma)
-        t_disc = [0.0] * len(boats)
-        if mt is not None:
-            for k, i in enumerate(nonempty):
-                t_disc[i] = mt["per_boat_discounted"][k]
-                out_boats[i]["truth_discounted_reward"] = t_disc[i]
+        t_disc = _by_boat(mt, nonempty, len(boats), "per_boat_discounted")
+        for i in nonempty:
+            out_boats[i]["truth_discounted_reward"] = t_disc[i]
         report["truth"] = {
             **dict(truth_info or {}),
             "discounted_reward": mt["discounted_reward"] if mt is not None else 0.0,

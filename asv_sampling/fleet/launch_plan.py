@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ..nodes import LIFECYCLE_NODES
-from .bag import STORAGES
+from .bag import DEFAULT_STORAGE, STORAGES
 from .config import FleetConfigError, load_field, load_fleet, with_starts
 from .processes import PKG, _plain, build_processes
 
@@ -40,7 +40,7 @@ LAUNCH_ARGUMENTS = {
     "record": ("true", "write the rosbag2 bag (true | false)"),
     "autostart": ("true", "lifecycle nodes configure + activate themselves (false: bring them up with "
                   "`ros2 lifecycle set <node> configure|activate`; the mission starts once they are active)"),
-    "storage": ("mcap", "bag storage: mcap (Jazzy's default, Foxglove opens it) | sqlite3"),
+    "storage": (DEFAULT_STORAGE, "bag storage: mcap (Jazzy's default, Foxglove opens it) | sqlite3"),
 }
 
 

@@ -582,11 +582,12 @@ class LookaheadBrain(PolicyBrain):
                 self._plan_len[lo + found: hi] = 0
         self._prefix[nb: nb + cfg.targets] = self._plan_len[nb: nb + cfg.targets]
         n = self._n_cand
-        left = 0 if self.horizon is None else max(0, int(self.horizon) - (step + 1) - depth)
-        g = float(cfg.gamma)
-        steps_left = (1.0 - g**left) / (1.0 - g) if self.horizon is not None and g < 1.0 else float(left)
+        g = float(cfg.gamma)  # discounted number of mission steps after the rollout's end
         if self.horizon is None:
             steps_left = 1.0 / (1.0 - g) if g < 1.0 else 0.0
+        else:
+            left = max(0, int(self.horizon) - (step + 1) - depth)
+            steps_left = (1.0 - g**left) / (1.0 - g) if g < 1.0 else float(left)
         tail = float(cfg.terminal) * steps_left
         t0 = time.perf_counter()
         done = 0

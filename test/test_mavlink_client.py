@@ -327,6 +327,9 @@ def test_a_resent_target_counts_as_reached_at_once_and_moves_the_loiter_point(se
         target = enu_to_geodetic(0.0, 20.0, LAT0, LON0)
         c.set_target(*target)
         c.wait_reached(20.0)
+        # The client may count the arrival by distance (within WP_RADIUS) a tick before the autopilot's own
+        # reached_destination, which also waits for the input shaping to finish: wait for the loiter to start.
+        wait_until(lambda: srv.sim.loiter_point is not None, 5.0, "the autopilot loitering")
         first = srv.sim.loiter_point
         def drifted() -> bool:  # motors idle, pushed off the loiter point, still within WP_RADIUS of the target
             here = (srv.sim.lat, srv.sim.lon)

@@ -15,7 +15,9 @@ pairs, so ratios are paired. H = 400, γ = 0.99, shared start (the navigable cel
 scenario says otherwise, 20 % range and period 10 unless it says otherwise. Scenarios:
 
 - ``shared``: 1, 2, 3 boats — policy, coordinated, lookahead, sequential (full-information team of the same θ),
-  greedy (full-information one-step greedy team);
+  greedy (full-information one-step greedy team), and ``bound``: the relaxation upper bound of
+  ``core.baselines.bound`` (no team of any planner collects more), so a ratio target can be read against the
+  ceiling: ``bound / greedy`` is the most any planner could reach;
 - ``corners``: 2, 3 boats from opposite corners — policy, coordinated, lookahead, sequential;
 - ``loss``: 2, 3 boats, 20 % message loss — policy, coordinated, lookahead;
 - ``failure``: 2, 3 boats, boat 0 fails at t = 100 — policy, coordinated, lookahead, sequential;
@@ -44,18 +46,19 @@ from functools import lru_cache
 import numpy as np
 from scipy import ndimage
 
+from asv_sampling.core.baselines.bound import upper_bound
 from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
-from asv_sampling.core.team import simulate_team
+from asv_sampling.core.team import resolve_starts, simulate_team
 
 HELD_OUT_SEED = 880_008  # never used by train_policy (seed 0) nor its validation set
 SIZE = 64
 HORIZON = 400
 SCENARIOS = {
-    "shared": (("policy", "coordinated", "lookahead", "sequential", "greedy"), dict(starts="same")),
+    "shared": (("policy", "coordinated", "lookahead", "sequential", "greedy", "bound"), dict(starts="same")),
     "corners": (("policy", "coordinated", "lookahead", "sequential"), dict(starts="corners")),
     "loss": (("policy", "coordinated", "lookahead"), dict(starts="same", loss=0.2)),
     "failure": (("policy", "coordinated", "lookahead", "sequential"), dict(starts="same", failures={0: 100})),
@@ -108,6 +111,8 @@ def run_trial(task: tuple) -> tuple:
     if "failures" in kw and k < 2:
         kw.pop("failures")
     t0 = time.process_time()
+    if method == "bound":
+        return task, upper_bound(grid, resolve_starts(grid, starts, k), HORIZON), time.process_time() - t0, 0
     res = simulate_team(grid, method, k, HORIZON, starts, seed=seed, policy=theta(),
                         lookahead=LookaheadConfig(**la), **kw)
     return task, float(res.metrics["discounted_reward"]), time.process_time() - t0, int(res.total_bytes)
@@ -157,6 +162,15 @@ def targets(res: dict, families: list[str], boats: list[int]) -> list[tuple[str,
             if la and gr:
                 r, se = ratio(la, gr)
                 line(f"{fam} K={k} shared: lookahead / greedy >= 1.25", f"{r:.3f} ± {se:.3f}", r >= 1.25)
+            ub = get(fam, "shared", k, "bound")
+            if ub and gr:  # context, not a target: the ceiling any planner has against greedy
+                r, se = ratio(ub, gr)
+                short = sum(1.25 * g > b for g, b in zip(gr, ub, strict=True))
+                line(f"{fam} K={k} shared: bound / greedy (the most any team could reach; 1.25 x greedy is above "
+                     f"the bound in {short} of {len(gr)} trials)", f"{r:.3f} ± {se:.3f}", True)
+            if ub and la:
+                r, se = ratio(la, ub)
+                line(f"{fam} K={k} shared: lookahead / bound (for reference)", f"{r:.3f} ± {se:.3f}", True)
             for sc, what in (("corners", "no loss (>= -1 SE)"), ("loss", "never below"), ("failure", "never below")):
                 p = get(fam, sc, k, "policy")
                 for m in ("coordinated", "lookahead"):

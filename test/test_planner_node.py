@@ -177,9 +177,11 @@ class Harness(ThreadedProbe):
             self.started, self.limit = True, until
 
     def run_until(self, n: int, timeout: float = 20.0) -> None:
-        """Run the boat until the planner has ``n`` samples and has made its next decision; the boat holds."""
+        """Run the boat until the planner has ``n`` samples and has made its next decision (its waypoint heard
+        too: status and waypoint are separate topics, either may arrive first); the boat holds."""
         self.go(until=n)
-        self.wait(lambda: self.samples() == n and self.status["decisions"] >= n, timeout, f"{n} samples")
+        self.wait(lambda: self.samples() == n and self.status["decisions"] >= n
+                  and len(self.waypoints) >= self.status["decisions"], timeout, f"{n} samples")
 
 @pytest.fixture
 def env_harness(ros_env, ros_domain_id, monkeypatch):

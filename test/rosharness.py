@@ -212,6 +212,24 @@ class LifecycleDriver:
         rclpy.try_shutdown(context=self.ctx)
 
 
+def call_idempotent(ex: Any, client: Any, request: Any, end: float, what: str,
+                    going_on: Callable[[], bool] = lambda: True) -> Any:
+    """Call a service whose request may be repeated; the future of the answer, or None if ``going_on`` turned
+    false first. Why ask again (every 5 s until the monotonic deadline ``end``): a ready service may still drop
+    the first answer, when the server's response writer matches our reader after the request went out (a DDS
+    discovery race seen under load)."""
+    fut = None
+    while (fut is None or not fut.done()) and going_on():
+        assert time.monotonic() < end, f"no reply from {what}"
+        if fut is not None:
+            client.remove_pending_request(fut)
+        fut = client.call_async(request)
+        ask_end = min(time.monotonic() + 5.0, end)
+        while not fut.done() and time.monotonic() < ask_end:
+            ex.spin_once(timeout_sec=0.1)
+    return fut if fut is not None and fut.done() else None
+
+
 def diag_values(status: Any) -> dict[str, str]:
     """A DiagnosticStatus's key/value pairs as a dict."""
     return {kv.key: kv.value for kv in status.values}

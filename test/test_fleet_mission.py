@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from rosharness import call_idempotent
 
 from asv_sampling.core.policy import Policy, load_theta, save_theta
 from asv_sampling.core.scoremaps import load_scoremap
@@ -245,11 +246,9 @@ def test_operator_abort_ends_the_mission_with_a_report(ros_env, tmp_path, theta_
             assert proc.poll() is None, (tmp_path / "fleet_mission.log").read_text()
             assert time.monotonic() < end, "boat0 never reached 4 samples"
             ex.spin_once(timeout_sec=0.1)
-        fut = abort.call_async(Trigger.Request())
-        while not fut.done():
-            assert time.monotonic() < end, "no reply from /fleet/abort"
-            ex.spin_once(timeout_sec=0.1)
-        assert fut.result().success, fut.result().message
+        fut = call_idempotent(ex, abort, Trigger.Request(), end, "/fleet/abort", lambda: proc.poll() is None)
+        if fut is not None:  # else the mission ended on the first request and its answer was lost
+            assert fut.result().success, fut.result().message
         code = proc.wait(60)
     finally:
         _close_probe(node, ex)

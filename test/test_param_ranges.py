@@ -11,6 +11,7 @@ import time
 
 import pytest
 import rclpy
+from rosharness import call_idempotent
 
 from asv_sampling.nodes.params import (
     INT_MAX,
@@ -99,10 +100,8 @@ def test_a_running_node_describes_its_ranges_over_the_graph(ros_env, monkeypatch
         while not cli.service_is_ready():
             assert proc.poll() is None and time.monotonic() < end, proc.stderr.read() if proc.poll() else "timeout"
             ex.spin_once(timeout_sec=0.1)
-        fut = cli.call_async(DescribeParameters.Request(names=["time_scale", "wait_for_subscribers"]))
-        while not fut.done():
-            assert time.monotonic() < end
-            ex.spin_once(timeout_sec=0.1)
+        fut = call_idempotent(ex, cli, DescribeParameters.Request(names=["time_scale", "wait_for_subscribers"]),
+                              end, "/sim_clock/describe_parameters")
         scale, wait = fut.result().descriptors
         assert scale.floating_point_range[0].from_value == 0.0 and scale.floating_point_range[0].to_value == math.inf
         assert wait.integer_range[0].from_value == 0 and wait.integer_range[0].to_value == INT_MAX

@@ -119,6 +119,25 @@ def test_coordinated_boats_from_one_dock_reproduce_the_core_exactly(ros_env, tmp
     assert report["team"]["overlap"] <= paper.metrics["overlap"]  # from one dock the boats share the work
 
 
+@pytest.mark.timeout(240)
+def test_lookahead_boats_with_the_full_rollout_count_reproduce_the_core(ros_env, tmp_path, theta_file):
+    """lookahead over ROS with ``decision_budget_ms: 0`` (never cut: the fixed count, as the core) is the core's
+    team step for step; the report says no decision was cut."""
+    from asv_sampling.core.lookahead import LookaheadConfig
+
+    cfg = _fleet_yaml(tmp_path, theta_file, planner={"decision_budget_ms": 0.0})
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--comm-range", "0", "--horizon", "15", "--seed", "2",
+                     "--boats", "2", "--start", "same", "--method", "lookahead")
+    assert r.returncode == 0, r.stdout + r.stderr
+    grid = load_scoremap(FIELD)
+    core = simulate_team(grid, "lookahead", 2, 15, "same", seed=2, comm_range=0.0, policy=load_theta(theta_file),
+                         lookahead=LookaheadConfig())
+    for i in range(2):
+        assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
+        assert (report["boats"][i]["decisions"], report["boats"][i]["decisions_cut"]) == (15, 0)
+    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+
+
 @pytest.mark.timeout(150)
 def test_three_boats_with_comms_within_tolerance_of_the_core(ros_env, tmp_path, theta_file):
     cfg = _fleet_yaml(tmp_path, theta_file)

@@ -60,6 +60,29 @@ def test_the_budget_cuts_candidates_but_never_the_draws(field, theta):
     assert cut.rng.bit_generator.state == full.rng.bit_generator.state  # teammates can still replay it
     assert full.rng.bit_generator.state == _advanced(0, full.draws_per_decision())
     assert mf is not None
+    assert (cut.decisions_cut, full.decisions_cut) == (1, 0)
+
+
+def test_a_mission_counts_the_decisions_its_budget_cut(field, theta):
+    """What the planner's status, /diagnostics and the report show: a cut decision may differ from the one the
+    teammates predict, so a ROS mission that differs from the core's for its seed says why."""
+    from asv_sampling.core.brains import MethodOptions, make_brain
+    from asv_sampling.core.coordination import CoordinationSettings, Roster
+    from asv_sampling.core.mission import BoatMission
+
+    roster = Roster(((14, 14),) * 2, 3)
+    counts = []
+    for budget in (None, 1e-6):
+        opts = MethodOptions(horizon=12, lookahead=LookaheadConfig(depth=20, rollouts=1, budget_ms=budget),
+                             coordination=CoordinationSettings(0.3 * field.d_max_cells, 5))
+        m = BoatMission(field, make_brain("lookahead", field, 0, roster, theta, opts), keep_heard=False)
+        m.start((14, 14))
+        for _ in range(6):
+            if m.decide() is not None:
+                m.sample()
+        st = m.status(0.99)
+        counts.append((st["decisions"], st["decisions_cut"]))
+    assert counts == [(6, 0), (6, 6)]
 
 
 def _advanced(seed: int, draws: int) -> dict:

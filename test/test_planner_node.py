@@ -705,6 +705,7 @@ def test_lifecycle_pause_and_resume_keep_the_mission(tmp_path, ros_env, env_harn
         v = diag_values(s)
         assert s.level == DiagnosticStatus.OK and s.message == f"active: mission done (horizon reached): {horizon + 1} samples"
         assert v["samples"] == str(horizon + 1) and v["refused_poses"] == "0" and v["refused_visits"] == "0"
+        assert v["decisions"] == str(horizon) and v["decisions_cut"] == "0"  # policy: no budget to cut
         assert 0.0 < float(v["decision_ms_mean"]) <= float(v["decision_ms_max"])
         assert d.transition("deactivate") and d.transition("cleanup") and d.state() == "unconfigured"
         h.wait(lambda: h.visits_sub.get_publisher_count() == 0, 10, "cleanup to drop the planner's topics")

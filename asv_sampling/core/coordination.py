@@ -607,6 +607,11 @@ class CoordinatedBrain(_ModelBoat):
         self.declared.append((j, int(m.steps[self.index])))
 
     # --- broadcast ---------------------------------------------------------------------------------------
+    @property
+    def decisions_cut(self) -> int:
+        """Own lookahead decisions the wall-clock budget cut short (0 for other kinds)."""
+        return int(getattr(self.own, "decisions_cut", 0))
+
     def extras(self) -> dict:
         m, i = self.model, self.index
         step = int(m.steps[i]) + (1 if self._stayed else 0)

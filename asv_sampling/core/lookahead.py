@@ -491,6 +491,9 @@ class LookaheadBrain(PolicyBrain):
         self.samples = 0  # own samples (path index + 1) when planning alone
         self.plan: list[Cell] = []  # incumbent: the next cells from the current one on
         self.last_scores: np.ndarray | None = None  # per candidate, for inspection
+        # decisions the wall-clock budget cut short: each may differ from what teammates predict of this boat,
+        # so a mission that differs from the core's shows here why (status, /diagnostics, report)
+        self.decisions_cut = 0
         na = policy.n_actions
         # candidate table: incumbent | θ argmax per move | best-neighbour per move | branches | targets | sampled
         nv = na if cfg.value_rollouts else 0
@@ -603,6 +606,8 @@ class LookaheadBrain(PolicyBrain):
             done = nxt
             if cfg.budget_ms is not None and 1000.0 * (time.perf_counter() - t0) >= cfg.budget_ms:
                 break
+        if done < n:
+            self.decisions_cut += 1
         scores = self._out[:done]
         self.last_scores = scores.copy()
         if not np.isfinite(scores).any():

@@ -457,6 +457,7 @@ class BoatMission:
             "sampled_at": [s - t0 for s in self.stamps] if t0 is not None else [],
             "heard": len(self.heard),
             "decisions": self.decisions,
+            "decisions_cut": int(getattr(self.brain, "decisions_cut", 0)),  # lookahead only: cut by the budget
             "collected": float(sum(self.gains)),
             "discounted_collected": float(sum(v * gamma**i for i, v in enumerate(self.gains))),
             "values": list(self.values),
@@ -503,6 +504,6 @@ def idle_status(boat: int, failure: str = "") -> dict[str, Any]:
     return {
         "boat": int(boat), "state": "failed" if failure else "waiting_scoremap", "reason": failure, "samples": 0,
         "visited_count": 0, "horizon": None, "waypoint": None, "mission_time": 0.0, "visited": [], "sampled_at": [],
-        "heard": 0, "decisions": 0, "collected": 0.0, "discounted_collected": 0.0, "values": [], "messages_sent": 0,
+        "heard": 0, "decisions": 0, "decisions_cut": 0, "collected": 0.0, "discounted_collected": 0.0, "values": [], "messages_sent": 0,
         "decision_ms": DecisionTimes().summary(),
     }

@@ -98,6 +98,10 @@ def build_report(
                 "messages": int(c.get("sent_messages", 0)),
                 "bytes": int(c.get("sent_bytes", 0)),
                 "received_messages": int(c.get("received_messages", 0)),
+                "decisions": int(b.get("decisions", 0)),
+                # lookahead decisions the planner's wall-clock budget cut short: why a mission can differ from the
+                # core's for its seed (0 for the other methods)
+                "decisions_cut": int(b.get("decisions_cut", 0)),
             }
         )
     report: dict[str, Any] = {

@@ -254,6 +254,7 @@ class Planner(ManagedNode):
         ms = st["decision_ms"]
         values = {"state": st["state"], "samples": st["samples"], "horizon": st["horizon"],
                   "map_version": st["map_version"], "heard": st["heard"], "messages_sent": st["messages_sent"],
+                  "decisions": st["decisions"], "decisions_cut": st["decisions_cut"],
                   **{f"refused_{k}": v for k, v in self.refused.items()},
                   **{f"decision_ms_{k}": "" if v is None else v for k, v in ms.items()}}
         m = self.mission

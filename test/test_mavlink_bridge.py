@@ -222,6 +222,37 @@ def test_arrival_outside_the_target_cell_drives_through_it(harness, ros_env, tmp
     assert "outside its cell: driving through it to (38." in bridge_log(tmp_path)
 
 
+@pytest.mark.timeout(90)
+def test_under_sim_time_no_target_goes_out_before_the_clock_starts(harness, ros_env, tmp_path) -> None:
+    """fleet_mission holds /clock at 0 until the whole graph matched. An autopilot moves in its own time, so a
+    target sent before that could let a quick boat finish while a slow planner is still starting (seen: the
+    mission then never started). The bridge keeps the waypoint until /clock runs, then sends it once."""
+    from rosgraph_msgs.msg import Clock
+
+    wire: list = []
+    srv = sim_at(12.5, 12.5, wire, fs_gcs_enable=0)
+    proc = start_bridge(ros_env, tmp_path, srv.port, "use_sim_time:=true")
+    h = harness
+    clock = h.node.create_publisher(Clock, "/clock", 10)
+    try:
+        h.spin_until(lambda: h.state.get("armed") and h.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
+        h.spin_until(lambda: clock.get_subscription_count() > 0, 10.0, "the bridge on /clock")
+        clock.publish(Clock())  # held at 0
+        h.waypoint(42.5, 27.5)
+        t_sim = srv.sim_time()
+        h.spin_until(lambda: srv.sim_time() > t_sim + 20.0, 10.0, "20 autopilot s with /clock at 0")
+        assert not wire and not h.reached  # nothing went out, the boat still at its start
+        msg = Clock()
+        msg.clock.sec = 1
+        clock.publish(msg)  # the mission starts
+        h.spin_until(lambda: h.reached, 30.0, "waypoint_reached once /clock runs")
+        assert len(wire) == 1 and h.reached == [(42.5, 27.5)]
+    finally:
+        rc = stop_process(proc)
+        srv.stop()
+    assert rc == 0
+
+
 def test_help_and_bad_parameter(ros_env) -> None:
     out = subprocess.run([sys.executable, "-m", "asv_sampling.nodes.mavlink_bridge", "--help"], capture_output=True,
                          text=True, env=ros_env, timeout=30)

@@ -25,7 +25,8 @@ simulation, so the planner cannot tell the difference. One process per boat, in 
   reboot or reconnect); it does not fight an operator who later switches mode: targets are only sent while the
   vehicle is in GUIDED and armed. Without ``auto_arm`` the operator puts the boat in GUIDED and arms it.
 - targets go to the autopilot once; they are re-sent only when it lost them (``mavlink/targets.py``), also
-  after a reconnect.
+  after a reconnect. Under ``use_sim_time`` none goes out while /clock is still at 0 (the mission has not
+  started; fleet_mission's sim_clock holds time until the whole graph has matched).
 - the MAVLink I/O and this supervision run in their own threads; SIGINT before the mission is over puts the boat
   in HOLD (``hold_on_exit``) and exits; the last log line says what was really done.
 - a lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`). **configure** checks the parameters
@@ -189,6 +190,7 @@ class MavlinkBridge(ManagedNode):
         self._refused = 0
         self._engaged_session = False
         self._driving = False  # active: engage, forward waypoints, end_action
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._hold_due = False  # deactivated: the supervisor puts the boat in HOLD
         self._stop = threading.Event()
         self._stop.set()  # no link until configure
@@ -398,6 +400,8 @@ class MavlinkBridge(ManagedNode):
             self._refuse(f"held waypoint ({pending[0]:.2f}, {pending[1]:.2f}) outside the survey fence: "
                          f"{self.fence_violation(grid, *pending)}")
             return
+        if self._clock_held():
+            return  # kept pending until the mission clock runs
         st = self.client.state()
         if not (self._driving and st.link_up and st.mode == MODE_GUIDED and st.armed) or self._ended_away():
             return  # inactive, or the vehicle would not act on it: kept pending
@@ -412,6 +416,13 @@ class MavlinkBridge(ManagedNode):
                 self._pending = None
             self._sent, self._sent_geo = pending, (lat, lon)
         self.get_logger().info(f"target ({pending[0]:.2f}, {pending[1]:.2f}) m -> ({lat:.7f}, {lon:.7f})")
+
+    def _clock_held(self) -> bool:
+        """Under use_sim_time, a /clock still at 0: the mission has not started (sim_clock holds time until the
+        whole graph has matched). Why hold targets then: an autopilot moves in its own time, so a boat sent off
+        before the start could finish its samples while the fleet still waits for a slow planner (the mission then
+        never starts); kinematic boats wait for /clock as well."""
+        return self._sim_time and self.get_clock().now().nanoseconds == 0
 
     def _on_link(self, up: bool) -> None:
         if not up:

@@ -251,6 +251,7 @@ def test_under_sim_time_no_target_goes_out_before_the_clock_starts(harness, ros_
         rc = stop_process(proc)
         srv.stop()
     assert rc == 0
+    assert "waypoint (42.50, 27.50) held: use_sim_time and /clock still at 0" in bridge_log(tmp_path)
 
 
 def test_help_and_bad_parameter(ros_env) -> None:

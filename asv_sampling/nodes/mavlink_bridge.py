@@ -191,6 +191,7 @@ class MavlinkBridge(ManagedNode):
         self._engaged_session = False
         self._driving = False  # active: engage, forward waypoints, end_action
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._held_logged: tuple[float, float] | None = None  # the waypoint last logged as held for /clock
         self._hold_due = False  # deactivated: the supervisor puts the boat in HOLD
         self._stop = threading.Event()
         self._stop.set()  # no link until configure
@@ -401,6 +402,10 @@ class MavlinkBridge(ManagedNode):
                          f"{self.fence_violation(grid, *pending)}")
             return
         if self._clock_held():
+            if self._held_logged != pending:
+                self._held_logged = pending
+                self.get_logger().info(f"waypoint ({pending[0]:.2f}, {pending[1]:.2f}) held: use_sim_time and "
+                                       "/clock still at 0 (the mission has not started)")
             return  # kept pending until the mission clock runs
         st = self.client.state()
         if not (self._driving and st.link_up and st.mode == MODE_GUIDED and st.armed) or self._ended_away():

@@ -14,6 +14,7 @@ EXECUTABLES = {
     "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
     "plan_survey": "asv_sampling.cli.plan_survey:main",
     "upload_mission": "asv_sampling.cli.upload_mission:main",
+    "fleet_keys": "asv_sampling.cli.fleet_keys:main",
     "scoremap_publisher": "asv_sampling.nodes.scoremap_publisher:main",
     "planner": "asv_sampling.nodes.planner:main",
     "comms_emulator": "asv_sampling.nodes.comms_emulator:main",

@@ -14,8 +14,6 @@ except where the file says otherwise: a GeoJSON feature with ``properties.inclus
 
 from __future__ import annotations
 
-import json
-import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -25,8 +23,10 @@ from typing import Any
 import numpy as np
 
 from .grid import Grid, GridError
+from .missionfiles import MissionFileError, finite_number, load_json, read_plan
 
 AREA_EXTENSIONS = (".geojson", ".json", ".kml", ".plan")
+_MAX_NESTING = 8  # GeometryCollections inside GeometryCollections
 
 
 class AreaError(GridError):
@@ -74,10 +74,8 @@ def _polygon(rings: Sequence[Sequence[Sequence[float]]], src: str, where: str) -
         if not isinstance(ring, list | tuple):
             raise AreaError(f"{src}: {where}[{k}] must be a list of [lon, lat] positions, got {str(ring)[:60]!r}")
         for j, pos in enumerate(ring):
-            if not isinstance(pos, list | tuple) or len(pos) < 2 or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in pos[:2]
-            ):
-                raise AreaError(f"{src}: {where}[{k}][{j}] must be [lon, lat] numbers, got {pos!r}")
+            if not isinstance(pos, list | tuple) or len(pos) < 2 or not all(finite_number(v) for v in pos[:2]):
+                raise AreaError(f"{src}: {where}[{k}][{j}] must be [lon, lat] numbers, got {str(pos)[:60]!r}")
             lon, lat = float(pos[0]), float(pos[1])
             if not (-180.0 <= lon <= 180.0 and -90.0 <= lat <= 90.0):
                 raise AreaError(f"{src}: {where}[{k}][{j}] = {list(pos)!r} is not [lon, lat] degrees")
@@ -95,20 +93,28 @@ def _geojson_polygons(doc: Any, src: str) -> list[tuple[Any, bool | None]]:
     """(polygon, inclusion or None = the file's role) for every Polygon/MultiPolygon in a GeoJSON object."""
     out: list[tuple[Any, bool | None]] = []
 
-    def geometry(g: Any, role: bool | None, where: str) -> None:
+    def members(g: dict, key: str, where: str) -> list:
+        value = g.get(key)
+        if not isinstance(value, list):
+            raise AreaError(f"{src}: {where}.{key} must be a list, got {str(value)[:60]!r}")
+        return value
+
+    def geometry(g: Any, role: bool | None, where: str, depth: int = 0) -> None:
         if not isinstance(g, dict) or "type" not in g:
             raise AreaError(f"{src}: {where} is not a GeoJSON geometry object")
         t = g["type"]
         if t == "Polygon":
             out.append((_polygon(g.get("coordinates"), src, where + ".coordinates"), role))
         elif t == "MultiPolygon":
-            for k, rings in enumerate(g.get("coordinates") or []):
+            for k, rings in enumerate(members(g, "coordinates", where)):
                 out.append((_polygon(rings, src, f"{where}.coordinates[{k}]"), role))
         elif t == "GeometryCollection":
-            for k, sub in enumerate(g.get("geometries") or []):
-                geometry(sub, role, f"{where}.geometries[{k}]")
+            if depth >= _MAX_NESTING:  # RFC 7946 3.1.8: nested collections SHOULD be avoided
+                raise AreaError(f"{src}: {where} nests GeometryCollections deeper than {_MAX_NESTING}")
+            for k, sub in enumerate(members(g, "geometries", where)):
+                geometry(sub, role, f"{where}.geometries[{k}]", depth + 1)
         else:
-            raise AreaError(f"{src}: {where}.type {t!r} is not an area (Polygon or MultiPolygon)")
+            raise AreaError(f"{src}: {where}.type {str(t)[:40]!r} is not an area (Polygon or MultiPolygon)")
 
     def feature(f: Any, where: str) -> None:
         if not isinstance(f, dict) or f.get("type") != "Feature":
@@ -185,8 +191,6 @@ def read_polygons(path: str | Path) -> tuple[list[tuple[Any, bool | None]], list
         raise AreaError(f"{src}: area file does not exist")
     suffix = p.suffix.lower()
     if suffix == ".plan":
-        from .missionfiles import MissionFileError, read_plan
-
         try:
             plan = read_plan(p)
         except MissionFileError as exc:
@@ -199,11 +203,7 @@ def read_polygons(path: str | Path) -> tuple[list[tuple[Any, bool | None]], list
     if suffix == ".kml":
         return _kml_polygons(p, src), []
     if suffix in (".geojson", ".json"):
-        try:
-            doc = json.loads(p.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise AreaError(f"{src}: not valid JSON ({exc})") from None
-        return _geojson_polygons(doc, src), []
+        return _geojson_polygons(load_json(p, AreaError, "area"), src), []
     raise AreaError(f"{src}: unknown area file extension {suffix!r}; known: {', '.join(AREA_EXTENSIONS)}")
 
 

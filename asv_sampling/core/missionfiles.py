@@ -57,15 +57,43 @@ class MissionPlan:
     cruise_speed: float | None = None
 
 
+def finite_number(v: Any) -> bool:
+    """A JSON number that is a finite float (bools refused; an integer beyond float64 is not finite)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # int too large to convert to float
+        return False
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    """``repr`` cut to ``limit`` characters: a file's junk value goes into one readable error line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def load_json(path: Path, error: type[ValueError], what: str) -> Any:
+    """The JSON document of ``path``, or ``error`` naming the file (bad UTF-8 or JSON, a 4300+-digit number,
+    nesting deeper than Python's stack); shared by every JSON-file reader of the core (.plan, GeoJSON)."""
+    src = str(path)
+    if not path.is_file():
+        raise error(f"{src}: {what} file does not exist")
+    try:
+        return json.loads(path.read_bytes())
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise error(f"{src}: not valid JSON ({str(exc)[:160]})") from None
+
+
 def _latlon(value: Any, src: str, name: str) -> LatLon:
     if not isinstance(value, list | tuple) or len(value) < 2:
-        raise MissionFileError(f"{src}: {name} must be [lat, lon], got {value!r}")
+        raise MissionFileError(f"{src}: {name} must be [lat, lon], got {_short(value)}")
     lat, lon = value[0], value[1]
     for v in (lat, lon):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise MissionFileError(f"{src}: {name} must be finite numbers [lat, lon], got {value!r}")
+        if not finite_number(v):
+            raise MissionFileError(f"{src}: {name} must be finite numbers [lat, lon], got {_short(value)}")
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        raise MissionFileError(f"{src}: {name} must be [lat, lon] degrees, got {value!r}")
+        raise MissionFileError(f"{src}: {name} must be [lat, lon] degrees, got {_short(value)}")
     return (float(lat), float(lon))
 
 
@@ -128,23 +156,23 @@ def _field(doc: Any, key: str, kind: type | tuple[type, ...], src: str, where: s
         raise MissionFileError(f"{src}: missing field {where}{key}")
     value = doc[key]
     if not isinstance(value, kind):
-        raise MissionFileError(f"{src}: field {where}{key} must be {getattr(kind, '__name__', kind)}, got {value!r}")
+        raise MissionFileError(f"{src}: field {where}{key} must be {getattr(kind, '__name__', kind)}, got {_short(value)}")
     return value
+
+
+def _optional_list(doc: dict, key: str, src: str, where: str) -> list:
+    """``doc[key]`` when it is a list, [] when absent; anything else is named."""
+    return _field(doc, key, list, src, where) if key in doc else []
 
 
 def read_plan(path: str | Path) -> MissionPlan:
     """Parse a ``.plan``: waypoints (MAV_CMD_NAV_WAYPOINT items, complex items refused), home, geofence."""
     p = Path(path)
     src = str(p)
-    if not p.is_file():
-        raise MissionFileError(f"{src}: plan file does not exist")
-    try:
-        doc = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise MissionFileError(f"{src}: not valid JSON ({exc})") from None
+    doc = load_json(p, MissionFileError, "plan")
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         got = doc.get("fileType") if isinstance(doc, dict) else type(doc).__name__
-        raise MissionFileError(f"{src}: field fileType must be 'Plan' (a QGroundControl plan), got {got!r}")
+        raise MissionFileError(f"{src}: field fileType must be 'Plan' (a QGroundControl plan), got {_short(got)}")
     waypoints: list[LatLon] = []
     home = None
     speed = None
@@ -155,7 +183,7 @@ def read_plan(path: str | Path) -> MissionPlan:
             where = f"mission.items[{i}]."
             kind = _field(item, "type", str, src, where)
             if kind != "SimpleItem":
-                raise MissionFileError(f"{src}: {where}type {kind!r} is not supported (only SimpleItem waypoints)")
+                raise MissionFileError(f"{src}: {where}type {_short(kind)} is not supported (only SimpleItem waypoints)")
             cmd = _field(item, "command", int, src, where)
             if cmd != MAV_CMD_NAV_WAYPOINT:
                 continue  # speed changes, loiters etc. carry no survey waypoint
@@ -165,14 +193,14 @@ def read_plan(path: str | Path) -> MissionPlan:
             waypoints.append(_latlon(params[4:6], src, f"{where}params[4:6]"))
         if "plannedHomePosition" in mission:
             home = _latlon(mission["plannedHomePosition"], src, "mission.plannedHomePosition")
-        if "cruiseSpeed" in mission and isinstance(mission["cruiseSpeed"], int | float):
+        if "cruiseSpeed" in mission and finite_number(mission["cruiseSpeed"]):
             speed = float(mission["cruiseSpeed"])
     fence: list[list[LatLon]] = []
     keep_out: list[list[LatLon]] = []
     circles: list[FenceCircle] = []
     if "geoFence" in doc:
         gf = _field(doc, "geoFence", dict, src, "")
-        for k, entry in enumerate(gf.get("polygons", [])):
+        for k, entry in enumerate(_optional_list(gf, "polygons", src, "geoFence.")):
             where = f"geoFence.polygons[{k}]."
             inclusion = _field(entry, "inclusion", bool, src, where)
             pts = _field(entry, "polygon", list, src, where)
@@ -180,14 +208,14 @@ def read_plan(path: str | Path) -> MissionPlan:
             if len(poly) < 3:
                 raise MissionFileError(f"{src}: {where}polygon needs at least 3 vertices, got {len(poly)}")
             (fence if inclusion else keep_out).append(poly)
-        for k, entry in enumerate(gf.get("circles", [])):
+        for k, entry in enumerate(_optional_list(gf, "circles", src, "geoFence.")):
             where = f"geoFence.circles[{k}]."
             inclusion = _field(entry, "inclusion", bool, src, where)
             circle = _field(entry, "circle", dict, src, where)
             lat, lon = _latlon(_field(circle, "center", list, src, where + "circle."), src, where + "circle.center")
-            radius = _field(circle, "radius", int | float, src, where + "circle.")
-            if not (math.isfinite(radius) and radius > 0):
-                raise MissionFileError(f"{src}: {where}circle.radius must be > 0 metres, got {radius!r}")
+            radius = circle.get("radius")
+            if not (finite_number(radius) and radius > 0):
+                raise MissionFileError(f"{src}: {where}circle.radius must be > 0 metres, got {_short(radius)}")
             circles.append(FenceCircle(lat, lon, float(radius), inclusion))
     return MissionPlan(waypoints, home, fence, keep_out, circles, speed)
 

@@ -373,6 +373,7 @@ def save_theta(policy: Policy, path: str | Path, metadata: dict | None = None) -
     tmp.replace(path)
 
 
+_FLOAT_MAX = float(np.finfo(np.float64).max)
 _REQUIRED = ("format_version", "layout", "action_set", "parametrization", "theta")
 
 
@@ -384,10 +385,14 @@ def load_theta(path: str | Path | None = None) -> Policy:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ThetaError(f"{src}: cannot read theta file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ThetaError(f"{src}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ThetaError(f"{src}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    except (ValueError, RecursionError) as exc:  # an integer of 4300+ digits; nesting deeper than the stack
+        raise ThetaError(f"{src}: not usable YAML: {str(exc)[:120]}") from None
     if not isinstance(doc, dict):
         raise ThetaError(f"{src}: expected a YAML mapping at top level, got {type(doc).__name__}")
     for name in _REQUIRED:
@@ -416,6 +421,9 @@ def load_theta(path: str | Path | None = None) -> Policy:
         isinstance(x, int | float) and not isinstance(x, bool) for x in raw
     ):
         raise ThetaError(f"{src}: field 'theta' must be a list of numbers, got {str(raw)[:60]!r}")
+    huge = next((i for i, x in enumerate(raw) if isinstance(x, int) and abs(x) > _FLOAT_MAX), None)
+    if huge is not None:
+        raise ThetaError(f"{src}: field 'theta' has a value at index {huge} beyond float64: {str(raw[huge])[:40]}...")
     theta = np.array(raw, dtype=np.float64)
     need = n_parameters(layout, action_set, param)
     if theta.size != need:

@@ -174,8 +174,9 @@ def _plain_bathymetry(
         raise LoaderError(
             f"{src}: bathymetry must be .npy, .npz or .tif/.tiff, got {suffix or 'no extension'!r}"
         )
-    if not np.issubdtype(np.asarray(depth).dtype, np.number):
-        raise LoaderError(f"{src}: depth must be numeric, got dtype {np.asarray(depth).dtype}")
+    dtype = np.asarray(depth).dtype
+    if not np.issubdtype(dtype, np.number) or np.issubdtype(dtype, np.complexfloating):
+        raise LoaderError(f"{src}: depth must be real numbers, got dtype {dtype}")
     d = np.asarray(depth, dtype=np.float64).copy()
     if nodata is not None:
         d[d == number(nodata, src, "nodata")] = np.nan

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,7 @@ def utm_epsg(lat: float, lon: float) -> int:
 def is_georeferenced(path: Path) -> bool:
     """A raster GDAL opens with a CRS: read by :func:`load_geotiff` rather than as a plain image."""
     import rasterio
+    from rasterio._err import CPLE_BaseError
     from rasterio.errors import RasterioIOError
 
     try:
@@ -57,8 +59,29 @@ def is_georeferenced(path: Path) -> bool:
             warnings.simplefilter("ignore")  # NotGeoreferencedWarning: exactly what is being asked
             with _quiet_gdal(), rasterio.open(path) as ds:
                 return bool(ds.crs)  # an ungeoreferenced TIFF has an empty CRS in rasterio 1.4
-    except (RasterioIOError, OSError):
-        return False
+    except (RasterioIOError, OSError, CPLE_BaseError):
+        return False  # not a raster GDAL opens: the plain image reader says what is wrong with it
+
+
+@contextmanager
+def _gdal_errors(src: str) -> Iterator[None]:
+    """GDAL's and PROJ's exceptions (a corrupt or truncated file, an unusable CRS) as one LoaderError naming the file.
+
+    Why every GDAL call and not only ``rasterio.open``: a damaged strip or IFD is found when the pixels are read
+    or warped, and rasterio raises GDAL's own CPLE_* errors there, which are not RasterioIOError.
+    """
+    from pyproj.exceptions import CRSError as ProjCRSError
+    from pyproj.exceptions import ProjError
+    from rasterio._err import CPLE_BaseError
+    from rasterio.errors import CRSError, RasterioError
+
+    try:
+        yield
+    except (CRSError, ProjCRSError, ProjError) as exc:
+        raise LoaderError(f"{src}: its CRS is not understood by PROJ ({str(exc).splitlines()[0][:160]})") from None
+    except (RasterioError, CPLE_BaseError) as exc:
+        first = str(exc).splitlines()[0][:160] if str(exc) else ""
+        raise LoaderError(f"{src}: cannot be read by GDAL ({type(exc).__name__}: {first})") from None
 
 
 def _quiet_gdal() -> Any:
@@ -100,7 +123,6 @@ def load_geotiff(
     import rasterio
     from affine import Affine
     from rasterio.enums import Resampling
-    from rasterio.errors import CRSError, RasterioIOError
 
     p = Path(path)
     src = str(p)
@@ -121,28 +143,23 @@ def load_geotiff(
         if area.fence is not None:
             fb = area.fence.bounds
             box = fb if box is None else _intersect_boxes(box, fb, src, "bbox and the fence")
-    try:
-        with _quiet_gdal(), rasterio.open(p) as ds:
-            crs = _crs_of(ds, src)
-            _check_transform(ds, src)
-            window, read_box = _window(ds, crs, box, src)
-            lat0, lon0 = origin_geo if origin_geo is not None else _centre(read_box)
-            dst_crs = _target_crs(projection, lat0, lon0)
-            native = _native_pixel_size(ds, window, crs, dst_crs)
-            cs = cs if cs is not None else float(f"{native:.3g}")  # the file's pixel size, 3 significant figures
-            # A fine orthomosaic under coarse cells: read it averaged to about half a cell (GDAL overviews when
-            # present), never the full-resolution stack. Not with a nodata override: sentinels must not be averaged.
-            factor = max(1, int(cs / (2.0 * native))) if nodata is None else 1
-            shape = (max(1, math.ceil(window.height / factor)), max(1, math.ceil(window.width / factor)))
-            masked = ds.read(window=window, masked=True, out_shape=(ds.count, *shape),
-                             resampling=Resampling.average if factor > 1 else Resampling.nearest)
-            colour = [str(ci.name) for ci in ds.colorinterp]
-            src_transform = ds.window_transform(window) @ Affine.scale(window.width / shape[1], window.height / shape[0])
-            file_nodata = ds.nodata
-    except RasterioIOError as exc:
-        raise LoaderError(f"{src}: cannot be read by GDAL ({str(exc).splitlines()[0]})") from None
-    except CRSError as exc:
-        raise LoaderError(f"{src}: its CRS is not understood by PROJ ({exc})") from None
+    with _gdal_errors(src), _quiet_gdal(), rasterio.open(p) as ds:
+        crs = _crs_of(ds, src)
+        _check_transform(ds, src)
+        window, read_box = _window(ds, crs, box, src)
+        lat0, lon0 = origin_geo if origin_geo is not None else _centre(read_box)
+        dst_crs = _target_crs(projection, lat0, lon0)
+        native = _native_pixel_size(ds, window, crs, dst_crs)
+        cs = cs if cs is not None else float(f"{native:.3g}")  # the file's pixel size, 3 significant figures
+        # A fine orthomosaic under coarse cells: read it averaged to about half a cell (GDAL overviews when
+        # present), never the full-resolution stack. Not with a nodata override: sentinels must not be averaged.
+        factor = max(1, int(cs / (2.0 * native))) if nodata is None else 1
+        shape = (max(1, math.ceil(window.height / factor)), max(1, math.ceil(window.width / factor)))
+        masked = ds.read(window=window, masked=True, out_shape=(ds.count, *shape),
+                         resampling=Resampling.average if factor > 1 else Resampling.nearest)
+        colour = [str(ci.name) for ci in ds.colorinterp]
+        src_transform = ds.window_transform(window) @ Affine.scale(window.width / shape[1], window.height / shape[0])
+        file_nodata = ds.nodata
     data = np.ma.getdata(masked).astype(np.float64)
     valid = ~np.ma.getmaskarray(masked).any(axis=0)
     if nodata is not None:
@@ -158,15 +175,16 @@ def load_geotiff(
         scores = np.where(valid, data[0], np.nan)
     else:
         scores = _score_pixels(data, valid, colour, expr, band_names, clip_negative, src)
-    x0, y0, w, h = _target_grid(dst_crs, read_box, cs, src)
-    values, inside = _resample(scores, valid, src_transform, crs, dst_crs, x0, y0, w, h, cs, resampling)
-    if projection == "utm":
-        # map frame = UTM metres relative to the UTM point of geo_origin
-        e0, n0 = _utm_of(dst_crs, lat0, lon0)
-        origin = (x0 - e0, y0 - n0)
-        _check_misplacement(dst_crs, origin, (e0, n0), w, h, cs, lat0, lon0, max_misplacement, src)
-    else:
-        origin = (x0, y0)
+    with _gdal_errors(src):
+        x0, y0, w, h = _target_grid(dst_crs, read_box, cs, src)
+        values, inside = _resample(scores, valid, src_transform, crs, dst_crs, x0, y0, w, h, cs, resampling)
+        if projection == "utm":
+            # map frame = UTM metres relative to the UTM point of geo_origin
+            e0, n0 = _utm_of(dst_crs, lat0, lon0)
+            origin = (x0 - e0, y0 - n0)
+            _check_misplacement(dst_crs, origin, (e0, n0), w, h, cs, lat0, lon0, max_misplacement, src)
+        else:
+            origin = (x0, y0)
     nav = inside & np.isfinite(values)
     if not nav.any():
         raise LoaderError(f"{src}: no valid pixel falls on the {h}x{w} grid of {cs:g} m cells")

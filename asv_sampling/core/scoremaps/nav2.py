@@ -102,8 +102,8 @@ def load_nav2_yaml(
     src = str(p)
     try:
         doc = yaml.safe_load(p.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise LoaderError(f"{src}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except (yaml.YAMLError, ValueError, RecursionError) as exc:  # also bad UTF-8, a 4300+-digit integer, deep nesting
+        raise LoaderError(f"{src}: not valid YAML ({str(exc).splitlines()[0][:160]})") from None
     if not isinstance(doc, dict):
         raise LoaderError(f"{src}: must be a YAML mapping of map_server keys, got {type(doc).__name__}")
     unknown = sorted(str(k) for k in doc if k not in NAV2_KEYS + YAML_EXTRA_KEYS)

@@ -75,8 +75,8 @@ def read_npy(path: Path) -> np.ndarray:
         arr = np.load(path, allow_pickle=False)
     except ValueError as exc:
         raise LoaderError(f"{path}: not a plain numeric .npy array ({exc})") from None
-    except OSError as exc:
-        raise LoaderError(f"{path}: cannot be read as .npy ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - a corrupt header fails in numpy's parser (SyntaxError, EOFError, ...)
+        raise LoaderError(f"{path}: cannot be read as .npy ({type(exc).__name__}: {exc})") from None
     if isinstance(arr, np.lib.npyio.NpzFile):
         arr.close()
         raise LoaderError(f"{path}: holds an .npz archive, not an .npy array: rename it to .npz")

@@ -29,7 +29,10 @@ def number(
     """A finite real (bools refused), optionally > 0 or within ``unit``."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise LoaderError(f"{src}: {name} must be a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond float64
+        raise LoaderError(f"{src}: {name} must be finite, got {str(value)[:40]}...") from None
     if not math.isfinite(v):
         raise LoaderError(f"{src}: {name} must be finite, got {value!r}")
     if positive and v <= 0:

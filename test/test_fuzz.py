@@ -218,6 +218,8 @@ def journal_case(scratch):
     m.decide()
     for t in range(1, 8):
         m.sample(None, float(t))
+        if t % 2:
+            m.measure(float(t), 0.25 * t, 1.0)  # "value" records too
         m.broadcast()
         m.decide()
     m.journal.close()
@@ -610,3 +612,34 @@ def test_complex_depths_are_refused_not_cast(scratch):
     np.savez(path, depth=np.full((3, 4), 2.0 + 1.0j))
     with pytest.raises(GridError, match=r"depth.npz: depth must be real numbers, got dtype complex128"):
         load_scoremap(path)
+
+
+@pytest.mark.parametrize("record,message", [
+    ({"kind": "value", "index": 99, "value": 1.0}, r"index 99 names no sample"),  # was IndexError
+    ({"kind": "value", "index": -1, "value": 1.0}, r"index -1 names no sample"),  # silently rewrote the last one
+    ('{"kind":"sample","cell":[3,3],"t":9.0,"mission_time":9.0,"decisions":1e400,"heading":0,"rng":null}',
+     r"decisions must be an integer"),  # was OverflowError (1e400 reads as inf)
+    ({"kind": "heard", "sender": 1, "seq": 2, "cells": [[1.5, 2]]}, r"cell row must be an integer"),  # was cell 1
+    ({"kind": "sample", "cell": [3, 3], "t": 9.0, "mission_time": 9.0, "decisions": 9, "heading": 99, "rng": None},
+     r"heading 99 is not in 0..7"),
+])
+def test_journal_records_that_cannot_be_resumed_are_journal_errors(journal_case, scratch, record, message):
+    grid, policy, header, seed = journal_case
+    line = record if isinstance(record, str) else json.dumps(record)
+    path = _write(scratch, "bad_journal.jsonl", seed + line.encode() + b"\n")
+    m = BoatMission.with_policy(grid, 0, policy, JOURNAL_SEED, comm_period=3)
+    with pytest.raises(JournalError, match=rf"bad_journal.jsonl: line \d+ \(\w+\) is malformed: .*{message}"):
+        m.resume_journal(str(path), header)
+
+
+def test_journal_whose_last_rng_state_is_damaged_is_a_journal_error(journal_case, scratch):
+    grid, policy, header, seed = journal_case
+    lines = seed.decode().splitlines()
+    last = max(i for i, line in enumerate(lines) if '"kind":"sample"' in line)
+    rec = json.loads(lines[last])
+    rec["rng"]["state"]["state"] = "not a number"
+    lines[last] = json.dumps(rec)
+    path = _write(scratch, "bad_rng.jsonl", ("\n".join(lines) + "\n").encode())
+    m = BoatMission.with_policy(grid, 0, policy, JOURNAL_SEED, comm_period=3)
+    with pytest.raises(JournalError, match=r"bad_rng.jsonl: the last sample's rng state is malformed"):
+        m.resume_journal(str(path), header)

@@ -208,14 +208,18 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
             continue
         try:
             if kind == "sample":
-                r, c = rec["cell"]
+                heading = _whole(rec.get("heading", 0), "heading")
+                if not 0 <= heading < 8:
+                    raise ValueError(f"heading {heading} is not in 0..7")
+                if rec.get("rng") is not None and not isinstance(rec["rng"], dict):
+                    raise TypeError(f"rng must be a bit generator state (a mapping), got {str(rec['rng'])[:40]}")
                 state.samples.append(
                     SampleRecord(
-                        cell=(int(r), int(c)),
+                        cell=_cell(rec["cell"]),
                         t=float(rec["t"]),
                         mission_time=float(rec["mission_time"]),
-                        decisions=int(rec["decisions"]),
-                        heading=int(rec.get("heading", 0)),
+                        decisions=_whole(rec["decisions"], "decisions"),
+                        heading=heading,
                         rng=rec.get("rng"),
                         gained=None if rec.get("gained") is None else float(rec["gained"]),
                         value=None if rec.get("value") is None else float(rec["value"]),
@@ -226,12 +230,14 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                     state.broadcasts = int(rec["seq"]) + 1
                     state.broadcast_t = int(rec["t"]) if rec.get("t") is not None else None
             elif kind == "value":
-                i = int(rec["index"])
+                i = _whole(rec["index"], "index")
+                if not 0 <= i < len(state.samples):
+                    raise ValueError(f"index {i} names no sample (the journal holds {len(state.samples)})")
                 state.samples[i] = replace(state.samples[i], value=float(rec["value"]))
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
-                for r, c in rec["cells"]:
-                    cell = (int(r), int(c))
+                for pair in rec["cells"]:
+                    cell = _cell(pair)
                     if cell not in heard_set:
                         heard_set.add(cell)
                         state.heard.append(cell)
@@ -239,11 +245,41 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                 raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
         except JournalError:
             raise
-        except (KeyError, TypeError, ValueError) as exc:
-            raise JournalError(f"{p}: line {n} ({kind}) is malformed: {exc!r}") from None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise JournalError(f"{p}: line {n} ({kind}) is malformed: {str(exc)[:160]!r}") from None
     if state is None and good_len > 0:
         raise JournalError(f"{p}: journal has no header line")
+    if state is not None and state.samples and state.samples[-1].rng is not None:
+        _check_rng_state(p, state.samples[-1].rng)  # the one a resume restores
     return state, good_len
+
+
+def _whole(value: Any, name: str) -> int:
+    """A JSON integer (bools and floats refused: a journal writes exact integers)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"{name} must be an integer, got {str(value)[:40]}")
+    return value
+
+
+def _cell(value: Any) -> Cell:
+    r, c = value
+    return (_whole(r, "cell row"), _whole(c, "cell col"))
+
+
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+
+
+def _check_rng_state(p: Path, state: Any) -> None:
+    """A numpy bit generator accepts ``state``: a resume must not fail half-way on a damaged RNG record."""
+    import numpy as np
+
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    if name not in _BIT_GENERATORS:
+        raise JournalError(f"{p}: the last sample's rng is not a numpy bit generator state ({str(name)[:40]!r})")
+    try:
+        getattr(np.random, name)().state = state
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise JournalError(f"{p}: the last sample's rng state is malformed ({str(exc)[:120]})") from None
 
 
 def _jsonable(obj: Any) -> Any:

@@ -83,6 +83,23 @@ def _get_varint(data: bytes, pos: int, end: int) -> tuple[int, int] | None:
     return None
 
 
+def _parse_head(data: object, version: int, trailer: int) -> tuple[bytes, int, int, int, int, int] | None:
+    """(bytes, end of the signed part, key id, first varint, second varint, position after them) of a message
+    laid out as version, key id, two varints, body, ``trailer`` bytes of tag; None for anything else."""
+    try:
+        raw = bytes(data)  # type: ignore[call-overload]
+    except (TypeError, ValueError, OverflowError):
+        return None
+    end = len(raw) - trailer
+    if end < 4 or raw[0] != version:
+        return None
+    first = _get_varint(raw, 2, end)
+    second = _get_varint(raw, first[1], end) if first is not None else None
+    if second is None:
+        return None
+    return raw, end, raw[1], first[0], second[0], second[1]  # type: ignore[index]
+
+
 def _check_key(key: object, what: str) -> bytes:
     if not isinstance(key, bytes | bytearray) or len(key) != KEY_SIZE:
         raise AuthError(f"{what} must be {KEY_SIZE} bytes, got {type(key).__name__} of length "
@@ -164,22 +181,10 @@ class Receiver:
 
     def accept(self, data: object) -> Verdict:
         """Verdict on one received message; never raises, whatever ``data`` is."""
-        try:
-            raw = bytes(data)  # type: ignore[call-overload]
-        except (TypeError, ValueError, OverflowError):
+        head = _parse_head(data, ENVELOPE_VERSION, self.tag_size)
+        if head is None:
             return self._refuse("malformed")
-        end = len(raw) - self.tag_size
-        if end < 4 or raw[0] != ENVELOPE_VERSION:
-            return self._refuse("malformed")
-        key_id = raw[1]
-        got = _get_varint(raw, 2, end)
-        if got is None:
-            return self._refuse("malformed")
-        sender, pos = got
-        got = _get_varint(raw, pos, end)
-        if got is None:
-            return self._refuse("malformed")
-        counter, pos = got
+        raw, end, key_id, sender, counter, pos = head
         known = {"sender": sender, "counter": counter, "key_id": key_id}
         key = self.keys.get(key_id)
         if key is None:
@@ -346,22 +351,10 @@ class CommandVerifier:
     def verify(self, data: object) -> CommandVerdict:
         from cryptography.exceptions import InvalidSignature
 
-        try:
-            raw = bytes(data)  # type: ignore[call-overload]
-        except (TypeError, ValueError, OverflowError):
+        head = _parse_head(data, COMMAND_VERSION, SIGNATURE_SIZE)
+        if head is None or head[4] > _MAX_NAME or head[5] + head[4] > head[1]:
             return self._refuse("malformed")
-        end = len(raw) - SIGNATURE_SIZE
-        if end < 4 or raw[0] != COMMAND_VERSION:
-            return self._refuse("malformed")
-        key_id = raw[1]
-        got = _get_varint(raw, 2, end)
-        if got is None:
-            return self._refuse("malformed")
-        counter, pos = got
-        got = _get_varint(raw, pos, end)
-        if got is None or got[0] > _MAX_NAME or got[1] + got[0] > end:
-            return self._refuse("malformed")
-        length, pos = got
+        raw, end, key_id, counter, length, pos = head
         try:
             name = raw[pos:pos + length].decode()
         except UnicodeDecodeError:

@@ -19,6 +19,7 @@ import numpy as np
 from asv_sampling.core.auth import Receiver, clock_counter, overhead, seal
 from asv_sampling.core.fields import make_field, mixture_of_gaussians
 from asv_sampling.core.grid import Grid
+from asv_sampling.core.radio import RadioModel, RadioSettings
 from asv_sampling.core.scoremaps import load_scoremap
 from asv_sampling.core.team import simulate_team
 from asv_sampling.paths import share_path
@@ -56,6 +57,19 @@ def main() -> None:
                 print(f"{name:<18} {method:<12} {k:>3} {msgs:>6} {size:>7.1f} {size + added:>8.1f} "
                       f"{(size + added) / size:>6.2f} {authed:>10.2f} {100 * plain / RADIO_BPS:>6.3f}->"
                       f"{100 * authed / RADIO_BPS:<6.3f}")
+    # the same traffic through the radio model of the comms emulator: a bandwidth-limited sender (its share of the
+    # radio) queues every message for its air time; the envelope lengthens each one by `added` bytes
+    for share in (2500.0 / 6, 50.0):
+        for size in (17, 22):
+            delays = []
+            for extra in (0, added):
+                radio = RadioModel(range(2), RadioSettings(bandwidth=share))
+                for b in range(2):
+                    radio.update_position(b, (0.0, float(b)), 0.0)
+                radio.submit(0, bytes(size + extra), 0.0)
+                delays.append(max(d.due for d in radio.due(10.0)))
+            print(f"air time of a {size}-byte broadcast at {share:.0f} B/s per sender: {1000 * delays[0]:.1f} ms -> "
+                  f"{1000 * delays[1]:.1f} ms with the envelope")
     key = bytes(range(32))
     payload = bytes(40)
     rx = Receiver({0: key}, range(8))

@@ -334,6 +334,15 @@ def _geotiff_bytes(folder: Path) -> bytes:
     return path.read_bytes()
 
 
+def _geotiff(folder: Path, name: str, transform: Affine, crs: str = "EPSG:32633") -> Path:
+    path = folder / name
+    data = np.tile(np.linspace(1.0, 5.0, 16), (12, 1)).astype(np.float32)
+    with rasterio.open(path, "w", driver="GTiff", width=16, height=12, count=1, dtype="float32", crs=crs,
+                       transform=transform) as ds:
+        ds.write(data[None])
+    return path
+
+
 @fuzz_settings(100)
 @given(data=st.data())
 def test_npy_scoremap_mutated(scratch, data):
@@ -376,6 +385,21 @@ def test_image_scoremap_mutated(scratch, ext, channels, data):
 def test_geotiff_scoremap_mutated(scratch, data):
     seed = _geotiff_bytes(scratch)
     _check_scoremap(_write(scratch, "geo.tif", data.draw(mutated_bytes(seed, head=1024))), cell_size=40.0)
+
+
+geo_numbers = st.one_of(st.sampled_from([1e-12, 1e-3, 0.5, 20.0, 1e6, 1e12, -20.0, 0.0]),
+                        st.floats(-1e16, 1e16, allow_nan=False), st.just(math.nan), st.just(math.inf))
+
+
+@fuzz_settings(60)
+@given(crs=st.sampled_from(["EPSG:32633", "EPSG:4326", "EPSG:3857", "EPSG:32760"]), a=geo_numbers, e=geo_numbers,
+       x0=geo_numbers, y0=geo_numbers, cell=st.sampled_from([None, 40.0, 1e-3, 1e5]))
+def test_geotiff_scoremap_structured_geotransforms(scratch, crs, a, e, x0, y0, cell):
+    try:
+        path = _geotiff(scratch, "gen.tif", Affine(a, 0.0, x0, 0.0, e, y0), crs)
+    except (rasterio.errors.RasterioError, ValueError):
+        return  # GDAL would not even write it
+    _check_scoremap(path, **({} if cell is None else {"cell_size": cell}))
 
 
 NAV2_DOC = {"image": "nav2.png", "resolution": 0.5, "origin": [1.0, 2.0, 0.0], "negate": 0,
@@ -643,3 +667,26 @@ def test_journal_whose_last_rng_state_is_damaged_is_a_journal_error(journal_case
     m = BoatMission.with_policy(grid, 0, policy, JOURNAL_SEED, comm_period=3)
     with pytest.raises(JournalError, match=r"bad_rng.jsonl: the last sample's rng state is malformed"):
         m.resume_journal(str(path), header)
+
+
+@pytest.mark.parametrize("transform,message", [
+    # 1e-12 m pixels: GDAL cannot invert the geotransform (rasterio's CPLE_AppDefinedError escaped load_scoremap)
+    (Affine(1e-12, 0, 500_000.0, 0, -1e-12, 6_640_000.0), r"CPLE_AppDefinedError: Cannot invert geotransform"),
+    # 1e12 m pixels: the footprint cannot be transformed (CPLE_AppDefinedError as well)
+    (Affine(1e12, 0, 500_000.0, 0, -1e12, 6_640_000.0), r"CPLE_AppDefinedError: Too many points"),
+])
+def test_geotiff_that_gdal_cannot_warp_is_a_loader_error(scratch, transform, message):
+    path = _geotiff(scratch, "gdal.tif", transform)
+    with pytest.raises(GridError, match=rf"gdal.tif: cannot be read by GDAL \({message}"):
+        load_scoremap(path, cell_size=40.0)
+
+
+@pytest.mark.parametrize("transform,crs", [
+    (Affine(20.0, 0, 500_000.0, 0, -20.0, 6_640_000.0), "EPSG:4326"),  # UTM metres labelled as degrees
+    (Affine(20.0, 0, float("nan"), 0, -20.0, 6_640_000.0), "EPSG:32633"),  # a NaN geotransform
+])
+def test_geotiff_whose_footprint_is_off_the_earth_is_a_loader_error(scratch, transform, crs):
+    # was geodesy's GeodesyError from the tangent plane at a centre of (inf, nan) or (6640000, 500000)
+    path = _geotiff(scratch, "offearth.tif", transform, crs)
+    with pytest.raises(GridError, match=r"offearth.tif: its footprint is not on the Earth .* is the CRS right"):
+        load_scoremap(path, cell_size=40.0)

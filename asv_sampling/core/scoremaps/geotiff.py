@@ -253,6 +253,13 @@ def _window(ds: Any, crs: Any, box: tuple[float, ...] | None, src: str) -> tuple
     from rasterio.windows import Window, from_bounds
 
     footprint = transform_bounds(crs, "EPSG:4326", *ds.bounds, densify_pts=21)
+    lon_min, lat_min, lon_max, lat_max = footprint
+    if not (-180.0 <= lon_min <= lon_max <= 180.0 and -90.0 < lat_min <= lat_max < 90.0):  # NaN fails too
+        raise LoaderError(
+            f"{src}: its footprint is not on the Earth (lon {lon_min:.6g}..{lon_max:.6g}, lat {lat_min:.6g}.."
+            f"{lat_max:.6g} in {crs.to_string()}): is the CRS right (projected metres labelled EPSG:4326?) and the "
+            "geotransform sane?"
+        )
     if box is None:
         return Window(0, 0, ds.width, ds.height), footprint
     box = _intersect_boxes(footprint, box, src, "the raster's footprint and the requested area")

@@ -46,6 +46,8 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .journal import fsync_dir
+
 ENVELOPE_VERSION = 0xA1
 TAG_SIZE = 8
 KEY_SIZE = 32
@@ -243,6 +245,7 @@ class SenderCounter:
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, self.path)
+            fsync_dir(self.path.parent)  # the rename itself survives a power cut
         self.last = value
         return value
 

@@ -161,16 +161,21 @@ class Journal:
 
     def _sync_dir(self) -> None:
         """fsync the directory so a just-created journal survives a crash too."""
-        try:
-            fd = os.open(self.path.parent, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(fd)
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
+        fsync_dir(self.path.parent)
+
+
+def fsync_dir(path: Path) -> None:
+    """fsync a directory: a file just created or renamed in it survives a power cut (best effort)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:

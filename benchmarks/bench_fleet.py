@@ -35,7 +35,8 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
 
 
 def run_mission(label: str, overrides: dict, out: Path) -> None:
-    from asv_sampling.fleet.config import load_field, load_fleet, with_starts
+    from asv_sampling.fleet.loading import load_fleet
+    from asv_sampling.fleet.placement import load_field, with_starts
     from asv_sampling.fleet.runner import MissionRunner
 
     fleet = load_fleet(None, overrides)

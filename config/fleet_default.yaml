@@ -1,7 +1,7 @@
 # Built-in fleet_mission default: 3 boats on the demo bay, 20 % communication range, ~1 minute of wall time.
 # Timing: demo_bay is 40x40 cells of 5 m; boats at 2 m/s need ~2.5 s per cell (plus turns), so 80 samples take
 # ~250 s of mission time, i.e. ~25 s of wall time at time_scale 10, plus ~10-20 s of process start-up.
-# Every key is optional (see asv_sampling/fleet/config.py); command-line options override them.
+# Every key is optional (see asv_sampling/fleet/loading.py); command-line options override them.
 field: fields/demo_bay.npz        # relative: this file's folder first, then config/
 field_options: {}
 geo_origin: null                  # [lat, lon] override of the field's geodetic origin

@@ -20,15 +20,9 @@ import yaml
 from asv_sampling.core.geodesy import enu_to_geodetic
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import evaluate_paths
-from asv_sampling.fleet.config import (
-    FleetConfigError,
-    autopilot_speedup,
-    clock_warning,
-    fleet_from_dict,
-    load_field,
-    load_fleet,
-    with_starts,
-)
+from asv_sampling.fleet.loading import fleet_from_dict, load_fleet
+from asv_sampling.fleet.model import FleetConfigError, autopilot_speedup, clock_warning
+from asv_sampling.fleet.placement import load_field, with_starts
 from asv_sampling.fleet.processes import build_processes
 from asv_sampling.fleet.report import build_report, sample_credits
 
@@ -174,7 +168,7 @@ def test_build_processes_sim_fleet():
 
 def test_truth_section_adds_a_sensor_sim_per_boat(tmp_path):
     """truth: off by default; with a field every boat gets a sensor_sim measuring it (the truth seed: the mission's)."""
-    from asv_sampling.fleet.config import load_truth
+    from asv_sampling.fleet.placement import load_truth
 
     g = _grid()
     assert load_fleet().truth.field is None  # the shipped default rehearses on the prior alone

@@ -21,8 +21,9 @@ import pytest
 import yaml
 
 from asv_sampling.core.policy import Policy, save_theta
-from asv_sampling.fleet.config import load_field, load_fleet, with_starts
 from asv_sampling.fleet.launch_plan import ON_EXIT_SHUTDOWN, LaunchArgumentError, fleet_launch_entries
+from asv_sampling.fleet.loading import load_fleet
+from asv_sampling.fleet.placement import load_field, with_starts
 from asv_sampling.fleet.processes import build_processes
 from asv_sampling.paths import share_path
 from asv_sampling.procs import spawn_module, stop_process

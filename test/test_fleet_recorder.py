@@ -9,7 +9,7 @@ bridge survived removed the boat from the mission for good (3 s of wall time at 
 from __future__ import annotations
 
 from asv_sampling.fleet import recorder
-from asv_sampling.fleet.config import load_fleet
+from asv_sampling.fleet.loading import load_fleet
 from asv_sampling.fleet.recorder import BoatWatch, MissionJudge, silence_reason
 
 LOST = 10.0

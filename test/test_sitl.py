@@ -102,7 +102,8 @@ def fleet_yaml(tmp_path: Path, n_boats: int, horizon: int, time_limit: float) ->
 def start_homes(cfg: Path) -> list[tuple[float, float, float]]:
     """Each boat's start cell centre as latitude/longitude, and a heading away from the field centre: SITL homes."""
     from asv_sampling.core.geodesy import enu_to_geodetic
-    from asv_sampling.fleet.config import load_field, load_fleet, with_starts
+    from asv_sampling.fleet.loading import load_fleet
+    from asv_sampling.fleet.placement import load_field, with_starts
 
     fleet = load_fleet(cfg)
     grid = load_field(fleet)

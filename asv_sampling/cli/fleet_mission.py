@@ -17,7 +17,9 @@ import threading
 import time
 from pathlib import Path
 
-from ..fleet.config import AUTOPILOTS, FleetConfigError, load_field, load_fleet
+from ..fleet.loading import load_fleet
+from ..fleet.model import AUTOPILOTS, FleetConfigError
+from ..fleet.placement import load_field
 
 # the planner's methods (core/brains.ONLINE), listed here so that --help does not import numba
 PLANNER_METHODS = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping")
@@ -102,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.method:
             fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": args.method})
         grid = load_field(fleet)
-        from ..fleet.config import clock_warning, with_starts
+        from ..fleet.model import clock_warning
+        from ..fleet.placement import with_starts
         from ..fleet.processes import build_processes
 
         fleet = with_starts(fleet, grid)

@@ -24,7 +24,9 @@ from typing import Any
 
 from ..nodes import LIFECYCLE_NODES
 from .bag import DEFAULT_STORAGE, STORAGES
-from .config import FleetConfigError, load_field, load_fleet, with_starts
+from .loading import load_fleet
+from .model import FleetConfigError
+from .placement import load_field, with_starts
 from .processes import PKG, _plain, build_processes
 
 ON_EXIT_SHUTDOWN = "shutdown"  # entry["on_exit"]: the launch shuts down when this process exits

@@ -16,17 +16,16 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from ..core.geodesy import enu_to_geodetic
-from .config import (
+from .model import (
     BoatConfig,
     FleetConfig,
     autopilot_speedup,
     field_error,
-    load_field,
     mavlink_port,
     radios_off,
     truth_seed,
-    with_starts,
 )
+from .placement import load_field, with_starts
 
 if TYPE_CHECKING:
     from ..core.grid import Grid

@@ -274,7 +274,7 @@ class MissionRecorder(MissionJudge):
         from ..nodes.topics import latched_qos
 
         super().__init__(fleet, lost_after=lost_after, log=log, prefix=prefix)
-        from .config import load_truth
+        from .placement import load_truth
 
         self.node = node
         self.grid = grid
@@ -449,7 +449,7 @@ class MissionRecorder(MissionJudge):
         }
         truth_info = None
         if self.truth is not None:
-            from .config import truth_seed
+            from .model import truth_seed
 
             t = self.fleet.truth
             truth_info = {"field": t.field, "noise_std": t.noise_std, "seed": truth_seed(self.fleet)}

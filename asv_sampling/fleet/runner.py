@@ -27,7 +27,8 @@ from typing import Any
 
 from ..procs import ros_env, spawn_module, stop_process
 from .bag import DEFAULT_STORAGE, BagWriter
-from .config import FleetConfig, with_starts
+from .model import FleetConfig
+from .placement import with_starts
 from .processes import ProcessSpec, build_processes
 from .recorder import FINAL_SETTLE, READY_TIMEOUT, MissionRecorder
 

@@ -61,7 +61,9 @@ class MissionRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NAME)
         from ..fleet.bag import BagError, BagWriter
-        from ..fleet.config import FleetConfigError, load_field, load_fleet, with_starts
+        from ..fleet.loading import load_fleet
+        from ..fleet.model import FleetConfigError
+        from ..fleet.placement import load_field, with_starts
         from ..fleet.processes import build_processes
         from ..fleet.recorder import MissionRecorder
 

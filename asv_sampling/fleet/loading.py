@@ -1,7 +1,7 @@
-"""Fleet configuration: one YAML (+ command-line overrides) -> a validated :class:`FleetConfig`.
+"""Fleet loading: one YAML (+ command-line overrides) -> a validated :class:`~.model.FleetConfig`.
 
-Pure Python (no rclpy), tested without a ROS graph; ``fleet/processes.py`` turns a FleetConfig into the
-processes of a mission. Every key is optional; a key left out takes the default shown here.
+Pure Python (no rclpy), tested without a ROS graph; ``fleet/placement.py`` puts the result on its field and
+``fleet/processes.py`` turns it into the processes of a mission. Every key is optional; a key left out takes the default shown here.
 ``config/fleet_default.yaml``, read when no fleet file is given, is a complete example (it sets
 ``time_limit: 300``, ``sim.time_scale: 10`` and ``sim.max_turn_rate: 1.0``)::
 
@@ -12,7 +12,8 @@ processes of a mission. Every key is optional; a key left out takes the default 
     horizon: 80                     # samples after the start cell
     seed: 0
     gamma: 0.99
-    start: corners                  # same | random | corners | dock | "R,C;R,C" (for boats without 'start')
+    start: corners                  # same | random | corners | dock | "R,C;R,C" (for boats without 'start');
+                                    # corners: each boat on the navigable cell nearest a map corner (fits any field)
     dock: null                      # the launch point of start: dock: [row, col] or {lat: L, lon: L}
     theta: null                     # θ file for every boat (null: the shipped config/theta_default.yaml)
     autopilot: sim                  # sim | mavlink-sim | mavlink (default of boats without one)
@@ -23,20 +24,26 @@ processes of a mission. Every key is optional; a key left out takes the default 
     sim: {time_scale: 20.0, max_speed: 2.0, max_turn_rate: 1.5, pose_rate: 2.0, clock_rate: 50.0,
           arrival_radius: 1.0, fail_at: {}}   # fail_at: {boat_name: mission seconds}
     mavlink: {base_port: 5760, port_step: 10, speedup: null}   # speedup: the autopilots' own speed (SITL
-                                    # --speedup, 1 for real boats); sim.time_scale must equal it (see clock_check)
+                                    # --speedup, 1 for real boats); sim.time_scale must equal it (see _tie_clock)
     planner: {}                     # extra planner parameters, passed through verbatim
     truth: {field: null, noise_std: 0.0, seed: null}   # rehearsal truth field -> sensor_sim per boat (null: off);
                                     # field: a scoremap file, prior, shifted:DX,DY, perturbed:S or a paper
                                     # distribution (core/truth.py); seed null: the mission seed
     boats:
       - {name: boat0, start: [r, c], theta: FILE, autopilot: sim, connection: "tcp:127.0.0.1:5760"}
+
+What belongs to one field: cells (``dock: [row, col]``, start cells, ``boats[i].start``) and geodetic points
+(``dock: {lat, lon}``) are checked against the field only where they are used, in ``fleet/placement.py``: a dock
+when ``start`` is ``dock``, start cells when they place a boat. So ``--scoremap my_field.npz`` with the default
+fleet (whose ``dock`` is the built-in field's ramp) runs from the corners of the user's field, and only
+``--start dock`` without ``--dock`` is refused, naming the dock and what to pass.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -44,152 +51,21 @@ import yaml
 
 from ..nodes.topics import boat_name_error
 from ..paths import share_path
+from .model import (
+    AUTOPILOTS,
+    OVERRIDES,
+    BoatConfig,
+    CommsConfig,
+    Dock,
+    FleetConfig,
+    FleetConfigError,
+    SimConfig,
+    TruthConfig,
+    field_error,
+)
 
 if TYPE_CHECKING:
-    from ..core.grid import Cell, Grid
-
-AUTOPILOTS = ("sim", "mavlink-sim", "mavlink")
-OVERRIDES = "command line"  # the source named in errors about command-line overrides
-
-
-class FleetConfigError(ValueError):
-    """An invalid fleet description or override; the message names file, field and value."""
-
-
-@dataclass(frozen=True)
-class BoatConfig:
-    """One boat: its name (namespace), index (RNG stream, tie-break), start cell, θ, autopilot link."""
-
-    name: str
-    index: int
-    start: Cell | None = None
-    theta: str | None = None
-    autopilot: str = "sim"
-    connection: str | None = None
-
-
-@dataclass(frozen=True)
-class CommsConfig:
-    """The emulated radio: range (fraction of D_max or metres; None: unlimited), period, loss, latency, bandwidth."""
-
-    comm_range: float | None = 0.2
-    comm_range_m: float | None = None
-    comm_period: int = 10
-    loss_probability: float = 0.0
-    latency: float = 0.0
-    bandwidth: float = 0.0
-    queue_limit: int = 50
-    silence_timeout: float = 30.0
-    seed: int | None = None
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """The simulated boats and clock: time scale, kinematic limits, rates, arrival radius, injected failures."""
-
-    time_scale: float = 20.0
-    max_speed: float = 2.0
-    max_turn_rate: float = 1.5
-    pose_rate: float = 2.0
-    clock_rate: float = 50.0
-    arrival_radius: float = 1.0
-    fail_at: Mapping[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class TruthConfig:
-    """The rehearsal's truth field (``core.truth``): what each boat's sensor_sim measures; ``field`` None: off.
-
-    Why in the fleet file: the planners plan on the prior; with a truth field the report scores the same visited
-    cells on both, so a rehearsal shows what a wrong prior costs.
-    """
-
-    field: str | None = None
-    noise_std: float = 0.0
-    seed: int | None = None
-
-
-@dataclass(frozen=True)
-class Dock:
-    """The fleet's one launch point (``start: dock``): a cell, or a geodetic point that needs a geo_origin.
-
-    Why a named point and not ``same``: a fleet leaves from a ramp or a pier, rarely from the map centre.
-    """
-
-    cell: Cell | None = None
-    lat_lon: tuple[float, float] | None = None
-    named_in: tuple[str, str] = ("<dict>", "dock")  # (source, field) for errors: the file's or --dock
-
-    def to_dict(self) -> list | dict:
-        return list(self.cell) if self.cell is not None else {"lat": self.lat_lon[0], "lon": self.lat_lon[1]}
-
-
-@dataclass(frozen=True)
-class FleetConfig:
-    """A whole mission's description; ``boats`` have starts filled in by :func:`with_starts`."""
-
-    field: str
-    field_options: Mapping[str, Any]
-    boats: tuple[BoatConfig, ...]
-    horizon: int = 80
-    seed: int = 0
-    gamma: float = 0.99
-    start: str | list[Cell] = "corners"
-    dock: Dock | None = None
-    theta: str | None = None
-    time_limit: float = 600.0
-    geo_origin: tuple[float, float] | None = None
-    comms: CommsConfig = CommsConfig()
-    sim: SimConfig = SimConfig()
-    mavlink_base_port: int = 5760
-    mavlink_port_step: int = 10
-    mavlink_speedup: float | None = None
-    lost_after: float = 10.0
-    planner: Mapping[str, Any] = field(default_factory=dict)
-    truth: TruthConfig = TruthConfig()
-    source: str = "<defaults>"
-
-    @property
-    def n_boats(self) -> int:
-        return len(self.boats)
-
-    def to_dict(self) -> dict:
-        """A plain, YAML/JSON-friendly copy (written beside the report)."""
-        return {
-            "field": self.field,
-            "field_options": dict(self.field_options),
-            "geo_origin": list(self.geo_origin) if self.geo_origin else None,
-            "horizon": self.horizon,
-            "seed": self.seed,
-            "gamma": self.gamma,
-            "start": self.start if isinstance(self.start, str) else [list(c) for c in self.start],
-            "dock": self.dock.to_dict() if self.dock is not None else None,
-            "theta": self.theta,
-            "time_limit": self.time_limit,
-            "comms": dict(self.comms.__dict__),
-            "sim": {**self.sim.__dict__, "fail_at": dict(self.sim.fail_at)},
-            "mavlink": {"base_port": self.mavlink_base_port, "port_step": self.mavlink_port_step,
-                        "speedup": self.mavlink_speedup},
-            "lost_after": self.lost_after,
-            "planner": dict(self.planner),
-            "truth": dict(self.truth.__dict__),
-            "boats": [
-                {"name": b.name, "index": b.index, "start": list(b.start) if b.start else None, "theta": b.theta,
-                 "autopilot": b.autopilot, "connection": b.connection}
-                for b in self.boats
-            ],
-        }
-
-
-def radios_off(fleet: FleetConfig) -> bool:
-    """A range of 0 (fraction or metres) means no communication at all, as in the core simulator."""
-    c = fleet.comms
-    return (c.comm_range is not None and c.comm_range <= 0) or (c.comm_range_m is not None and c.comm_range_m <= 0)
-
-
-def mavlink_port(fleet: FleetConfig, boat: BoatConfig) -> int:
-    """The TCP port of a boat's simulated autopilot (mavlink-sim): base_port + port_step * index."""
-    return fleet.mavlink_base_port + fleet.mavlink_port_step * boat.index
+    from ..core.grid import Cell
 
 
 # --- field checks ------------------------------------------------------------------------------------------------
@@ -203,10 +79,6 @@ _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 def default_config_path() -> Path:
     return share_path("config", "fleet_default.yaml")
 
-
-def field_error(src: str, key: str, msg: str) -> FleetConfigError:
-    """The one error format: ``SRC: field KEY: MSG``."""
-    return FleetConfigError(f"{src}: field {key!r}: {msg}")
 
 
 def _num(src: str, key: str, v: Any, *, lo: float | None = None, lo_open: bool = False, hi: float | None = None,
@@ -439,10 +311,6 @@ def _truth(src: str, src_dir: Path | None, t: Any, ov: Mapping[str, Any]) -> Tru
     )
 
 
-def truth_seed(fleet: FleetConfig) -> int:
-    """The truth field's and sensor noise's seed: ``truth.seed``, else the mission seed."""
-    return int(fleet.seed if fleet.truth.seed is None else fleet.truth.seed)
-
 
 def _comms(src: str, c: Mapping[str, Any], ov: Mapping[str, Any]) -> CommsConfig:
     """The ``comms`` block; --comm-range / --comm-range-m replace both range keys (only one may be set)."""
@@ -526,20 +394,6 @@ def _tie_clock(src: str, sim: SimConfig, speedup: float | None, time_scale_given
                       "or leave it out")
 
 
-def autopilot_speedup(fleet: FleetConfig) -> float:
-    """How fast the boats' autopilots run (mavlink-sim simulators are started at this speed)."""
-    return fleet.sim.time_scale
-
-
-def clock_warning(fleet: FleetConfig) -> str:
-    """A warning when real autopilots' speed is unknown while the mission clock is sped up ('' = none)."""
-    real = [b.name for b in fleet.boats if b.autopilot == "mavlink"]
-    if real and fleet.mavlink_speedup is None and fleet.sim.time_scale != 1.0:
-        return (f"boats {', '.join(real)} use external autopilots but mavlink.speedup is not set while the mission "
-                f"clock runs at x{fleet.sim.time_scale:g}: set mavlink.speedup to the autopilots' speed (SITL "
-                "--speedup; 1 for real boats) so that the mission clock follows it")
-    return ""
-
 
 def _boats(src: str, src_dir: Path | None, raw: Mapping[str, Any], ov: Mapping[str, Any],
            default_ap: str) -> tuple[BoatConfig, ...]:
@@ -599,97 +453,3 @@ def _with_connections(boats: list[BoatConfig], conns: Any) -> list[BoatConfig]:
         raise field_error(OVERRIDES, "--connections", f"{len(conns)} connection(s) given for {len(boats)} boats: {conns}")
     return [replace(b, connection=cs) for b, cs in zip(boats, conns, strict=True)]
 
-
-# --- grid-dependent resolution ------------------------------------------------------------------------------
-def load_field(fleet: FleetConfig) -> Grid:
-    """The mission's Grid (core loader), with the fleet's geo_origin override; FleetConfigError on failure."""
-    from ..core.grid import GridError
-    from ..core.scoremaps import load_scoremap
-
-    try:
-        grid = load_scoremap(fleet.field, **dict(fleet.field_options))
-    except (GridError, ValueError, TypeError) as exc:
-        raise FleetConfigError(f"{fleet.source}: field {fleet.field!r}: {exc}") from None
-    except OSError as exc:
-        raise FleetConfigError(f"{fleet.source}: field {fleet.field!r}: {exc.strerror or exc}") from None
-    if fleet.geo_origin is not None:
-        grid = replace(grid, geo_origin=fleet.geo_origin)
-    return grid
-
-
-def load_truth(fleet: FleetConfig, grid: Grid) -> Grid | None:
-    """The truth field on the mission grid, exactly as each sensor_sim builds it (None: no ``truth.field``)."""
-    from ..core.grid import GridError
-    from ..core.truth import truth_field
-
-    if fleet.truth.field is None:
-        return None
-    try:
-        return truth_field(grid, fleet.truth.field, seed=truth_seed(fleet))
-    except (GridError, ValueError) as exc:
-        raise field_error(fleet.source, "truth.field", str(exc)) from None
-    except OSError as exc:
-        raise field_error(fleet.source, "truth.field", f"{fleet.truth.field}: {exc.strerror or exc}") from None
-
-
-def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
-    """The dock's cell on ``grid`` (a geodetic dock through the field's geo_origin); an error names the dock
-    and, where it is land or off the field, the nearest navigable cell."""
-    from ..core.geodesy import GeodesyError, geodetic_to_enu
-    from ..core.team import nearest_navigable
-
-    dock = fleet.dock
-    if dock is None:
-        return None
-    src, key = dock.named_in
-    if dock.cell is not None:
-        cell, what = dock.cell, f"cell {list(dock.cell)}"
-    else:
-        lat, lon = dock.lat_lon  # type: ignore[misc]
-        what = f"lat/lon ({lat}, {lon})"
-        if grid.geo_origin is None:
-            raise field_error(src, key, f"{what} needs a geodetic origin: the field has none; set "
-                              "geo_origin: [lat, lon] or give the dock as [row, col]")
-        try:
-            x, y = geodetic_to_enu(lat, lon, *grid.geo_origin)
-        except GeodesyError as exc:
-            raise field_error(src, key, f"{what}: {exc}") from None
-        at = grid.cell_at(x, y)
-        if at is None:
-            raise field_error(src, key, f"{what} is {x:.0f} m E, {y:.0f} m N of the field's origin: "
-                              f"outside the {grid.shape[0]}x{grid.shape[1]}-cell field")
-        cell, what = at, f"{what} (cell {list(at)})"
-    if not grid.is_navigable(cell):
-        where = "outside the grid" if not grid.in_bounds(cell) else "not navigable (land or too shallow)"
-        near = nearest_navigable(grid, (float(cell[0]), float(cell[1])))
-        raise field_error(src, key, f"{what} is {where} on the {grid.shape[0]}x{grid.shape[1]}-cell "
-                          f"field; the nearest navigable cell is {list(near)}")
-    return (int(cell[0]), int(cell[1]))
-
-
-def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
-    """Fill every boat's start cell: per-boat starts win, the rest follow ``fleet.start`` as the core does
-    (``dock``: every one from the dock's cell).
-
-    Random starts use the team simulator's start stream (``default_rng([seed, STARTS_STREAM, 0])``) so a
-    mission and ``simulate_team`` with the same seed start from the same cells.
-    """
-    import numpy as np
-
-    from ..core.team import STARTS_STREAM, TeamError, resolve_starts
-
-    dock = dock_cell(fleet, grid)  # checked whenever given, used by start: dock
-    spec = fleet.start if isinstance(fleet.start, str) else [list(c) for c in fleet.start]
-    if spec == "dock":
-        spec = [list(dock)]  # type: ignore[arg-type]
-    try:
-        cells = resolve_starts(grid, spec, fleet.n_boats, np.random.default_rng([fleet.seed, STARTS_STREAM, 0]))
-    except TeamError as exc:
-        raise FleetConfigError(f"{fleet.source}: field 'start': {exc}") from None
-    boats = []
-    for b, cell in zip(fleet.boats, cells, strict=True):
-        start = b.start if b.start is not None else cell
-        if not grid.is_navigable(start):
-            raise field_error(fleet.source, f"boats[{b.index}].start", f"{start} is outside the grid or not navigable")
-        boats.append(replace(b, start=(int(start[0]), int(start[1]))))
-    return replace(fleet, boats=tuple(boats))

@@ -2,6 +2,10 @@
 # Timing: demo_bay is 40x40 cells of 5 m; boats at 2 m/s need ~2.5 s per cell (plus turns), so 80 samples take
 # ~250 s of mission time, i.e. ~25 s of wall time at time_scale 10, plus ~10-20 s of process start-up.
 # Every key is optional (see asv_sampling/fleet/loading.py); command-line options override them.
+# With your own field (--scoremap FILE) every default here fits it: boats start on the navigable cells nearest
+# its corners, comm_range is a fraction of its diagonal, geo_origin and truth stay off. The dock is the demo
+# bay's ramp, used only by start: dock (pass --dock R,C for yours); fleet_mission warns when your field's cell
+# size makes 'horizon' samples longer than time_limit.
 field: fields/demo_bay.npz        # relative: this file's folder first, then config/
 field_options: {}
 geo_origin: null                  # [lat, lon] override of the field's geodetic origin
@@ -9,8 +13,8 @@ n_boats: 3
 horizon: 80
 seed: 0
 gamma: 0.99
-start: corners                    # same | random | corners | dock | "R,C;R,C"
-dock: [20, 35]                    # start: dock launches every boat here: [row, col] or {lat: L, lon: L}
+start: corners                    # same | random | corners (fits any field) | dock | "R,C;R,C"
+dock: [20, 35]                    # the demo bay's ramp, for start: dock: [row, col] or {lat: L, lon: L}
 theta: null                       # null: config/theta_default.yaml
 autopilot: sim                    # sim | mavlink-sim | mavlink
 time_limit: 300                   # wall seconds after the clock starts

@@ -127,7 +127,6 @@ def test_start_dock_launches_every_boat_from_one_cell():
         ({"start": "dock", "dock": [0, 0]}, "field 'dock': cell [0, 0] is not navigable (land or too shallow) on the "
                                             "10x12-cell field; the nearest navigable cell is [0, 1]"),
         ({"start": "dock", "dock": [3, 40]}, "field 'dock': cell [3, 40] is outside the grid"),
-        ({"dock": [0, 0]}, "field 'dock': cell [0, 0] is not navigable"),  # checked even when unused
         ({"start": "dock", "dock": {"lat": 13.0}}, "field 'dock': a geodetic dock needs both lat and lon"),
         ({"start": "dock", "dock": {"lat": 0.0, "lon": 0.0}}, "outside the 10x12-cell field"),
         ({"start": "dock", "dock": "here"}, "field 'dock': must be [row, col], got 'here'"),

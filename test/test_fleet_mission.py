@@ -319,3 +319,23 @@ def test_truth_field_rehearsal_records_measured_values_in_report_bag_and_exports
         assert all(m.variance == pytest.approx(noise**2) for _, m in readings)
     features = json.loads((out / "samples.geojson").read_text())["features"]
     assert len(features) == 26 and all(f["properties"]["value"] is not None for f in features)
+
+
+@pytest.mark.timeout(150)
+def test_the_default_fleet_flies_a_users_own_georeferenced_field(ros_env, tmp_path):
+    """A new user's first command, `fleet_mission --scoremap my_field.npz --boats 2 --horizon 15 --start
+    "0,0;11,11"`, on their own 12x12 field: the default fleet's dock (the built-in field's ramp, off this field)
+    is not used and not in the way; the mission completes and the GIS exports sit on the user's geo_origin."""
+    nav = np.ones((12, 12), dtype=bool)
+    nav[5:7, 5:7] = False  # an island mid-field
+    np.savez(tmp_path / "my_field.npz", scores=np.random.default_rng(3).random((12, 12)), navigable=nav,
+             resolution=np.float64(3.0), geo_origin=np.asarray([44.6488, -63.5752]))
+    r, report = _run(ros_env, tmp_path, "--scoremap", "my_field.npz", "--boats", "2", "--horizon", "15",
+                     "--start", "0,0;11,11", "--no-bag")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "warning" not in r.stderr, r.stderr
+    assert report["complete"] and report["grid_shape"] == [12, 12] and report["starts"] == [[0, 0], [11, 11]]
+    assert [len(b["visited"]) for b in report["boats"]] == [16, 16]
+    points = json.loads((tmp_path / "out" / "samples.geojson").read_text())["features"]
+    lon, lat = points[0]["geometry"]["coordinates"][:2]
+    assert abs(lat - 44.6488) < 0.01 and abs(lon + 63.5752) < 0.01  # the user's field, not the built-in bay

@@ -105,12 +105,13 @@ def main(argv: list[str] | None = None) -> int:
             fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": args.method})
         grid = load_field(fleet)
         from ..fleet.model import clock_warning
-        from ..fleet.placement import with_starts
+        from ..fleet.placement import time_limit_warning, with_starts
         from ..fleet.processes import build_processes
 
         fleet = with_starts(fleet, grid)
-        if warning := clock_warning(fleet):
-            print(f"{PROG}: warning: {warning}", file=sys.stderr)
+        for warning in (clock_warning(fleet), time_limit_warning(fleet, grid)):
+            if warning:
+                print(f"{PROG}: warning: {warning}", file=sys.stderr)
         build_processes(fleet, grid)  # validates the MAVLink wiring (geodetic origin, ports) before anything runs
         out = Path(args.out) if args.out else Path("fleet_mission_out") / time.strftime("%Y%m%d-%H%M%S")
         if (out / "bag").exists() or (out / "report.json").exists():

@@ -272,7 +272,8 @@ def fleet_from_dict(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, truth=truth, source=src,
+        planner=planner, truth=truth, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
+        start_source=OVERRIDES if ("start" in ov or "dock" in ov) else src,
     )
 
 

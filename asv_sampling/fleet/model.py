@@ -95,9 +95,10 @@ class Dock:
 class FleetConfig:
     """A whole mission's description; ``boats`` have starts filled in by ``placement.with_starts``.
 
-    ``source`` is the fleet file (named in errors); ``field_source`` who chose ``field``: that file, or the
-    command line's ``--scoremap``. Why keep it: cells written in a fleet file (dock, starts) belong to that file's
-    own field, so an error about one after ``--scoremap`` replaced the field says so.
+    ``source`` is the fleet file (named in errors); ``field_source`` / ``start_source`` who chose ``field`` /
+    ``start``: that file, or the command line (``--scoremap``; ``--start`` or ``--dock``). Why keep them: an
+    error names who set the value, and cells written in a fleet file (dock, starts) belong to that file's own
+    field, so an error about one after ``--scoremap`` replaced the field says so.
     """
 
     field: str
@@ -121,6 +122,7 @@ class FleetConfig:
     truth: TruthConfig = TruthConfig()
     source: str = "<defaults>"
     field_source: str = "<defaults>"
+    start_source: str = "<defaults>"
 
     @property
     def n_boats(self) -> int:

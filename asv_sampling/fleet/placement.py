@@ -8,9 +8,10 @@ dock) never stops a mission on another field that does not use it.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .model import FleetConfig, FleetConfigError, field_error, truth_seed
+from .model import OVERRIDES, FleetConfig, FleetConfigError, field_error, truth_seed
 
 if TYPE_CHECKING:
     from ..core.grid import Cell, Grid
@@ -49,7 +50,8 @@ def load_truth(fleet: FleetConfig, grid: Grid) -> Grid | None:
 
 def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
     """The dock's cell on ``grid`` (a geodetic dock through the field's geo_origin); an error names the dock
-    and, where it is land or off the field, the nearest navigable cell."""
+    and, where it is land or off the field, the nearest navigable cell (and, when ``--scoremap`` replaced the
+    fleet file's field, that the file's dock was meant for the file's own field)."""
     from ..core.geodesy import GeodesyError, geodetic_to_enu
     from ..core.team import nearest_navigable
 
@@ -57,6 +59,7 @@ def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
     if dock is None:
         return None
     src, key = dock.named_in
+    hint = _replaced_field_hint(fleet, src, "--dock R,C")
     if dock.cell is not None:
         cell, what = dock.cell, f"cell {list(dock.cell)}"
     else:
@@ -64,7 +67,7 @@ def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
         what = f"lat/lon ({lat}, {lon})"
         if grid.geo_origin is None:
             raise field_error(src, key, f"{what} needs a geodetic origin: the field has none; set "
-                              "geo_origin: [lat, lon] or give the dock as [row, col]")
+                              f"geo_origin: [lat, lon] or give the dock as [row, col]{hint}")
         try:
             x, y = geodetic_to_enu(lat, lon, *grid.geo_origin)
         except GeodesyError as exc:
@@ -72,19 +75,27 @@ def dock_cell(fleet: FleetConfig, grid: Grid) -> Cell | None:
         at = grid.cell_at(x, y)
         if at is None:
             raise field_error(src, key, f"{what} is {x:.0f} m E, {y:.0f} m N of the field's origin: "
-                              f"outside the {grid.shape[0]}x{grid.shape[1]}-cell field")
+                              f"outside the {grid.shape[0]}x{grid.shape[1]}-cell field{hint}")
         cell, what = at, f"{what} (cell {list(at)})"
     if not grid.is_navigable(cell):
         where = "outside the grid" if not grid.in_bounds(cell) else "not navigable (land or too shallow)"
         near = nearest_navigable(grid, (float(cell[0]), float(cell[1])))
         raise field_error(src, key, f"{what} is {where} on the {grid.shape[0]}x{grid.shape[1]}-cell "
-                          f"field; the nearest navigable cell is {list(near)}")
+                          f"field; the nearest navigable cell is {list(near)}{hint}")
     return (int(cell[0]), int(cell[1]))
+
+
+def _replaced_field_hint(fleet: FleetConfig, src: str, what_to_pass: str) -> str:
+    """'' unless a setting from the fleet file meets a field that ``--scoremap`` put in the file's field's place."""
+    if fleet.field_source != OVERRIDES or src == OVERRIDES:
+        return ""
+    return (f" (it was set for the fleet file's own field, which --scoremap replaced by {Path(fleet.field).name}: "
+            f"pass {what_to_pass})")
 
 
 def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
     """Fill every boat's start cell: per-boat starts win, the rest follow ``fleet.start`` as the core does
-    (``dock``: every one from the dock's cell).
+    (``dock``: every one from the dock's cell; ``corners``, the default, fits every field).
 
     Random starts use the team simulator's start stream (``default_rng([seed, STARTS_STREAM, 0])``) so a
     mission and ``simulate_team`` with the same seed start from the same cells.
@@ -93,18 +104,43 @@ def with_starts(fleet: FleetConfig, grid: Grid) -> FleetConfig:
 
     from ..core.team import STARTS_STREAM, TeamError, resolve_starts
 
-    dock = dock_cell(fleet, grid)  # checked whenever given, used by start: dock
     spec = fleet.start if isinstance(fleet.start, str) else [list(c) for c in fleet.start]
-    if spec == "dock":
-        spec = [list(dock)]  # type: ignore[arg-type]
+    if spec == "dock":  # the dock is checked only here, where it is used: an unused dock fits every field
+        spec = [list(dock_cell(fleet, grid))]  # type: ignore[arg-type]
     try:
         cells = resolve_starts(grid, spec, fleet.n_boats, np.random.default_rng([fleet.seed, STARTS_STREAM, 0]))
     except TeamError as exc:
-        raise FleetConfigError(f"{fleet.source}: field 'start': {exc}") from None
+        src = fleet.start_source
+        raise field_error(src, "--start" if src == OVERRIDES else "start",
+                          f"{exc}{_replaced_field_hint(fleet, src, '--start R,C;R,C or --start corners')}") from None
     boats = []
     for b, cell in zip(fleet.boats, cells, strict=True):
         start = b.start if b.start is not None else cell
         if not grid.is_navigable(start):
-            raise field_error(fleet.source, f"boats[{b.index}].start", f"{start} is outside the grid or not navigable")
+            hint = _replaced_field_hint(fleet, fleet.source, "--start R,C;R,C or --start corners")
+            raise field_error(fleet.source, f"boats[{b.index}].start",
+                              f"{start} is outside the grid or not navigable{hint}")
         boats.append(replace(b, start=(int(start[0]), int(start[1]))))
     return replace(fleet, boats=tuple(boats))
+
+
+def time_limit_warning(fleet: FleetConfig, grid: Grid) -> str:
+    """A warning when the simulated boats cannot take every sample before ``time_limit`` ('' = none).
+
+    Why: the default fleet's ``time_limit`` (300 wall seconds) fits the built-in field's 5 m cells; on a field
+    of coarser cells the same horizon takes longer, and a mission cut by its time limit is incomplete. The floor
+    is one cell (``resolution`` metres) per sample at ``sim.max_speed``, at ``sim.time_scale`` times wall time;
+    turns add to it (~15 % on the built-in field), so the warning comes once the floor passes 80 % of the limit.
+    Boats on external autopilots (``mavlink``) move at their own speed and are left out.
+    """
+    import math
+
+    if all(b.autopilot == "mavlink" for b in fleet.boats):
+        return ""
+    floor = fleet.horizon * grid.resolution / fleet.sim.max_speed / fleet.sim.time_scale
+    if floor <= 0.8 * fleet.time_limit:
+        return ""
+    return (f"time_limit {fleet.time_limit:g} s may cut the mission short: {fleet.horizon} samples of "
+            f"{grid.resolution:g} m cells at {fleet.sim.max_speed:g} m/s and x{fleet.sim.time_scale:g} take at "
+            f"least {floor:.0f} s of wall time, more with turns; pass --time-limit {10 * math.ceil(floor / 5):d} "
+            "(or a higher --time-scale)")

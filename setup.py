@@ -14,6 +14,7 @@ EXECUTABLES = {
     "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
     "plan_survey": "asv_sampling.cli.plan_survey:main",
     "upload_mission": "asv_sampling.cli.upload_mission:main",
+    "warm_cache": "asv_sampling.cli.warm_cache:main",
     "scoremap_publisher": "asv_sampling.nodes.scoremap_publisher:main",
     "planner": "asv_sampling.nodes.planner:main",
     "comms_emulator": "asv_sampling.nodes.comms_emulator:main",
@@ -41,6 +42,6 @@ setup(
     maintainer_email="maintainers@asv-sampling.org",
     description="Informed multi-robot sampling surveys for robotic boats (ROS 2 Jazzy, ArduPilot Rover).",
     license="Apache-2.0",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},  # what colcon test looks for; tests_require is gone from setuptools
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )

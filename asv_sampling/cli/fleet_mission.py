@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ..fleet.loading import load_fleet
@@ -77,6 +78,32 @@ def _fail_at(items: list[str]) -> dict[str, float] | None:
     return out or None
 
 
+def warm_planner_kernels(log: Callable[[str], None] = print) -> None:
+    """Compile the planners' numba kernels once, in one process, before the planners start.
+
+    Why: with a cold cache (a fresh clone or install, or a change under asv_sampling/core) every planner
+    compiled the same kernels at once before "graph ready", for half a minute, without a word. Here it happens
+    once, saying so; an up-to-date cache costs a stamp read (``core/kernel_cache.py``). The compile runs in a
+    child process so that this one never holds numba's compiler; should it fail, the planners compile as before.
+    """
+    import subprocess
+
+    from ..core import kernel_cache
+
+    if kernel_cache.is_warm():
+        return
+    log(f"{PROG}: compiling the planners' numba kernels into numba's on-disk cache before the planners start "
+        "(once: ~30-90 s on 2 cores after a fresh clone or install, seconds after a change of asv_sampling/core)")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "asv_sampling.cli.warm_cache", "--quiet"], capture_output=True,
+                       text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["no output"]
+        log(f"{PROG}: warning: warm_cache exited {r.returncode} ({tail[0]}); the planners compile their own")
+        return
+    log(f"{PROG}: kernels cached in {time.monotonic() - t0:.0f} s")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -120,6 +147,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
 
+    try:
+        warm_planner_kernels(lambda line: print(line, flush=True))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted before the mission started", file=sys.stderr)
+        return 130
     from ..fleet.runner import MissionError, MissionRunner
 
     stop = threading.Event()

@@ -8,10 +8,13 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from asv_sampling.core import kernel_cache
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_stamp_follows_what_numba_keys_its_cache_on(tmp_path, monkeypatch):
@@ -21,21 +24,27 @@ def test_the_stamp_follows_what_numba_keys_its_cache_on(tmp_path, monkeypatch):
     mod = core / "sub" / "kernels.py"
     mod.write_text("x = 1\n")
     key = kernel_cache.cache_key(core)
-    assert kernel_cache.cache_key(core) == key and not kernel_cache.is_warm(core)
+    assert kernel_cache.cache_key(core) == key and not kernel_cache.is_warm(None, core)
     stamp = kernel_cache.stamp_path(core)
     assert stamp == core / "__pycache__" / kernel_cache.STAMP_NAME  # in-tree, beside numba's own index files
     stamp.parent.mkdir()
-    stamp.write_text(json.dumps({"key": key}))
-    assert kernel_cache.is_warm(core)
+    coordinated = [("coordinated", None)]
+    stamp.write_text(json.dumps({"key": key, "full": False, "warmed": sorted(kernel_cache._job_ids(coordinated))}))
+    assert kernel_cache.is_warm(coordinated, core) and not kernel_cache.is_warm(None, core)  # one method only
+    assert not kernel_cache.is_warm([("lookahead", None)], core)
+    heading = kernel_cache.theta_id(ROOT / "config" / "theta_heading3.yaml")
+    assert heading != kernel_cache.theta_id(None) and kernel_cache.theta_id(tmp_path / "none.yaml").startswith("unr")
+    stamp.write_text(json.dumps({"key": key, "full": True, "warmed": []}))
+    assert kernel_cache.is_warm(None, core)
     st = mod.stat()
     os.utime(mod, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # numba recompiles on a new mtime
-    assert kernel_cache.cache_key(core) != key and not kernel_cache.is_warm(core)
-    stamp.write_text(json.dumps({"key": kernel_cache.cache_key(core)}))
+    assert kernel_cache.cache_key(core) != key and not kernel_cache.is_warm(None, core)
+    stamp.write_text(json.dumps({"key": kernel_cache.cache_key(core), "full": True}))
     mod.write_text("x = 22\n")
     os.utime(mod, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # same mtime, another size
-    assert not kernel_cache.is_warm(core)
+    assert not kernel_cache.is_warm(None, core)
     stamp.write_text("not json")
-    assert not kernel_cache.is_warm(core)
+    assert not kernel_cache.is_warm(None, core)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nc"))  # another cache folder: its own stamp and key
     assert kernel_cache.stamp_path(core) == tmp_path / "nc" / kernel_cache.STAMP_NAME
 

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..fleet.loading import load_fleet
-from ..fleet.model import AUTOPILOTS, FleetConfigError
+from ..fleet.model import AUTOPILOTS, FleetConfig, FleetConfigError
 from ..fleet.placement import load_field
 
 # the planner's methods (core/brains.ONLINE), listed here so that --help does not import numba
@@ -78,25 +78,32 @@ def _fail_at(items: list[str]) -> dict[str, float] | None:
     return out or None
 
 
-def warm_planner_kernels(log: Callable[[str], None] = print) -> None:
-    """Compile the planners' numba kernels once, in one process, before the planners start.
+def warm_planner_kernels(fleet: FleetConfig, log: Callable[[str], None] = print) -> None:
+    """Compile the kernels of this fleet's planners (its method, each boat's θ) once, in one process, before
+    the planners start.
 
     Why: with a cold cache (a fresh clone or install, or a change under asv_sampling/core) every planner
-    compiled the same kernels at once before "graph ready", for half a minute, without a word. Here it happens
-    once, saying so; an up-to-date cache costs a stamp read (``core/kernel_cache.py``). The compile runs in a
-    child process so that this one never holds numba's compiler; should it fail, the planners compile as before.
+    compiled the same kernels at once before "graph ready", for half a minute or more on two cores, without a
+    word. Here it happens once, saying so; an up-to-date cache costs a stamp read (``core/kernel_cache.py``).
+    Only this fleet's method is compiled (``setup_venv.sh`` warms them all). The compile runs in a child
+    process so that this one never holds numba's compiler; should it fail, the planners compile as before.
     """
     import subprocess
 
     from ..core import kernel_cache
+    from ..fleet.processes import fleet_method
 
-    if kernel_cache.is_warm():
+    method = fleet_method(fleet)
+    thetas = sorted({b.theta or fleet.theta or "" for b in fleet.boats})
+    jobs = [(method, t or None) for t in thetas]
+    if kernel_cache.is_warm(jobs):
         return
-    log(f"{PROG}: compiling the planners' numba kernels into numba's on-disk cache before the planners start "
-        "(once: ~30-90 s on 2 cores after a fresh clone or install, seconds after a change of asv_sampling/core)")
+    log(f"{PROG}: compiling the {method} planners' numba kernels into numba's on-disk cache before they start "
+        "(once: ~20-60 s on 2 cores after a fresh clone or install, seconds after a change of asv_sampling/core)")
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "asv_sampling.cli.warm_cache", "--quiet"], capture_output=True,
-                       text=True)
+    cmd = [sys.executable, "-m", "asv_sampling.cli.warm_cache", "--quiet", "--method", method]
+    cmd += [arg for t in thetas for arg in ("--theta", t)]  # '' = the shipped θ
+    r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["no output"]
         log(f"{PROG}: warning: warm_cache exited {r.returncode} ({tail[0]}); the planners compile their own")
@@ -148,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        warm_planner_kernels(lambda line: print(line, flush=True))
+        warm_planner_kernels(fleet, lambda line: print(line, flush=True))
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted before the mission started", file=sys.stderr)
         return 130

@@ -6,7 +6,7 @@ message (ScoremapMessageError); planner journals on resume (JournalError, Missio
 scoremap files: .npy, .npz, PNG, JPEG, TIFF, nav2 YAML, GeoTIFF (GridError: LoaderError, AreaError); fence files:
 GeoJSON, KML, .plan (AreaError); mission files: .plan, WPL (MissionFileError). Each surface gets mutations of a
 valid file (bytes flipped, dropped, repeated, truncated; JSON/YAML trees with values swapped) and, where the format
-has structure worth generating, structured inputs. Bounded and derandomized (``fuzzing.fuzz_settings``); a
+has structure worth generating, structured inputs. Bounded and derandomized (``test_fuzz_strategies.fuzz_settings``); a
 successful parse must also give a usable result (a grid, a policy, a mission that can decide).
 
 Each find of the first campaigns has its own regression test at the end, on the exact input that found it.
@@ -24,10 +24,10 @@ import pytest
 import rasterio
 import yaml
 from affine import Affine
-from fuzzing import fuzz_settings, json_text, mutated_bytes, mutated_tree
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from test_fuzz_strategies import fuzz_settings, json_text, mutated_bytes, mutated_tree
 
 from asv_sampling.core import comms
 from asv_sampling.core.areas import AreaError, apply_area, load_area

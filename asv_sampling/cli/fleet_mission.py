@@ -15,9 +15,12 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from ..fleet.config import AUTOPILOTS, FleetConfigError, load_field, load_fleet
+from ..fleet.loading import load_fleet
+from ..fleet.model import AUTOPILOTS, FleetConfig, FleetConfigError
+from ..fleet.placement import load_field
 
 # the planner's methods (core/brains.ONLINE), listed here so that --help does not import numba
 PLANNER_METHODS = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping")
@@ -75,6 +78,39 @@ def _fail_at(items: list[str]) -> dict[str, float] | None:
     return out or None
 
 
+def warm_planner_kernels(fleet: FleetConfig, log: Callable[[str], None] = print) -> None:
+    """Compile the kernels of this fleet's planners (its method, each boat's θ) once, in one process, before
+    the planners start.
+
+    Why: with a cold cache (a fresh clone or install, or a change under asv_sampling/core) every planner
+    compiled the same kernels at once before "graph ready", for half a minute or more on two cores, without a
+    word. Here it happens once, saying so; an up-to-date cache costs a stamp read (``core/kernel_cache.py``).
+    Only this fleet's method is compiled (``setup_venv.sh`` warms them all). The compile runs in a child
+    process so that this one never holds numba's compiler; should it fail, the planners compile as before.
+    """
+    import subprocess
+
+    from ..core import kernel_cache
+    from ..fleet.processes import fleet_method
+
+    method = fleet_method(fleet)
+    thetas = sorted({b.theta or fleet.theta or "" for b in fleet.boats})
+    jobs = [(method, t or None) for t in thetas]
+    if kernel_cache.is_warm(jobs):
+        return
+    log(f"{PROG}: compiling the {method} planners' numba kernels into numba's on-disk cache before they start "
+        "(once: ~20-60 s on 2 cores after a fresh clone or install, seconds after a change of asv_sampling/core)")
+    t0 = time.monotonic()
+    cmd = [sys.executable, "-m", "asv_sampling.cli.warm_cache", "--quiet", "--method", method]
+    cmd += [arg for t in thetas for arg in ("--theta", t)]  # '' = the shipped θ
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["no output"]
+        log(f"{PROG}: warning: warm_cache exited {r.returncode} ({tail[0]}); the planners compile their own")
+        return
+    log(f"{PROG}: kernels cached in {time.monotonic() - t0:.0f} s")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -102,12 +138,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.method:
             fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": args.method})
         grid = load_field(fleet)
-        from ..fleet.config import clock_warning, with_starts
+        from ..fleet.model import clock_warning
+        from ..fleet.placement import time_limit_warning, with_starts
         from ..fleet.processes import build_processes
 
         fleet = with_starts(fleet, grid)
-        if warning := clock_warning(fleet):
-            print(f"{PROG}: warning: {warning}", file=sys.stderr)
+        for warning in (clock_warning(fleet), time_limit_warning(fleet, grid)):
+            if warning:
+                print(f"{PROG}: warning: {warning}", file=sys.stderr)
         build_processes(fleet, grid)  # validates the MAVLink wiring (geodetic origin, ports) before anything runs
         out = Path(args.out) if args.out else Path("fleet_mission_out") / time.strftime("%Y%m%d-%H%M%S")
         if (out / "bag").exists() or (out / "report.json").exists():
@@ -116,6 +154,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
 
+    try:
+        warm_planner_kernels(fleet, lambda line: print(line, flush=True))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted before the mission started", file=sys.stderr)
+        return 130
     from ..fleet.runner import MissionError, MissionRunner
 
     stop = threading.Event()

@@ -39,11 +39,13 @@
   <exec_depend>python3-rasterio</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
   <exec_depend>python3-pymavlink-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -38,6 +38,7 @@ imports:  # top-level import name -> {rosdep, pypi}
   pyproj: {rosdep: python3-pyproj, pypi: pyproj}
   pymavlink: {rosdep: python3-pymavlink-pip, pypi: pymavlink}
   rosbags: {rosdep: python3-rosbags-pip, pypi: rosbags}
+  cryptography: {rosdep: python3-cryptography, pypi: cryptography}  # core/auth: Ed25519 shore commands
 
 not_imported:  # declared for what runs without an import by this name
   ros2launch: {rosdep: ros2launch, pypi: null, why: "`ros2 launch asv_sampling fleet.launch.py`"}
@@ -45,3 +46,4 @@ not_imported:  # declared for what runs without an import by this name
 test:  # test_depend: what the tests import or load as plugins
   pytest: {rosdep: python3-pytest, pypi: pytest}
   pytest_timeout: {rosdep: python3-pytest-timeout, pypi: pytest-timeout}  # every test's @pytest.mark.timeout
+  hypothesis: {rosdep: python3-hypothesis, pypi: hypothesis}  # test/test_fuzz*.py

@@ -9,12 +9,13 @@ import pytest
 
 from asv_sampling.core.brains import MethodError, MethodOptions, make_brain
 from asv_sampling.core.comms import decode_visits
-from asv_sampling.core.coordination import CoordinatedBrain, CoordinationSettings, Roster, TeamModel
+from asv_sampling.core.coordination import CoordinatedBrain, CoordinationSettings
 from asv_sampling.core.fields import mixture_of_gaussians
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.mission import BoatMission
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import simulate_team
+from asv_sampling.core.team_model import Roster, TeamModel
 
 
 @pytest.fixture(scope="module")

@@ -67,8 +67,9 @@ def test_a_mission_counts_the_decisions_its_budget_cut(field, theta):
     """What the planner's status, /diagnostics and the report show: a cut decision may differ from the one the
     teammates predict, so a ROS mission that differs from the core's for its seed says why."""
     from asv_sampling.core.brains import MethodOptions, make_brain
-    from asv_sampling.core.coordination import CoordinationSettings, Roster
+    from asv_sampling.core.coordination import CoordinationSettings
     from asv_sampling.core.mission import BoatMission
+    from asv_sampling.core.team_model import Roster
 
     roster = Roster(((14, 14),) * 2, 3)
     counts = []

@@ -24,12 +24,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .coordination import CoordinatedBrain, CoordinationSettings, Roster, SharedBrain, TeamModel
+from .coordination import CoordinatedBrain, CoordinationSettings, SharedBrain
 from .features import Belief
 from .grid import Grid
 from .lookahead import LookaheadConfig
 from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
 from .policy import Policy, RandomWalkPolicy
+from .team_model import Roster, TeamModel
 
 MODELLED = {"coordinated": "policy", "lookahead": "lookahead", "maxima": "maxima"}
 REFERENCE_KINDS = {"sequential": "policy", "greedy": "greedy", "sequential_maxima": "maxima",

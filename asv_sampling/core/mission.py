@@ -32,12 +32,12 @@ import numpy as np
 
 from .brains import MethodOptions, make_brain
 from .comms import VisitMessage, encode_visits
-from .coordination import Roster
 from .features import Belief
 from .grid import Cell, Grid
 from .journal import Journal, JournalState, read_journal
 from .online import PolicyBrain
 from .policy import Policy
+from .team_model import Roster
 
 
 class MissionError(ValueError):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -16,9 +16,7 @@ from ..core.grid import Cell, Grid
 from ..core.metrics import evaluate_paths
 from ..core.policy import Policy, default_theta_path, load_theta
 from ..core.team import resolve_starts, simulate_team
-
-if TYPE_CHECKING:
-    from .runner import Trial
+from .trial import Trial
 
 ONLINE_METHODS = CORE_METHODS  # core.brains: the paper's, the coordinated ones and the full-information references
 OFFLINE_METHODS = ("darp", "lawnmower")

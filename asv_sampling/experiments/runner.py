@@ -14,13 +14,13 @@ import os
 import zlib
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..core.grid import Grid
 from . import methods as _methods
+from .trial import Trial
 
 
 class ExperimentError(ValueError):
@@ -37,35 +37,6 @@ def derive_seed(base_seed: int, *config: Any) -> int:
     key = zlib.crc32(canon.encode("utf-8"))
     ss = np.random.SeedSequence(entropy=int(base_seed) & 0xFFFFFFFFFFFFFFFF, spawn_key=(key,))
     return int(ss.generate_state(1, dtype=np.uint32)[0])
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One simulated survey. ``group`` labels the aggregate it belongs to (method, range, distribution...)."""
-
-    group: tuple[tuple[str, Any], ...]
-    grid_key: str
-    method: str
-    n_boats: int
-    horizon: int
-    start: str
-    trial: int
-    seed: int  # method randomness (per-boat RNGs are derived from it by the simulator)
-    start_seed: int  # random start cells; shared by all methods/ranges of one scenario trial
-    comm_range: float = 1.0
-    comm_period: int = 10
-    gamma: float = 0.99
-    theta: str | None = None
-    fail_boat: int | None = None
-    fail_step: int | None = None
-    inject_failure: bool = True  # False: measure a no-failure control run with the same survivor metrics
-    keep_paths: bool = False
-    keep_curve: bool = False
-    with_bound: bool = True
-    options: tuple[tuple[str, Any], ...] = field(default=())
-
-    def group_dict(self) -> dict[str, Any]:
-        return dict(self.group)
 
 
 # ---- worker side ------------------------------------------------------------------------------------------

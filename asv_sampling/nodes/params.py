@@ -1,8 +1,10 @@
-"""Validated ROS parameters and the common ``main`` of every node.
+"""Validated ROS parameters: declared with descriptions and ranges, refused with a reason when bad.
 
 Why: every node must declare its parameters with descriptions, refuse a bad value (at start-up *and* when set at
 run time with ``ros2 param set``) with a reason while keeping the old value, and answer ``--help`` without
-starting ROS. Doing that once here keeps the nodes thin and their behaviour uniform.
+starting ROS. Doing that once here keeps the nodes thin and their behaviour uniform. What a parameter is (its
+spec, the validators) is ``param_specs`` (plain Python); how a node process runs is ``node_main``. Nodes import
+all three from here, the one door.
 
 Usage::
 
@@ -15,25 +17,38 @@ Usage::
 
     def main(argv=None):
         return node_main(argv, "my_node", "What it does.", SPECS, MyNode)
-
-A validator takes the new value and returns ``None`` when it is acceptable or a short reason string
-(raising ``ValueError`` works too). rclpy's own type check still applies (a DOUBLE parameter refuses ``1``;
-write ``1.0``).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import sys
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
-from asv_sampling.procs import PARENT_PID_ENV, parent_gone
+from .node_main import NodeStartError, help_text, ignore_sigint, node_main, publish_safely, wants_help
+from .param_specs import (
+    Bounds,
+    ParamError,
+    ParamSpec,
+    Validator,
+    bounded,
+    bounds_of,
+    in_range,
+    non_negative,
+    non_negative_int,
+    one_of,
+    parsed_by,
+    positive,
+    positive_int,
+)
 
-Validator = Callable[[Any], "str | None"]
+__all__ = [
+    "INT_MAX", "PER_BOAT", "Bounds", "NodeStartError", "OnChange", "ParamError", "ParamSpec", "Validator", "bounded",
+    "bounds_of", "declare_specs", "declare_validated", "help_text", "ignore_sigint", "in_range", "node_main",
+    "non_negative", "non_negative_int", "one_of", "parsed_by", "positive", "positive_int", "publish_safely",
+    "range_descriptor", "set_validator", "wants_help",
+]
+
 OnChange = Callable[[str, Any], None]
 
 _REGISTRY_ATTR = "_asv_validated_params"
@@ -41,53 +56,7 @@ _REGISTRY_ATTR = "_asv_validated_params"
 # (``-p boat_index:=1`` after ``--params-file``; fleet_mission and the launch put them after any shared file).
 PER_BOAT = ("boat_index",)
 
-
-class ParamError(ValueError):
-    """A parameter value is invalid; the message names the node, parameter and value."""
-
-
-class NodeStartError(RuntimeError):
-    """The node cannot start (e.g. an autostart lifecycle transition was refused); the message says why."""
-
-
-Bounds = tuple[float, float]
 INT_MAX = 2**63 - 1
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: name, default (its type fixes the ROS type), description, optional validator.
-
-    ``bounds`` = (lo, hi), closed, declared as the parameter's IntegerRange / FloatingPointRange so that
-    ``ros2 param describe`` shows it; by default the validator's own (``positive``, ``in_range(0, 1)``, ...).
-    The validator stays the judge (it also refuses what a closed range cannot say, e.g. ``> 0``).
-    """
-
-    name: str
-    default: Any
-    description: str
-    validator: Validator | None = None
-    read_only: bool = False
-    bounds: Bounds | None = None
-
-    @property
-    def declared_bounds(self) -> Bounds | None:
-        return self.bounds if self.bounds is not None else bounds_of(self.validator)
-
-
-def bounds_of(validator: Validator | None) -> Bounds | None:
-    """The closed (lo, hi) a validator enforces, if it says (validators made by :func:`bounded`)."""
-    return getattr(validator, "bounds", None)
-
-
-def bounded(lo: float, hi: float) -> Callable[[Validator], Validator]:
-    """Decorator: the validator enforces (at least) the closed range [lo, hi]; declared as the ROS range."""
-
-    def wrap(fn: Validator) -> Validator:
-        fn.bounds = (lo, hi)  # type: ignore[attr-defined]
-        return fn
-
-    return wrap
 
 
 def range_descriptor(default: Any, bounds: Bounds | None) -> dict[str, Any]:
@@ -207,245 +176,3 @@ def declare_specs(node: Any, specs: Sequence[ParamSpec], on_change: OnChange | N
         )
         for s in specs
     }
-
-
-# --- validators ---------------------------------------------------------------------------------------------
-def _number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value)
-
-
-@bounded(0.0, math.inf)
-def positive(value: Any) -> str | None:
-    v = _number(value)
-    return None if v is not None and math.isfinite(v) and v > 0 else "must be a finite number > 0"
-
-
-@bounded(0.0, math.inf)
-def non_negative(value: Any) -> str | None:
-    v = _number(value)
-    return None if v is not None and math.isfinite(v) and v >= 0 else "must be a finite number >= 0"
-
-
-@bounded(1, math.inf)
-def positive_int(value: Any) -> str | None:
-    return None if isinstance(value, int) and not isinstance(value, bool) and value > 0 else "must be an integer > 0"
-
-
-@bounded(0, math.inf)
-def non_negative_int(value: Any) -> str | None:
-    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
-    return None if ok else "must be an integer >= 0"
-
-
-def in_range(lo: float, hi: float) -> Validator:
-    """Closed interval [lo, hi]."""
-
-    @bounded(lo, hi)
-    def check(value: Any) -> str | None:
-        v = _number(value)
-        return None if v is not None and lo <= v <= hi else f"must be a number in [{lo}, {hi}]"
-
-    return check
-
-
-def one_of(*choices: Any) -> Validator:
-    def check(value: Any) -> str | None:
-        return None if value in choices else f"must be one of {', '.join(map(repr, choices))}"
-
-    return check
-
-
-def parsed_by(parse: Callable[[Any], object]) -> Validator:
-    """A parser as validator: the value is good when ``parse(value)`` returns; its ValueError is the reason.
-
-    So a string parameter is checked by the very function that later reads it (``parse_lat_lon``,
-    ``parse_connection``), and the two cannot disagree.
-    """
-
-    def check(value: Any) -> str | None:
-        parse(value)
-        return None
-
-    return check
-
-
-# --- main -----------------------------------------------------------------------------------------------------
-def help_text(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
-    """Usage and the parameter table, printed by ``--help`` without touching ROS."""
-    lines = [
-        f"usage: {prog} [--help] [--ros-args [-r __ns:=/boatN] [-p NAME:=VALUE]... [--params-file FILE]]",
-        "",
-        summary,
-        "",
-        "parameters (NAME (default): description):",
-    ]
-    for s in specs:
-        lines.append(f"  {s.name} ({s.default!r}): {s.description}")
-    return "\n".join(lines)
-
-
-def wants_help(argv: Sequence[str]) -> bool:
-    """True when --help / -h appears before any --ros-args section."""
-    for a in argv[1:]:
-        if a == "--ros-args":
-            return False
-        if a in ("-h", "--help"):
-            return True
-    return False
-
-
-def node_main(
-    argv: Sequence[str] | None,
-    prog: str,
-    summary: str,
-    specs: Sequence[ParamSpec],
-    factory: Callable[[], Any],
-    domain_errors: tuple[type[BaseException], ...] = (),
-) -> int:
-    """Run a node: --help, rclpy.init, construct (domain errors -> one line on stderr, exit 2), spin, shutdown.
-
-    SIGINT / SIGTERM end the node cleanly (exit 0, no traceback) at any moment, also during ``rclpy.init`` or the
-    node's construction: rclpy's signal handler shuts the context down at once, so the constructor's next rcl call
-    (a timer, a publisher) raises RCLError; when the context is no longer ok that error means "we were stopped",
-    not a bug. (A process that inherited SIGINT ignored, e.g. a background job, gets no KeyboardInterrupt at all,
-    only that RCLError.) A node stops the spin with a code by setting its attribute ``exit_code``; a ``close()``
-    method, if it has one, runs before ``destroy_node``.
-    """
-    argv = list(sys.argv if argv is None else argv)
-    if not argv or argv[0].startswith("-"):
-        argv = [prog, *argv]
-    if wants_help(argv):
-        print(help_text(prog, summary, specs))
-        return 0
-    try:
-        _restore_sigint()
-        return _run_node(argv, prog, factory, domain_errors)
-    except KeyboardInterrupt:
-        return 0  # interrupted before rclpy's handlers were in place, or a second Ctrl-C during clean-up
-    finally:
-        ignore_sigint()  # also through interpreter finalization, which would reset SIGINT to "kill"
-
-
-def ignore_sigint() -> None:
-    """From clean-up on, SIGINT is ignored: we are already stopping, and a second Ctrl-C must not kill us.
-
-    Why: a terminal Ctrl-C reaches every node through its process group and ``ros2 launch`` forwards another SIGINT
-    a moment later. Python resets a handled SIGINT to the default action (terminate, exit -2) during interpreter
-    finalization, which takes seconds on a loaded machine; an ignored SIGINT stays ignored. SIGTERM still ends the
-    process (launch escalates to it if the clean-up hangs).
-    """
-    import signal
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _restore_sigint() -> None:
-    """Give SIGINT back its usual KeyboardInterrupt if only the start-up guard of ``nodes/__init__`` holds it."""
-    import signal
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        from . import quiet_sigint
-
-        if signal.getsignal(signal.SIGINT) is quiet_sigint:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
-def _run_node(
-    argv: list[str], prog: str, factory: Callable[[], Any], domain_errors: tuple[type[BaseException], ...]
-) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    errors = (ParamError, NodeStartError, *domain_errors)
-    try:
-        rclpy.init(args=argv)
-    except Exception as exc:  # noqa: BLE001 - rcl reports malformed --ros-args as a bare RCLError
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{prog}: error: invalid ROS arguments: {reason}", file=sys.stderr, flush=True)
-        return 2
-    node = None
-    code = 0
-    try:
-        try:
-            node = factory()
-        except errors as exc:
-            print(f"{prog}: error: {_without_prefix(str(exc), prog)}", file=sys.stderr, flush=True)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        next_parent_check = time.monotonic() + 1.0
-        while rclpy.ok() and getattr(node, "exit_code", None) is None:
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() >= next_parent_check:
-                next_parent_check = time.monotonic() + 1.0
-                if parent_gone():
-                    print(f"{prog}: the process that started it (pid {os.environ[PARENT_PID_ENV]}) is gone: stopping",
-                          file=sys.stderr, flush=True)
-                    break
-        code = int(getattr(node, "exit_code", None) or 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    except Exception:
-        if not _stopping(rclpy):
-            raise  # a real failure: keep its traceback
-        code = 0  # a signal shut the context down under us (e.g. mid-construction): a clean stop
-    finally:
-        ignore_sigint()
-        _close(node, rclpy)
-        rclpy.try_shutdown()  # restores the SIGINT handler rclpy found: ignore_sigint again in node_main
-    return code
-
-
-def _without_prefix(message: str, prog: str) -> str:
-    """``planner: parameter ...`` -> ``parameter ...``: node_main already prints ``planner: error:``."""
-    return message[len(prog) + 2:] if message.startswith(f"{prog}: ") else message
-
-
-def _stopping(rclpy: Any, grace: float = 0.5) -> bool:
-    """True when the context is shut down now or within ``grace`` seconds.
-
-    Why the grace: a SIGINT can break an rcl call (seen: ``take_message`` raising "Unable to convert call
-    argument") a moment before rclpy's signal handling has shut the context down; a real bug leaves it alive.
-    """
-    import time
-
-    end = time.monotonic() + grace
-    while rclpy.ok():
-        if time.monotonic() > end:
-            return False
-        time.sleep(0.02)
-    return True
-
-
-def _close(node: Any, rclpy: Any) -> None:
-    """``close()`` then ``destroy_node``; after a signal their rcl calls may fail on the dead context: ignore that."""
-    if node is None:
-        return
-    try:
-        close = getattr(node, "close", None)
-        if callable(close):
-            close()
-    except Exception:
-        if rclpy.ok():
-            raise
-    try:
-        node.destroy_node()
-    except Exception:
-        if rclpy.ok():
-            raise
-
-
-def publish_safely(node: Any, pub: Any, msg: Any) -> bool:
-    """Publish, unless a signal shut the context down mid-callback (then drop the message: we are exiting)."""
-    try:
-        pub.publish(msg)
-        return True
-    except Exception:
-        if node.context.ok():
-            raise
-        return False

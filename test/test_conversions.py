@@ -25,7 +25,6 @@ from asv_sampling.nodes.conversions import (  # noqa: E402
     path_msg,
     pose_cell,
     pose_stamped,
-    same_geometry,
     sec_to_stamp,
     stamp_to_sec,
 )
@@ -136,10 +135,3 @@ def test_stamps_and_bytes():
         assert sec_to_stamp(t).nanosec < 1_000_000_000
     data = bytes(range(256))
     assert msg_bytes(bytes_msg(data)) == data
-
-
-def test_same_geometry():
-    g = grid()
-    assert same_geometry(g, g.with_scores(np.ones(g.shape)))
-    assert not same_geometry(g, Grid(np.ones(g.shape), resolution=1.0, origin=g.origin))
-    assert not same_geometry(g, Grid(np.ones((5, 6)), resolution=2.5, origin=g.origin))

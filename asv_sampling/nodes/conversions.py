@@ -107,11 +107,6 @@ def msg_to_grid(msg: Float64MultiArray, source: str = "/scoremap") -> tuple[Grid
     return grid, int(version)
 
 
-def same_geometry(a: Grid, b: Grid) -> bool:
-    """True when cells map to the same places (shape, resolution, origin): beliefs can carry over."""
-    return a.shape == b.shape and a.resolution == b.resolution and a.origin == b.origin
-
-
 # --- RViz ----------------------------------------------------------------------------------------------------
 def grid_to_occupancy(grid: Grid, stamp: Time | None = None, frame_id: str = FRAME_ID) -> OccupancyGrid:
     """For display only: navigable cells 0..99 scaled by the largest score, non-navigable 100 (as nav2)."""

@@ -1,0 +1,357 @@
+"""One boat's planner without ROS: a BoatMission driven by what a real boat sees, and what it must say.
+
+Why here, in the pure core: the planner node (``nodes/planner.py``) only converts messages and parameters; the
+rules of a mission on a real boat are this object's, so a test drives them without a ROS graph:
+
+- The mission itself (deciding, sampling, merging heard visits, the broadcast schedule, journal and resume, the
+  status) is ``core.mission.BoatMission``, the object the core simulation drives too, so with no communication a
+  ROS mission reproduces ``simulate_team`` of the same seed step for step.
+- A cell counts as sampled only when the boat's pose is really in it (``BoatMission.reached``: inside the cell and
+  within ``arrival_radius``, or inside it with the autopilot's own arrival).
+- The mission starts in the first navigable cell the boat's pose is in; a boat launched off the field (a ramp
+  ashore, a pier, an autopilot's boot creep past the edge) is first sent to the nearest navigable cell.
+- With ``journal_path`` every sample, heard message and broadcast is on disk before the mission acts on it, so a
+  planner killed with SIGKILL and restarted with the same journal resumes the same mission.
+- A map of another geometry is refused once the mission started (or has a journal); one of the same geometry is
+  a new prior (sampled and heard cells stay zero; a target that became land is decided again).
+- A held planner (``active`` False) decides, samples and sends nothing; maps, teammates' visits, poses and sensor
+  readings are still taken in, so :meth:`BoatPlanner.activate` resumes the same mission.
+
+What it publishes goes through :class:`Outputs` (the node's publishers and logger).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from .brains import MODELLED, MethodOptions
+from .comms import VisitMessage, comm_range_cells
+from .coordination import CoordinationSettings
+from .grid import Cell, Grid
+from .lookahead import LookaheadConfig
+from .mission import BoatMission, MissionError, idle_status
+from .policy import Policy
+from .team import nearest_navigable
+from .team_model import Roster
+
+ROSTER_METHODS = (*MODELLED, "shaping")  # the methods that model their teammates from the fleet roster
+
+
+class Outputs(Protocol):
+    """What a planner says: the node's publishers and logger (or a test's recorder)."""
+
+    def publish_waypoint(self, cell: Cell, came_from: Cell | None) -> None: ...
+
+    def publish_visits(self, data: bytes) -> None: ...
+
+    def publish_path(self, now: bool) -> None: ...
+
+    def publish_status(self) -> None: ...
+
+    def log(self, level: str, text: str) -> None: ...
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """A planner's settings (the node's parameters, typed). ``comm_range`` is a fraction of D_max and
+    ``comm_range_m`` metres (metres win; neither: unlimited); ``decision_budget_ms`` None runs every lookahead
+    decision to the full rollout count."""
+
+    boat: int = 0
+    seed: int = 0
+    method: str = "policy"
+    greedy: bool = False
+    heading: int = 0
+    fleet_starts: tuple[Cell, ...] = ()
+    horizon: int = 100
+    comm_period: int = 10
+    n_boats: int = 0
+    arrival_radius: float = 1.0
+    time_budget: float = 0.0
+    sensor_timeout: float = 5.0
+    gamma: float = 0.99
+    comm_range: float | None = None
+    comm_range_m: float | None = None
+    decision_budget_ms: float | None = 40.0
+    journal_path: str = ""
+    name: str = ""
+
+    def check_roster(self) -> None:
+        """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""
+        if not self.fleet_starts and self.method in ROSTER_METHODS:
+            raise MissionError(f"method {self.method!r} needs fleet_starts (every boat's start cell)")
+        if self.fleet_starts and self.boat >= len(self.fleet_starts):
+            raise MissionError(f"fleet_starts lists {len(self.fleet_starts)} boats but boat_index is {self.boat}")
+
+    def roster(self, grid: Grid) -> Roster:
+        """The fleet as this boat knows it before the mission; unknown teammates only for methods that ignore them.
+
+        Own start: the first pose brings the real one (``BoatMission.start``); the roster's entry is the plan.
+        """
+        starts = list(self.fleet_starts) or [(0, 0)] * (self.boat + 1)  # no roster: the policy never looks
+        if any(not grid.is_navigable(c) for c in starts) and self.method in ROSTER_METHODS:
+            bad = next(c for c in starts if not grid.is_navigable(c))
+            raise MissionError(f"fleet_starts cell {bad} is not navigable in this scoremap")
+        headings = [self.heading if j == self.boat else 0 for j in range(len(starts))]
+        return Roster(tuple(starts), self.seed, tuple(headings))
+
+    def method_options(self, grid: Grid) -> MethodOptions:
+        fraction = self.comm_range if self.comm_range_m is None else None  # metres first, as the emulator reads them
+        range_cells = comm_range_cells(grid, fraction, self.comm_range_m)
+        return MethodOptions(
+            greedy=self.greedy, horizon=self.horizon, lookahead=LookaheadConfig(budget_ms=self.decision_budget_ms),
+            coordination=CoordinationSettings(comm_range_cells=range_cells, comm_period=self.comm_period),
+        )
+
+    def mission_options(self) -> dict[str, Any]:
+        """The settings a running mission may change (``BoatMission.configure``)."""
+        return {"comm_period": self.comm_period, "horizon": self.horizon, "n_boats": self.n_boats,
+                "arrival_radius": self.arrival_radius}
+
+
+def same_geometry(a: Grid, b: Grid) -> bool:
+    """True when cells map to the same places (shape, resolution, origin): beliefs can carry over."""
+    return a.shape == b.shape and a.resolution == b.resolution and a.origin == b.origin
+
+
+class BoatPlanner:
+    """One boat's planner (module docstring): events in (maps, poses, arrivals, readings, visits), outputs out.
+
+    Raises MissionError when the settings cannot make a mission (the roster, at construction and with the map)
+    and when a journal or map refuses the mission; JournalError / OSError when the journal cannot be written.
+    """
+
+    def __init__(self, settings: PlannerSettings, policy: Policy, out: Outputs) -> None:
+        settings.check_roster()
+        self.settings, self.policy, self.out = settings, policy, out
+        self.active = False  # planning allowed (the node's lifecycle is active)
+        self.mission: BoatMission | None = None
+        self.map_version = -1
+        self.pending: list[VisitMessage] = []  # heard before the first map
+        self.failure = ""  # why the planner failed (before a mission existed, too)
+        self.last_stamp: float | None = None
+        self.last_xy: tuple[float, float] | None = None
+        self.arrived: tuple[float, float] | None = None  # the waypoint the autopilot last said it reached
+        self.measured: tuple[float, float] | None = None  # (stamp, value) of the latest sensor reading
+        self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
+        self._entry: Cell | None = None  # the cell a boat off the field was sent to (its way onto the field)
+
+    @property
+    def running(self) -> bool:
+        return self.mission is not None and self.mission.state == "running" and not self.failure
+
+    @property
+    def planning(self) -> bool:
+        """Running and active: decisions, samples and waypoints happen only then."""
+        return self.running and self.active
+
+    def configure(self, settings: PlannerSettings) -> None:
+        """New run-time settings (the node's parameters changed); a mission may end on them at once."""
+        self.settings = settings
+        if self.mission is not None:
+            self.mission.configure(**settings.mission_options())
+            if self.planning and self.mission.started:
+                self._check_end()
+
+    def fail(self, reason: str) -> None:
+        """The mission cannot go on (a journal that cannot be written, a map that cannot make a mission)."""
+        if self.mission is not None:
+            self.mission.finish(reason, "failed")
+        self.failure = reason
+
+    def close(self) -> None:
+        if self.mission is not None and self.mission.journal is not None:
+            self.mission.journal.close()
+
+    # --- lifecycle -------------------------------------------------------------------------------------------
+    def activate(self) -> None:
+        """Plan: a started mission without a target (resumed while held, or its target became non-navigable)
+        decides now; one whose boat reached its target while held samples it."""
+        self.active = True
+        m = self.mission
+        if m is not None and self.running and m.started and not self._check_end():
+            if m.target is None or not m.grid.is_navigable(m.target):
+                self._decide()
+            elif self.last_xy is not None and self.last_stamp is not None:
+                self._advance_at(self.last_xy, self.last_stamp)
+
+    # --- maps ------------------------------------------------------------------------------------------------
+    def map_refusal(self, grid: Grid) -> str:
+        """Why ``grid`` cannot be this mission's map ('' when it can): another geometry mid-mission."""
+        m = self.mission
+        if m is not None and (m.started or m.journal is not None) and not same_geometry(m.grid, grid):
+            return (f"geometry {grid.shape} @ {grid.resolution} m origin {grid.origin} differs from the mission's "
+                    f"{m.grid.shape} @ {m.grid.resolution} m origin {m.grid.origin}")
+        return ""
+
+    def take_map(self, grid: Grid, version: int) -> None:
+        """An accepted map (see :meth:`map_refusal`): a new prior of the mission, or a new mission."""
+        self.map_version = version
+        m = self.mission
+        if m is not None and same_geometry(m.grid, grid):
+            m.rebase(grid)
+            if self.planning and m.target is not None and not grid.is_navigable(m.target):
+                self.out.log("warning", f"target {m.target} is not navigable in the new map: deciding again")
+                self._decide()
+        else:
+            self._new_mission(grid)
+
+    def _new_mission(self, grid: Grid) -> None:
+        s = self.settings
+        self.mission = m = BoatMission.with_method(
+            s.method, grid, s.boat, s.roster(grid), self.policy, s.method_options(grid), **s.mission_options(),
+        )
+        for visit in self.pending:
+            self.hear(visit)
+        self.pending.clear()
+        path = s.journal_path
+        if path and Path(path).exists() and m.resume_journal(path, self.journal_header()):
+            self.out.log("info", f"resumed journal {path}: {len(m.visited)} samples, {len(m.heard)} heard cells, "
+                                 f"{m.decisions} decisions")
+            self.out.publish_path(True)
+            if not self._check_end() and self.active:  # held: activate decides
+                self._decide()
+
+    def journal_header(self) -> dict[str, Any]:
+        assert self.mission is not None
+        s = self.settings
+        return self.mission.journal_header(s.seed, self.policy, s.greedy, s.name)
+
+    # --- the boat ---------------------------------------------------------------------------------------------
+    def pose(self, xy: tuple[float, float], stamp: float) -> None:
+        """A pose (map metres) at ``stamp``: starts the mission, completes a target; held: only remembered."""
+        self.last_stamp, self.last_xy = stamp, xy
+        if self.active and self.mission is not None:
+            self._advance(self.mission, xy, stamp)
+
+    def autopilot_arrived(self, xy: tuple[float, float]) -> None:
+        """The autopilot says it arrived at a waypoint: the sample counts once the boat is in the target cell."""
+        self.arrived = xy
+        m = self.mission
+        if m is not None and self.planning and m.started and self.last_xy is not None and self.last_stamp is not None:
+            self._advance_at(self.last_xy, self.last_stamp)
+
+    def reading(self, stamp: float, value: float) -> bool:
+        """A sensor reading; True when it became the value of the last sample (``BoatMission.measure``)."""
+        self.measured = (stamp, value)
+        return self.mission is not None and self.mission.measure(stamp, value, self.settings.sensor_timeout)
+
+    def _value_at(self, stamp: float) -> float | None:
+        """A reading taken at or after the pose ``stamp`` that completes a sample (within sensor_timeout), else
+        None: the sample then takes the first later reading (``BoatMission.measure``)."""
+        if self.measured is None or not 0.0 <= self.measured[0] - stamp <= self.settings.sensor_timeout:
+            return None
+        return self.measured[1]
+
+    def _autopilot_at_target(self, m: BoatMission) -> bool:
+        if self.arrived is None or m.target is None:
+            return False
+        return m.grid.cell_at(*self.arrived) == m.target
+
+    def _advance_at(self, xy: tuple[float, float], stamp: float) -> None:
+        m = self.mission
+        assert m is not None
+        if self._check_end() or not m.reached(*xy, self._autopilot_at_target(m)):
+            return
+        self._sample_and_continue(m, stamp)
+
+    def _advance(self, m: BoatMission, xy: tuple[float, float], stamp: float) -> None:
+        if not m.started:
+            cell = m.grid.cell_at(*xy) if math.isfinite(xy[0]) and math.isfinite(xy[1]) else None
+            if cell is None or not m.grid.is_navigable(cell):
+                return self._head_for_the_field(m, xy, cell)
+            if self.settings.journal_path:  # also takes over heard cells of a run killed before its first sample
+                m.open_journal(self.settings.journal_path, self.journal_header())
+            m.start(cell, stamp, self._value_at(stamp))
+            self._continue()
+        elif not self._check_end() and m.reached(*xy, self._autopilot_at_target(m)):
+            self._sample_and_continue(m, stamp)
+
+    def _head_for_the_field(self, m: BoatMission, xy: tuple[float, float], cell: Cell | None) -> None:
+        """A boat launched off the navigable field (a ramp on the shore, a pier, boot creep past the edge) is sent
+        to the nearest navigable cell; its mission starts at the first navigable cell it enters.
+
+        Why: the first sample is where the boat is, so the planner has nothing to plan until it is on the field;
+        without a waypoint an autopilot would loiter where it booted for good.
+        """
+        res, (ox, oy) = m.grid.resolution, m.grid.origin
+        entry = nearest_navigable(m.grid, ((xy[1] - oy) / res - 0.5, (xy[0] - ox) / res - 0.5))
+        if entry != self._entry:
+            self._entry = entry
+            where = "outside the field" if cell is None else f"in non-navigable cell {cell}"
+            self.out.log("info", f"first pose ({xy[0]:.1f}, {xy[1]:.1f}) is {where}: heading for the nearest "
+                                 f"navigable cell {entry}; the mission starts in the first navigable cell entered")
+            self.out.publish_waypoint(entry, None)
+
+    def _sample_and_continue(self, m: BoatMission, stamp: float) -> None:
+        m.sample(None, stamp, value=self._value_at(stamp))
+        data = m.broadcast()
+        if data is not None:
+            self.out.publish_visits(data)
+        self._continue()
+
+    def _continue(self) -> None:
+        self.out.publish_path(False)
+        if not self._check_end():
+            self._decide()
+
+    def _check_end(self) -> bool:
+        """Horizon or time budget reached: status done, the last waypoint stays published."""
+        assert self.mission is not None
+        if not self.running:
+            return True
+        reason = self.mission.end_reason(self.last_stamp, self.settings.time_budget)
+        if reason:
+            self._finish(reason)
+        return bool(reason)
+
+    def _finish(self, reason: str) -> None:
+        assert self.mission is not None
+        self.mission.finish(reason)
+        self.out.log("info", f"mission done ({reason}): {len(self.mission.visited)} samples")
+        self.out.publish_path(True)
+        self.out.publish_status()
+
+    def _decide(self) -> None:
+        m = self.mission
+        assert m is not None
+        here = m.cell
+        target = m.decide()
+        if target is None:
+            return self._finish(f"no valid move from {here}")
+        self.out.publish_waypoint(target, here)
+        self.out.publish_status()
+
+    # --- teammates --------------------------------------------------------------------------------------------
+    def hear(self, visit: VisitMessage) -> bool:
+        """A teammate's message: heard (True), or kept until the first map makes a mission (False)."""
+        if self.mission is None:
+            self.pending.append(visit)
+            return False
+        heard = self.mission.hear(visit)
+        where = f"visits_in: boat {visit.sender} seq {visit.seq}"
+        if heard.ignored == "unknown sender":
+            self.refused["visits"] += 1
+            self.out.log("warning", f"{where}: message from unknown boat {visit.sender} (fleet of "
+                                    f"{self.settings.n_boats}) ignored")
+        elif heard.ignored:
+            self.out.log("debug" if heard.ignored == "own" else "info", f"{where}: {heard.ignored} message ignored")
+        if heard.bad:
+            self.refused["cells"] += len(heard.bad)
+            self.out.log("warning", f"{where}: {len(heard.bad)} cell(s) outside the map or not navigable ignored, "
+                                    f"first {heard.bad[0]}")
+        return True
+
+    # --- status -----------------------------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        """The status message; ``state`` is ``paused`` for a running mission while the planner is held."""
+        m, s = self.mission, self.settings
+        st = m.status(s.gamma, self.last_stamp) if m is not None else idle_status(s.boat, self.failure)
+        if st["state"] == "running" and not self.active:
+            st["state"] = "paused"
+        st.update(name=s.name, horizon=s.horizon, map_version=self.map_version, refused=dict(self.refused),
+                  lifecycle="active" if self.active else "inactive")
+        return st

@@ -1,0 +1,191 @@
+"""BoatPlanner, the planner node's logic without ROS: poses, arrivals, readings, maps and teammates in, waypoints,
+broadcasts and status out (the node converts messages only; its DDS tests are test_planner_node.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from asv_sampling.core.boat_planner import BoatPlanner, PlannerSettings, same_geometry
+from asv_sampling.core.comms import decode_visits, encode_visits
+from asv_sampling.core.fields import make_field
+from asv_sampling.core.grid import Grid
+from asv_sampling.core.mission import MissionError
+from asv_sampling.core.policy import load_theta
+from asv_sampling.core.team import simulate_team
+
+SEED = 4
+
+
+class Recorder:
+    """What the node would publish (``core.boat_planner.Outputs``)."""
+
+    def __init__(self) -> None:
+        self.waypoints: list[tuple[tuple[int, int], tuple[int, int] | None]] = []
+        self.sent: list[bytes] = []
+        self.paths: list[bool] = []
+        self.statuses = 0
+        self.logs: list[tuple[str, str]] = []
+
+    def publish_waypoint(self, cell, came_from) -> None:
+        self.waypoints.append((cell, came_from))
+
+    def publish_visits(self, data: bytes) -> None:
+        self.sent.append(data)
+
+    def publish_path(self, now: bool) -> None:
+        self.paths.append(now)
+
+    def publish_status(self) -> None:
+        self.statuses += 1
+
+    def log(self, level: str, text: str) -> None:
+        self.logs.append((level, text))
+
+    @property
+    def target(self) -> tuple[int, int]:
+        return self.waypoints[-1][0]
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return load_theta(None)
+
+
+@pytest.fixture(scope="module")
+def grid() -> Grid:
+    return make_field("gauss_a", (16, 16), seed=3, resolution=2.0)
+
+
+def planner(policy, grid=None, **settings) -> tuple[BoatPlanner, Recorder]:
+    rec = Recorder()
+    p = BoatPlanner(PlannerSettings(seed=SEED, **settings), policy, rec)
+    p.activate()
+    if grid is not None:
+        p.take_map(grid, 1)
+    return p, rec
+
+
+def centre(grid: Grid, cell) -> tuple[float, float]:
+    return grid.cell_center(cell)
+
+
+def test_poses_at_the_waypoints_reproduce_the_core_simulation(policy, grid):
+    p, rec = planner(policy, grid, horizon=25, comm_period=5)
+    start = (3, 4)
+    p.pose(centre(grid, start), 0.0)
+    t = 0.0
+    while p.running:
+        t += 1.0
+        p.pose(centre(grid, rec.target), t)
+    sim = simulate_team(grid, "policy", 1, 25, [start], seed=SEED, policy=policy, comm_range=0.0)
+    assert p.mission.visited == [tuple(c) for c in sim.paths[0].tolist()]
+    st = p.status()
+    assert (st["state"], st["reason"], st["samples"]) == ("done", "horizon reached", 26)
+    assert [decode_visits(d).seq for d in rec.sent] == [0, 1, 2, 3, 4]  # one message every 5 samples
+    assert [w for w, _ in rec.waypoints] == p.mission.visited[1:]
+    assert rec.waypoints[0][1] == start  # each waypoint faces away from the cell before it
+    assert rec.paths[-1] is True and ("info", "mission done (horizon reached): 26 samples") in rec.logs
+
+
+def test_a_boat_off_the_field_is_sent_to_the_nearest_navigable_cell_once(policy):
+    nav = np.ones((8, 8), dtype=bool)
+    nav[:, :3] = False  # land along the west edge
+    land = Grid(np.where(nav, 1.0, 0.0), nav, resolution=1.0)
+    p, rec = planner(policy, land, horizon=5)
+    p.pose((1.5, 4.5), 0.0)  # cell (4, 1): land
+    p.pose((1.6, 4.5), 0.5)
+    assert rec.waypoints == [((4, 3), None)] and not p.mission.started
+    assert sum("non-navigable cell (4, 1)" in text for _, text in rec.logs) == 1
+    p.pose((-3.0, 4.5), 0.7)  # outside the field: the same entry, nothing new
+    assert len(rec.waypoints) == 1
+    p.pose((3.5, 4.5), 1.0)  # on the water: the mission starts where the boat is
+    assert p.mission.visited == [(4, 3)] and len(rec.waypoints) == 2
+
+
+def test_a_sample_needs_the_cell_and_the_radius_or_the_autopilot_arrival(policy, grid):
+    p, rec = planner(policy, grid, horizon=10, arrival_radius=0.3, sensor_timeout=2.0)
+    p.pose(centre(grid, (5, 5)), 0.0)
+    target = rec.target
+    x, y = centre(grid, target)
+    p.pose((x + 0.8, y), 1.0)  # in the cell (2 m wide), 0.8 m from the centre: not arrived
+    assert p.mission.visited == [(5, 5)]
+    p.autopilot_arrived((x, y))  # the autopilot says it arrived there: the last pose is in the cell
+    assert p.mission.visited == [(5, 5), target]
+    assert p.reading(1.5, 7.25)  # the first reading within sensor_timeout is the sample's value
+    assert not p.reading(1.6, 8.0)
+    assert p.status()["values"] == [None, 7.25]
+
+
+def test_a_held_planner_takes_poses_in_and_samples_on_activate(policy, grid):
+    p, rec = planner(policy, grid, horizon=10)
+    p.pose(centre(grid, (8, 8)), 0.0)
+    target, decided = rec.target, len(rec.waypoints)
+    p.active = False
+    assert p.status()["state"] == "paused"
+    p.pose(centre(grid, target), 1.0)
+    assert p.mission.visited == [(8, 8)] and len(rec.waypoints) == decided
+    p.activate()
+    assert p.mission.visited == [(8, 8), target] and len(rec.waypoints) == decided + 1
+
+
+def test_maps_of_another_geometry_are_refused_mid_mission_the_same_geometry_rebases(policy, grid):
+    p, rec = planner(policy, grid, horizon=10)
+    assert p.map_refusal(make_field("gauss_a", (16, 16), seed=3, resolution=1.0)) == ""  # not started yet
+    p.pose(centre(grid, (8, 8)), 0.0)
+    other = Grid(np.ones((10, 16)), resolution=2.0)
+    assert "differs from the mission's (16, 16)" in p.map_refusal(other)
+    target = rec.target
+    nav = np.ones(grid.shape, dtype=bool)
+    nav[target] = False
+    p.take_map(Grid(np.where(nav, 1.0, 0.0), nav, resolution=2.0), 2)  # the target became land
+    assert rec.target != target and p.map_version == 2
+    assert any(level == "warning" and "not navigable in the new map" in text for level, text in rec.logs)
+    assert p.mission.brain.belief.value((8, 8)) == 0.0  # the sampled start stays zero in the new prior
+
+
+def test_visits_heard_before_the_map_and_unknown_senders(policy, grid):
+    p, rec = planner(policy, None, horizon=10, n_boats=2)
+    assert not p.hear(decode_visits(encode_visits(1, 0, [(2, 2)])))  # no mission yet: kept for the first map
+    p.take_map(grid, 1)
+    assert p.mission.heard == [(2, 2)]
+    assert p.hear(decode_visits(encode_visits(5, 0, [(3, 3)])))
+    assert p.refused["visits"] == 1 and p.mission.heard == [(2, 2)]
+    assert p.hear(decode_visits(encode_visits(1, 1, [(99, 99)])))
+    assert p.refused["cells"] == 1
+
+
+def test_the_time_budget_ends_the_mission(policy, grid):
+    p, rec = planner(policy, grid, horizon=50, time_budget=3.0)
+    p.pose(centre(grid, (8, 8)), 10.0)
+    p.pose(centre(grid, rec.target), 13.5)
+    assert p.status()["state"] == "done" and p.status()["reason"] == "time budget 3 s reached"
+    assert not p.running
+
+
+def test_settings_roster_and_radio_range(policy, grid):
+    with pytest.raises(MissionError, match="needs fleet_starts"):
+        PlannerSettings(method="coordinated").check_roster()
+    with pytest.raises(MissionError, match="lists 2 boats but boat_index is 2"):
+        PlannerSettings(boat=2, fleet_starts=((1, 1), (2, 2))).check_roster()
+    nav = np.ones(grid.shape, dtype=bool)
+    nav[0, 0] = False
+    land = Grid(np.where(nav, 1.0, 0.0), nav, resolution=2.0)
+    with pytest.raises(MissionError, match=r"fleet_starts cell \(0, 0\) is not navigable"):
+        PlannerSettings(method="coordinated", fleet_starts=((0, 0), (3, 3))).roster(land)
+    r = PlannerSettings(boat=1, heading=3, seed=9, fleet_starts=((1, 1), (2, 2))).roster(grid)
+    assert (r.starts, r.headings, r.seed) == (((1, 1), (2, 2)), (0, 3), 9)
+    assert PlannerSettings(boat=1).roster(grid).starts == ((0, 0), (0, 0))  # the policy never looks at them
+    cells = [PlannerSettings(comm_range=cr, comm_range_m=m).method_options(grid).coordination.comm_range_cells
+             for cr, m in ((0.5, 10.0), (0.5, None), (None, None))]
+    assert cells == [5.0, 0.5 * grid.d_max_cells, math.inf]  # metres win over the fraction
+    assert PlannerSettings(decision_budget_ms=None).method_options(grid).lookahead.budget_ms is None
+
+
+def test_same_geometry():
+    g = Grid(np.ones((5, 7)), resolution=2.5, origin=(-10.0, 4.0))
+    assert same_geometry(g, g.with_scores(np.ones(g.shape)))
+    assert not same_geometry(g, Grid(np.ones(g.shape), resolution=1.0, origin=g.origin))
+    assert not same_geometry(g, Grid(np.ones((5, 6)), resolution=2.5, origin=g.origin))

@@ -41,19 +41,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from ..core.comms import CommsError, comm_range_cells, decode_visits
 from ..core.grid import Grid
-from ..core.radio import COUNTERS, RadioModel, RadioSettings
+from ..core.radio import RadioModel, RadioSettings
 from . import topics
 from .conversions import bytes_msg, msg_bytes, msg_to_grid, pose_xy
 from .diagnostics import Diagnostics, Health
@@ -67,11 +66,11 @@ from .params import (
     positive_int,
     publish_safely,
 )
+from .radio_report import extend_trail, fleet_markers, radio_stats
 
 NAME = "comms_emulator"
 SUMMARY = "Range-gated relay of /<boat>/visits_out to other boats' visits_in, with loss, latency and bandwidth."
 QUEUE_PERIOD = 0.01  # wall seconds between checks for due deliveries
-TRAIL_STEP = 0.25  # metres a boat moves before its marker trail gets a new point
 
 
 def _roster(value: Any) -> str | None:
@@ -225,10 +224,7 @@ class CommsEmulator(Node):
             self.get_logger().warning(f"{name}: ignored pose ({x}, {y}) in frame {msg.header.frame_id!r}")
             return
         self._radio.update_position(name, (x, y), self.now())
-        trail = link.trail
-        if not trail or math.hypot(trail[-1][0] - x, trail[-1][1] - y) > TRAIL_STEP:
-            trail.append((x, y))
-            del trail[: max(0, len(trail) - self.p["trail_length"])]
+        extend_trail(link.trail, (x, y), self.p["trail_length"])
 
     def _on_visits(self, name: str, msg: UInt8MultiArray) -> None:
         if name not in self._links:
@@ -260,18 +256,8 @@ class CommsEmulator(Node):
             publish_safely(self, self._links[d.receiver].pub, bytes_msg(d.data))  # type: ignore[index]
 
     def stats(self) -> dict:
-        """The counters as published on /comms/stats."""
-        boats = self._radio.counters
-        t = self.now()
-        positions = {n: list(xy) for n in self._links if (xy := self._radio.position(n)) is not None}
-        return {
-            "boats": boats,
-            "totals": {k: int(sum(b[k] for b in boats.values())) for k in COUNTERS},
-            "alive": self._radio.alive_boats(t),
-            "positions": positions,
-            "range_m": self._radio.settings.range,
-            "time": t,
-        }
+        """The counters as published on /comms/stats (``radio_report.radio_stats``)."""
+        return radio_stats(self._radio, self._links, self.now())
 
     def _publish_stats(self, force: bool = False) -> None:
         st = self.stats()
@@ -282,37 +268,9 @@ class CommsEmulator(Node):
         publish_safely(self, self._stats_pub, String(data=json.dumps(st, sort_keys=True)))
 
     def _publish_markers(self) -> None:
-        t = self.now()
-        rng_m = self._radio.settings.range
-        stamp = self.get_clock().now().to_msg()
-        size = 2.0 if self._grid is None else max(0.5, 0.8 * self._grid.resolution)
-        out = MarkerArray()
-        for i, (name, link) in enumerate(self._links.items()):
-            xy = self._radio.position(name)
-            if xy is None:
-                continue
-            alive = self._radio.alive(name, t)
-            hue = _colour(i)
-            boat = _marker("boats", i, Marker.SPHERE, stamp, xy)
-            boat.scale.x = boat.scale.y = boat.scale.z = size
-            boat.color.r, boat.color.g, boat.color.b = hue if alive else (0.5, 0.5, 0.5)
-            boat.color.a = 1.0
-            boat.text = name
-            trail = _marker("paths", i, Marker.LINE_STRIP, stamp)
-            trail.scale.x = size * 0.2
-            trail.color.r, trail.color.g, trail.color.b = hue
-            trail.color.a = 0.9
-            trail.points = [Point(x=px, y=py, z=0.0) for px, py in link.trail]
-            out.markers.extend([boat, trail])
-            if rng_m is not None and rng_m > 0 and alive:
-                disk = _marker("comm", i, Marker.CYLINDER, stamp, xy)
-                disk.scale.x = disk.scale.y = 2.0 * rng_m
-                disk.scale.z = 0.05
-                disk.color.r, disk.color.g, disk.color.b = hue
-                disk.color.a = 0.12
-                out.markers.append(disk)
-            else:
-                out.markers.append(Marker(ns="comm", id=i, action=Marker.DELETE))
+        trails = {name: link.trail for name, link in self._links.items()}
+        cell = None if self._grid is None else self._grid.resolution
+        out = fleet_markers(self._radio, trails, self.now(), self.get_clock().now().to_msg(), cell)
         if out.markers:
             publish_safely(self, self._marker_pub, out)
 
@@ -320,21 +278,6 @@ class CommsEmulator(Node):
         """Flush the final counters (latched) if the context still allows (not after a signal)."""
         if self.context.ok():
             self._publish_stats(force=True)
-
-
-def _marker(ns: str, i: int, kind: int, stamp: Time, xy: tuple[float, float] | None = None) -> Marker:
-    m = Marker(ns=ns, id=i, type=kind, action=Marker.ADD)
-    m.header.frame_id, m.header.stamp = "map", stamp
-    if xy is not None:
-        m.pose.position.x, m.pose.position.y = xy
-    m.pose.orientation.w = 1.0
-    return m
-
-
-def _colour(i: int) -> tuple[float, float, float]:
-    palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74),
-               (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
-    return palette[i % len(palette)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,6 +3,7 @@ broadcasts and status out (the node converts messages only; its DDS tests are te
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,8 +16,14 @@ from asv_sampling.core.grid import Grid
 from asv_sampling.core.mission import MissionError
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import simulate_team
+from asv_sampling.nodes.planner_params import SPECS, planner_settings
 
 SEED = 4
+DEFAULTS = planner_settings({s.name: s.default for s in SPECS}, "boat0")  # the parameter table's defaults
+
+
+def settings(**changes) -> PlannerSettings:
+    return dataclasses.replace(DEFAULTS, **{"seed": SEED, **changes})
 
 
 class Recorder:
@@ -59,9 +66,9 @@ def grid() -> Grid:
     return make_field("gauss_a", (16, 16), seed=3, resolution=2.0)
 
 
-def planner(policy, grid=None, **settings) -> tuple[BoatPlanner, Recorder]:
+def planner(policy, grid=None, **changes) -> tuple[BoatPlanner, Recorder]:
     rec = Recorder()
-    p = BoatPlanner(PlannerSettings(seed=SEED, **settings), policy, rec)
+    p = BoatPlanner(settings(**changes), policy, rec)
     p.activate()
     if grid is not None:
         p.take_map(grid, 1)
@@ -167,21 +174,31 @@ def test_the_time_budget_ends_the_mission(policy, grid):
 
 def test_settings_roster_and_radio_range(policy, grid):
     with pytest.raises(MissionError, match="needs fleet_starts"):
-        PlannerSettings(method="coordinated").check_roster()
+        settings(method="coordinated").check_roster()
     with pytest.raises(MissionError, match="lists 2 boats but boat_index is 2"):
-        PlannerSettings(boat=2, fleet_starts=((1, 1), (2, 2))).check_roster()
+        settings(boat=2, fleet_starts=((1, 1), (2, 2))).check_roster()
     nav = np.ones(grid.shape, dtype=bool)
     nav[0, 0] = False
     land = Grid(np.where(nav, 1.0, 0.0), nav, resolution=2.0)
     with pytest.raises(MissionError, match=r"fleet_starts cell \(0, 0\) is not navigable"):
-        PlannerSettings(method="coordinated", fleet_starts=((0, 0), (3, 3))).roster(land)
-    r = PlannerSettings(boat=1, heading=3, seed=9, fleet_starts=((1, 1), (2, 2))).roster(grid)
+        settings(method="coordinated", fleet_starts=((0, 0), (3, 3))).roster(land)
+    r = settings(boat=1, heading=3, seed=9, fleet_starts=((1, 1), (2, 2))).roster(grid)
     assert (r.starts, r.headings, r.seed) == (((1, 1), (2, 2)), (0, 3), 9)
-    assert PlannerSettings(boat=1).roster(grid).starts == ((0, 0), (0, 0))  # the policy never looks at them
-    cells = [PlannerSettings(comm_range=cr, comm_range_m=m).method_options(grid).coordination.comm_range_cells
+    assert settings(boat=1).roster(grid).starts == ((0, 0), (0, 0))  # the policy never looks at them
+    cells = [settings(comm_range=cr, comm_range_m=m).method_options(grid).coordination.comm_range_cells
              for cr, m in ((0.5, 10.0), (0.5, None), (None, None))]
     assert cells == [5.0, 0.5 * grid.d_max_cells, math.inf]  # metres win over the fraction
-    assert PlannerSettings(decision_budget_ms=None).method_options(grid).lookahead.budget_ms is None
+    assert settings(decision_budget_ms=None).method_options(grid).lookahead.budget_ms is None
+
+
+def test_the_parameter_sentinels_become_settings():
+    """-1 = unset range, 0 = the full rollout count, '' = no roster (nodes/planner_params.py)."""
+    assert (DEFAULTS.comm_range, DEFAULTS.comm_range_m, DEFAULTS.fleet_starts) == (None, None, ())
+    assert DEFAULTS.decision_budget_ms == 40.0 and DEFAULTS.horizon == 100 and DEFAULTS.name == "boat0"
+    values = {s.name: s.default for s in SPECS} | {"comm_range": 0.3, "decision_budget_ms": 0.0,
+                                                  "fleet_starts": "1,2; 3,4", "boat_index": 1, "initial_heading": 5}
+    s = planner_settings(values, "boat1")
+    assert (s.comm_range, s.decision_budget_ms, s.fleet_starts, s.boat, s.heading) == (0.3, None, ((1, 2), (3, 4)), 1, 5)
 
 
 def test_same_geometry():

@@ -56,28 +56,29 @@ class Outputs(Protocol):
 
 @dataclass(frozen=True)
 class PlannerSettings:
-    """A planner's settings (the node's parameters, typed). ``comm_range`` is a fraction of D_max and
-    ``comm_range_m`` metres (metres win; neither: unlimited); ``decision_budget_ms`` None runs every lookahead
-    decision to the full rollout count."""
+    """A planner's settings: the node's parameters, typed (their defaults are the parameter table's,
+    ``nodes/planner_params.py``). ``comm_range`` is a fraction of D_max and ``comm_range_m`` metres (metres win;
+    neither: unlimited); ``decision_budget_ms`` None runs every lookahead decision to the full rollout count;
+    ``name``: the boat's (its namespace), for the journal."""
 
-    boat: int = 0
-    seed: int = 0
-    method: str = "policy"
-    greedy: bool = False
-    heading: int = 0
-    fleet_starts: tuple[Cell, ...] = ()
-    horizon: int = 100
-    comm_period: int = 10
-    n_boats: int = 0
-    arrival_radius: float = 1.0
-    time_budget: float = 0.0
-    sensor_timeout: float = 5.0
-    gamma: float = 0.99
-    comm_range: float | None = None
-    comm_range_m: float | None = None
-    decision_budget_ms: float | None = 40.0
-    journal_path: str = ""
-    name: str = ""
+    boat: int
+    seed: int
+    method: str
+    greedy: bool
+    heading: int
+    fleet_starts: tuple[Cell, ...]
+    horizon: int
+    comm_period: int
+    n_boats: int
+    arrival_radius: float
+    time_budget: float
+    sensor_timeout: float
+    gamma: float
+    comm_range: float | None
+    comm_range_m: float | None
+    decision_budget_ms: float | None
+    journal_path: str
+    name: str
 
     def check_roster(self) -> None:
         """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""

@@ -14,16 +14,8 @@ from asv_sampling.core.boat_planner import PlannerSettings
 from asv_sampling.core.brains import ONLINE
 from asv_sampling.core.team import TeamError, parse_cells
 
-from .params import (
-    ParamSpec,
-    in_range,
-    non_negative,
-    non_negative_int,
-    one_of,
-    parsed_by,
-    positive,
-    positive_int,
-)
+from . import param_specs as check
+from .param_specs import ParamSpec
 
 
 def _roster_cells(text: object) -> list[tuple[int, int]]:
@@ -39,45 +31,46 @@ def _roster_cells(text: object) -> list[tuple[int, int]]:
 
 
 def _fraction_or_unset(value: Any) -> str | None:
-    return None if value == -1.0 else in_range(0.0, 1.0)(value)
+    return None if value == -1.0 else check.in_range(0.0, 1.0)(value)
 
 
 def _metres_or_unset(value: Any) -> str | None:
-    return None if value == -1.0 else non_negative(value)
+    return None if value == -1.0 else check.non_negative(value)
 
 
 SPECS = (
-    ParamSpec("boat_index", 0, "this boat's index (RNG stream and tie-breaking)", non_negative_int, read_only=True),
+    ParamSpec("boat_index", 0, "this boat's index (RNG stream and tie-breaking)", check.non_negative_int,
+              read_only=True),
     ParamSpec("theta_file", "", "policy parameters (θ YAML); '' = the shipped config/theta_default.yaml",
               read_only=True),
-    ParamSpec("horizon", 100, "samples after the start cell (the path has horizon + 1 cells)", positive_int),
-    ParamSpec("comm_period", 10, "broadcast own visits every k samples (0 = never)", non_negative_int),
-    ParamSpec("arrival_radius", 1.0, "metres from the target cell centre that count as arrived", positive),
-    ParamSpec("time_budget", 0.0, "mission time limit in seconds of ROS time (0 = none)", non_negative),
+    ParamSpec("horizon", 100, "samples after the start cell (the path has horizon + 1 cells)", check.positive_int),
+    ParamSpec("comm_period", 10, "broadcast own visits every k samples (0 = never)", check.non_negative_int),
+    ParamSpec("arrival_radius", 1.0, "metres from the target cell centre that count as arrived", check.positive),
+    ParamSpec("time_budget", 0.0, "mission time limit in seconds of ROS time (0 = none)", check.non_negative),
     ParamSpec("journal_path", "", "crash-safe journal file (JSON lines); '' = no journal (no resume)",
               read_only=True),
-    ParamSpec("seed", 0, "mission seed: this boat's RNG is default_rng([seed, boat_index])", non_negative_int,
+    ParamSpec("seed", 0, "mission seed: this boat's RNG is default_rng([seed, boat_index])", check.non_negative_int,
               read_only=True),
     ParamSpec("greedy", False, "take the most probable action instead of sampling the softmax", read_only=True),
-    ParamSpec("gamma", 0.99, "discount for the status's discounted collected score", in_range(0.0, 1.0)),
-    ParamSpec("initial_heading", 0, "heading 0..7 at the start (heading3 action set only)", in_range(0, 7),
+    ParamSpec("gamma", 0.99, "discount for the status's discounted collected score", check.in_range(0.0, 1.0)),
+    ParamSpec("initial_heading", 0, "heading 0..7 at the start (heading3 action set only)", check.in_range(0, 7),
               read_only=True),
     ParamSpec("n_boats", 0, "fleet size; visits from boat indices >= n_boats are ignored (0 = accept any)",
-              non_negative_int),
+              check.non_negative_int),
     ParamSpec("sensor_timeout", 5.0, "a sample records the first 'sensor' reading taken within this many seconds "
-              "after it (none: no value)", positive),
+              "after it (none: no value)", check.positive),
     ParamSpec("method", "policy", "how the boat decides: " + ", ".join(ONLINE) + " (core/brains.py)",
-              one_of(*ONLINE), read_only=True),
+              check.one_of(*ONLINE), read_only=True),
     ParamSpec("fleet_starts", "", "every boat's start cell 'R,C;R,C;...' in boat order (the roster that "
-              "coordinated, lookahead, maxima and shaping boats model); '' = unknown", parsed_by(_roster_cells),
-              read_only=True),
+              "coordinated, lookahead, maxima and shaping boats model); '' = unknown",
+              check.parsed_by(_roster_cells), read_only=True),
     ParamSpec("comm_range", -1.0, "the fleet radio's range as a fraction of D_max (coordinated boats expect "
               "teammates' messages inside it); -1 = unset (comm_range_m, if set, wins)",
               _fraction_or_unset, read_only=True),
     ParamSpec("comm_range_m", -1.0, "the radio's range in metres (wins over comm_range); both -1 = unlimited",
               _metres_or_unset, read_only=True),
     ParamSpec("decision_budget_ms", 40.0, "wall-clock budget of one lookahead decision (0 = always the full "
-              "rollout count, as in simulation)", non_negative, read_only=True),
+              "rollout count, as in simulation)", check.non_negative, read_only=True),
 )
 
 

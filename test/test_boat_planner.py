@@ -206,3 +206,16 @@ def test_same_geometry():
     assert same_geometry(g, g.with_scores(np.ones(g.shape)))
     assert not same_geometry(g, Grid(np.ones(g.shape), resolution=1.0, origin=g.origin))
     assert not same_geometry(g, Grid(np.ones((5, 6)), resolution=2.5, origin=g.origin))
+
+
+def test_health_says_what_the_planner_waits_for(policy, grid):
+    p, rec = planner(policy, None, horizon=10)
+    assert p.health("/boat0/pose")[:2] == ("warn", "waiting for /scoremap")
+    p.take_map(grid, 3)
+    assert p.health("/boat0/pose")[:2] == ("warn", "scoremap v3 accepted; waiting for /boat0/pose")
+    p.pose(centre(grid, (8, 8)), 0.0)
+    level, text, values = p.health("/boat0/pose")
+    assert (level, text) == ("ok", "running: 1 of 11 samples")
+    assert values["samples"] == 1 and values["refused_visits"] == 0 and values["decision_ms_last"] != ""
+    p.fail("journal x: disk full")
+    assert p.health("/boat0/pose")[:2] == ("error", "failed: journal x: disk full") and not p.running

@@ -356,3 +356,22 @@ class BoatPlanner:
         st.update(name=s.name, horizon=s.horizon, map_version=self.map_version, refused=dict(self.refused),
                   lifecycle="active" if self.active else "inactive")
         return st
+
+    def health(self, pose_topic: str) -> tuple[str, str, dict[str, Any]]:
+        """(level ok|warn|error, message, values) for /diagnostics: waiting is a warning, failing an error."""
+        st = self.status()
+        values = {"state": st["state"], "samples": st["samples"], "horizon": st["horizon"],
+                  "map_version": st["map_version"], "heard": st["heard"], "messages_sent": st["messages_sent"],
+                  "decisions": st["decisions"], "decisions_cut": st["decisions_cut"],
+                  **{f"refused_{k}": v for k, v in st["refused"].items()},
+                  **{f"decision_ms_{k}": "" if v is None else v for k, v in st["decision_ms"].items()}}
+        m = self.mission
+        if st["state"] == "failed":
+            return "error", f"failed: {st['reason']}", values
+        if m is None:
+            return "warn", "waiting for /scoremap", values
+        if m.state == "running" and not m.started:
+            return "warn", f"scoremap v{st['map_version']} accepted; waiting for {pose_topic}", values
+        if m.state == "done":
+            return "ok", f"mission done ({st['reason']}): {st['samples']} samples", values
+        return "ok", f"{st['state']}: {st['samples']} of {self.settings.horizon + 1} samples", values

@@ -158,23 +158,7 @@ class Planner(ManagedNode):
             self.release()
 
     def health(self) -> Health:
-        st = self.core.status()
-        ms = st["decision_ms"]
-        values = {"state": st["state"], "samples": st["samples"], "horizon": st["horizon"],
-                  "map_version": st["map_version"], "heard": st["heard"], "messages_sent": st["messages_sent"],
-                  "decisions": st["decisions"], "decisions_cut": st["decisions_cut"],
-                  **{f"refused_{k}": v for k, v in st["refused"].items()},
-                  **{f"decision_ms_{k}": "" if v is None else v for k, v in ms.items()}}
-        m = self.core.mission
-        if st["state"] == "failed":
-            return Health("error", f"failed: {st['reason']}", values)
-        if m is None:
-            return Health("warn", "waiting for /scoremap", values)
-        if m.state == "running" and not m.started:
-            return Health("warn", f"scoremap v{st['map_version']} accepted; waiting for {self.pose_topic}", values)
-        if m.state == "done":
-            return Health("ok", f"mission done ({st['reason']}): {st['samples']} samples", values)
-        return Health("ok", f"{st['state']}: {st['samples']} of {int(self.p['horizon']) + 1} samples", values)
+        return Health(*self.core.health(self.pose_topic))
 
     @property
     def core(self) -> BoatPlanner:
@@ -262,7 +246,16 @@ class Planner(ManagedNode):
         self.visits_pub.publish(conv.bytes_msg(data))
 
     def log(self, level: str, text: str) -> None:
-        getattr(self.get_logger(), level)(text)
+        """One call site per severity: rclpy refuses a call site whose severity changes between calls."""
+        log = self.get_logger()
+        if level == "debug":
+            log.debug(text)
+        elif level == "info":
+            log.info(text)
+        elif level == "warning":
+            log.warning(text)
+        else:
+            log.error(text)
 
     def publish_path(self, now: bool = False) -> None:
         """Publish the visited path, at most every PATH_PERIOD s unless ``now``.

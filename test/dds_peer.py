@@ -105,6 +105,32 @@ class Peer:
             return "\n".join(self.lines[-n:])
 
 
+def start_pair(testbed: Any, env: Mapping[str, str], reliability: str, topic: str, *args: str,
+               pub: str = "b0", sub: str = "b1") -> tuple[Peer, Peer]:
+    """A publisher on host ``pub`` and a subscriber on ``sub`` (``args``: options of both); the publisher waits for
+    :func:`go_when_matched`."""
+    s = Peer.start(testbed, sub, "sub", env, "--topic", topic, "--reliability", reliability, *args)
+    p = Peer.start(testbed, pub, "pub", env, "--topic", topic, "--reliability", reliability, "--wait-go", *args)
+    return p, s
+
+
+def go_when_matched(pair: tuple[Peer, Peer], timeout: float = 60.0) -> float:
+    """Wait until both ends have matched, then let the publisher go; returns when the reader matched (wall time).
+
+    Why both: a best-effort reader drops what comes from a writer it has not discovered yet, and under loss the
+    reader may learn of the writer seconds after the writer learnt of it."""
+    p, s = pair
+    p.wait(lambda: p.matched() >= 1, timeout, "the writer's match")
+    t = s.wait(lambda: s.matched() >= 1, timeout, "the reader's match")
+    p.go()
+    return t
+
+
+def seqs(sub: Peer) -> set[int]:
+    """The sequence numbers a subscriber got."""
+    return {e["seq"] for e in sub.received()}
+
+
 def latencies_ms(sub: Peer) -> list[float]:
     """One-way latency of every message a subscriber got, in order of arrival (ms)."""
     return [1000.0 * (e["t"] - e["sent"]) for e in sub.received()]

@@ -14,11 +14,12 @@ Layout of one :class:`Testbed` (``tag`` = ``asvt<pid>``, so concurrent suites ne
 
 Nothing is created in the root namespace: the veth pairs are made inside the switch namespace, so the host's own
 network is never touched. Every namespace has its own address space, so testbeds running at the same time may
-use the same 10.231.0.0/24. Faults are on the host's link, both directions: loss and the multicast drop by an nft
-table per host in the switch (``bridge asvt_p<i>``, forward hook: ``iifname p<i>`` is what the host sends,
-``oifname p<i>`` what it receives), so the sender never learns of a drop (an nft drop in the host's own output
-chain would fail its ``sendto`` with EPERM, which no radio does), and multicast still loops back inside a host (one
-computer's processes may find each other by multicast; only the radio drops it); the rate limit by tbf on eth0
+use the same 10.231.0.0/24. Faults are on the host's link, both directions: loss and the multicast drop by the nft
+table ``bridge asvt`` in the switch (forward hook: ``iifname p<i>`` is what host i sends, ``oifname p<i>`` what it
+receives), so the sender never learns of a drop (an nft drop in the host's own output chain would fail its
+``sendto`` with EPERM, which no radio does), and multicast still loops back inside a host (one computer's
+processes may find each other by multicast; only the radio drops it); the bridge floods multicast (no IGMP
+snooping, like a radio); the rate limit by tbf on eth0
 (egress) and on p<i> (the switch's egress towards the host); a partition sets p<i> down (the host's eth0 keeps its
 address, like a boat whose radio is out of range). Each host's link is its own: a shared radio channel, where all
 boats' traffic adds up against one capacity, is not modelled (docs/DEPLOY.md budgets for it).
@@ -54,7 +55,7 @@ PREFIX = "asvt"
 SUBNET = "10.231.0"  # /24 on every testbed's own bridge; the brief's private range is 10.231.0.0/16
 FIRST_HOST = 2  # 10.231.0.2 is the first host
 DEV = "eth0"
-NFT_TABLE = "asvt"  # one bridge-family table per host in the switch namespace: asvt_p<i>
+NFT_TABLE = "asvt"  # the bridge-family table in the switch namespace that makes the loss and multicast faults
 COUNTERS = ("mcast_in", "mcast_out", "loss_in", "loss_out", "pass_in", "pass_out")
 DISCOVERY_PORT = 11811  # the Fast DDS discovery server's default UDP port
 TBF_BURST = 1600  # bytes: one full-size frame (tbf never passes a packet larger than its bucket)
@@ -138,9 +139,9 @@ class Host:
     ns: str
     address: str
     port: str  # the switch-side veth end
-    loss_in: int = 0  # percent of packets arriving on eth0 dropped
-    loss_out: int = 0  # percent of packets leaving on eth0 dropped
-    multicast: bool = False  # False: every IPv4 multicast packet in or out of eth0 is dropped
+    loss_in: int = 0  # percent of the frames to the host dropped
+    loss_out: int = 0  # percent of the frames from the host dropped
+    multicast: bool = False  # False: every IPv4 multicast frame to or from the host is dropped
     rate_kbit: float | None = None
     partitioned: bool = False
     counted: dict[str, int] = field(default_factory=dict)  # nft counters carried over table rewrites
@@ -175,7 +176,7 @@ class Testbed:
         sw = self.switch
         _sh("ip", "netns", "add", sw)
         _sh("ip", "-n", sw, "link", "set", "lo", "up")
-        _sh("ip", "-n", sw, "link", "add", "br0", "type", "bridge")
+        _sh("ip", "-n", sw, "link", "add", "br0", "type", "bridge", "mcast_snooping", "0")  # flood, as a radio does
         _sh("ip", "-n", sw, "link", "set", "br0", "up")
         for h in self.hosts.values():
             _sh("ip", "netns", "add", h.ns)
@@ -185,7 +186,7 @@ class Testbed:
             _sh("ip", "-n", h.ns, "addr", "add", f"{h.address}/24", "dev", DEV)
             _sh("ip", "-n", h.ns, "link", "set", DEV, "up")
             _sh("ip", "-n", h.ns, "route", "add", "224.0.0.0/4", "dev", DEV)  # DDS sends its multicast out eth0
-            self._apply_nft(h)
+        self._apply_nft()
 
     def __enter__(self) -> Testbed:
         return self
@@ -254,12 +255,12 @@ class Testbed:
             h.loss_in = int(percent)
         if direction in ("out", "both"):
             h.loss_out = int(percent)
-        self._apply_nft(h)
+        self._apply_nft()
 
     def set_multicast(self, name: str, allowed: bool) -> None:
         h = self.host(name)
         h.multicast = bool(allowed)
-        self._apply_nft(h)
+        self._apply_nft()
 
     def set_rate(self, name: str, kbit: float | None, burst: int = TBF_BURST, latency_ms: int = TBF_LATENCY_MS) -> None:
         """Limit the host's link to ``kbit`` kbit/s each way (tbf on eth0 and on its switch port); None: unlimited.
@@ -290,49 +291,60 @@ class Testbed:
         """No loss, no rate limit, connected; multicast stays as the testbed was made."""
         h = self.host(name)
         h.loss_in = h.loss_out = 0
-        self._apply_nft(h)
+        self._apply_nft()
         if h.rate_kbit is not None:
             self.set_rate(name, None)
         if h.partitioned:
             self.heal(name)
 
-    def _apply_nft(self, h: Host) -> None:
-        """Rewrite the host's nft table (in the switch, on its port) from its fault state in one transaction; the
-        counters are carried over."""
-        for k, v in self._read_counters(h).items():
-            h.counted[k] = h.counted.get(k, 0) + v
-        table = f"{NFT_TABLE}_{h.port}"
+    def _apply_nft(self) -> None:
+        """Rewrite the switch's nft table from every host's fault state in one transaction (counters carried over).
 
-        def rules(way: str, match: str, loss: int) -> list[str]:
-            return [f"{match} ip daddr 224.0.0.0/4 counter name mcast_{way} drop" if not h.multicast else "",
-                    (f"{match} counter name loss_{way} drop" if loss >= 100 else
-                     f"{match} numgen random mod 100 < {loss} counter name loss_{way} drop") if loss else ""]
+        One chain, in this order: every host's send rules (``iifname``), then every host's receive rules
+        (``oifname``), then the pass counters: a frame is dropped at most once and counted for the host whose rule
+        dropped it, and ``pass_*`` count what was delivered. (One table per host would not do: the kernel runs
+        tables of one hook in its own order, so a drop would be counted for whichever host's table came first.)
+        """
+        for h in self.hosts.values():
+            for k, v in self._read_counters(h).items():
+                h.counted[k] = h.counted.get(k, 0) + v
 
-        body = [*rules("out", f'iifname "{h.port}"', h.loss_out), *rules("in", f'oifname "{h.port}"', h.loss_in),
-                f'iifname "{h.port}" counter name pass_out', f'oifname "{h.port}" counter name pass_in']
-        script = (f"table bridge {table}\ndelete table bridge {table}\ntable bridge {table} {{\n"
-                  + "".join(f"  counter {c} {{}}\n" for c in COUNTERS)
+        def rules(h: Host, way: str) -> list[str]:
+            match, loss = (f'iifname "{h.port}"', h.loss_out) if way == "out" else (f'oifname "{h.port}"', h.loss_in)
+            return [f"{match} ip daddr 224.0.0.0/4 counter name mcast_{way}_{h.index} drop" if not h.multicast else "",
+                    (f"{match} counter name loss_{way}_{h.index} drop" if loss >= 100 else
+                     f"{match} numgen random mod 100 < {loss} counter name loss_{way}_{h.index} drop") if loss else ""]
+
+        hosts = list(self.hosts.values())
+        body = ([r for h in hosts for r in rules(h, "out")] + [r for h in hosts for r in rules(h, "in")]
+                + [f'iifname "{h.port}" counter name pass_out_{h.index}' for h in hosts]
+                + [f'oifname "{h.port}" counter name pass_in_{h.index}' for h in hosts])
+        script = (f"table bridge {NFT_TABLE}\ndelete table bridge {NFT_TABLE}\ntable bridge {NFT_TABLE} {{\n"
+                  + "".join(f"  counter {c}_{h.index} {{}}\n" for h in hosts for c in COUNTERS)
                   + "  chain forward {\n    type filter hook forward priority 0; policy accept;\n"
                   + "".join(f"    {r}\n" for r in body if r) + "  }\n}\n")
         _sh("ip", "netns", "exec", self.switch, "nft", "-f", "-", input=script)
 
     def _read_counters(self, h: Host) -> dict[str, int]:
-        got = _sh("ip", "netns", "exec", self.switch, "nft", "-j", "list", "counters", "table", "bridge",
-                  f"{NFT_TABLE}_{h.port}", check=False)
+        """The host's counters in the switch's table now (empty before the table exists)."""
+        got = _sh("ip", "netns", "exec", self.switch, "nft", "-j", "list", "counters", "table", "bridge", NFT_TABLE,
+                  check=False)
         res: dict[str, int] = {}
-        if got.returncode != 0:  # not made yet
+        if got.returncode != 0:
             return res
+        suffix = f"_{h.index}"
         for item in json.loads(got.stdout)["nftables"]:
             c = item.get("counter")
-            if c:
-                res[f"{c['name']}_packets"] = c["packets"]
-                res[f"{c['name']}_bytes"] = c["bytes"]
+            if c and c["name"].endswith(suffix) and c["name"][: -len(suffix)] in COUNTERS:
+                name = c["name"][: -len(suffix)]
+                res[f"{name}_packets"] = c["packets"]
+                res[f"{name}_bytes"] = c["bytes"]
         return res
 
     # --- measurements ----------------------------------------------------------------------------------------
     def counters(self, name: str) -> dict[str, int]:
         """The host's nft counters since the testbed was made (``mcast_out_packets``, ``loss_in_packets``,
-        ``pass_out_bytes`` ...: frames the host sent / was sent that the switch dropped or passed, bytes from the IP
+        ``pass_out_bytes`` ...: frames the host sent / was sent that the switch dropped or delivered, bytes from the IP
         header on) and its eth0 statistics (``tx_bytes``, ``rx_bytes``, ``tx_packets``, ``rx_packets``,
         ``tx_dropped``: frames with their Ethernet headers; the tbf queues' drops are in :meth:`qdisc_drops`)."""
         h = self.host(name)

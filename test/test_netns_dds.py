@@ -24,7 +24,7 @@ import pytest
 pytest.importorskip("rclpy")  # the endpoints (dds_peer.py) are rclpy nodes
 
 import netns  # noqa: E402
-from dds_peer import Peer, latencies_ms  # noqa: E402
+from dds_peer import Peer, go_when_matched, latencies_ms, seqs, start_pair  # noqa: E402
 
 HOSTS = ("b0", "b1", "b2", "shore")
 
@@ -58,26 +58,6 @@ def _env(bed: netns.Testbed, ros_env: dict[str, str], tmp_path, hosts=HOSTS) -> 
     writer's repairs are fragmented, and at 20 % frame loss almost none of them arrives whole (the stream stalls)."""
     profile = netns.radio_profile(tmp_path / "radio.xml", max_message_size=1400)
     return netns.dds_env(ros_env, peers=bed.addresses(hosts), profile=profile)
-
-
-def _pair(bed, env, reliability: str, topic: str, *args: str, pub="b0", sub="b1") -> tuple[Peer, Peer]:
-    """A subscriber and a publisher that starts once both ends have matched (a best-effort reader drops what
-    comes from a writer it has not discovered yet)."""
-    s = Peer.start(bed, sub, "sub", env, "--topic", topic, "--reliability", reliability, *args)
-    p = Peer.start(bed, pub, "pub", env, "--topic", topic, "--reliability", reliability, "--wait-go", *args)
-    return p, s
-
-
-def _go(pair: tuple[Peer, Peer], timeout: float = 60.0) -> float:
-    p, s = pair
-    p.wait(lambda: p.matched() >= 1, timeout, "the writer's match")
-    t = s.wait(lambda: s.matched() >= 1, timeout, "the reader's match")
-    p.go()
-    return t
-
-
-def _seqs(sub: Peer) -> set[int]:
-    return {e["seq"] for e in sub.received()}
 
 
 # --- the faults themselves, seen by plain UDP ---------------------------------------------------------------
@@ -156,11 +136,11 @@ def test_faults_are_made_by_the_kernel(bed) -> None:
 @pytest.mark.timeout(90)
 def test_hosts_discover_each_other_by_unicast_with_multicast_dropped(bed, env) -> None:
     before = {h: bed.counters(h)["mcast_out_packets"] for h in ("b0", "b1")}
-    pair = _pair(bed, env, "reliable", "/a", "--count", "20", "--rate", "20")
+    pair = start_pair(bed, env, "reliable", "/a", "--count", "20", "--rate", "20")
     t0 = time.time()
-    t = _go(pair)
+    t = go_when_matched(pair)
     p, s = pair
-    s.wait(lambda: len(_seqs(s)) == 20, 30, "20 messages")
+    s.wait(lambda: len(seqs(s)) == 20, 30, "20 messages")
     dropped = {h: bed.counters(h)["mcast_out_packets"] - before[h] for h in ("b0", "b1")}
     print(f"\nmatched {t - t0:.1f} s after start; multicast dropped: {dropped} packets; "
           f"latency p50 {statistics.median(latencies_ms(s)):.1f} ms")
@@ -173,14 +153,14 @@ def test_reliable_repairs_20_percent_loss_best_effort_does_not(bed, env) -> None
         bed.set_loss(h, 20, "both")  # b0 -> b1 crosses both: 36 % of the packets are lost on the way
     n = 100
     args = ("--count", str(n), "--rate", "20", "--depth", str(n))  # the writer's history holds the whole run
-    be = _pair(bed, env, "best_effort", "/be", *args)
-    rel = _pair(bed, env, "reliable", "/rel", *args)
+    be = start_pair(bed, env, "best_effort", "/be", *args)
+    rel = start_pair(bed, env, "reliable", "/rel", *args)
     for pair in (be, rel):
-        _go(pair, timeout=90)
+        go_when_matched(pair, timeout=90)
     for p, _ in (be, rel):
         p.wait(lambda p=p: len(p.of("sent")) == n, 30, f"{n} messages sent")
-    rel[1].wait(lambda: len(_seqs(rel[1])) == n, 90, "every reliable message")
-    got_be = len(_seqs(be[1]))
+    rel[1].wait(lambda: len(seqs(rel[1])) == n, 90, "every reliable message")
+    got_be = len(seqs(be[1]))
     lat = latencies_ms(rel[1])
     print(f"\n20 % loss each way on both hosts: best effort got {got_be}/{n}, reliable {n}/{n} "
           f"(latency p50 {statistics.median(lat):.0f} ms, max {max(lat):.0f} ms); "
@@ -192,14 +172,14 @@ def test_reliable_repairs_20_percent_loss_best_effort_does_not(bed, env) -> None
 def test_a_20_kbit_link_carries_a_slow_stream(bed, ros_env, tmp_path) -> None:
     env = _env(bed, ros_env, tmp_path, hosts=("b0", "b1"))  # only the two hosts that talk: discovery fits the link
     n = 10
-    pair = _pair(bed, env, "reliable", "/slow", "--count", str(n), "--rate", "2", "--size", "100")
-    _go(pair)
+    pair = start_pair(bed, env, "reliable", "/slow", "--count", str(n), "--rate", "2", "--size", "100")
+    go_when_matched(pair)
     for h in ("b0", "b1"):
         bed.set_rate(h, 20)
     c0 = bed.counters("b0")
     t0 = time.time()
     p, s = pair
-    s.wait(lambda: len(_seqs(s)) == n, 90, f"{n} messages over 20 kbit/s")
+    s.wait(lambda: len(seqs(s)) == n, 90, f"{n} messages over 20 kbit/s")
     dt = time.time() - t0
     c1 = bed.counters("b0")
     lat = latencies_ms(s)
@@ -211,9 +191,9 @@ def test_a_20_kbit_link_carries_a_slow_stream(bed, ros_env, tmp_path) -> None:
 @pytest.mark.timeout(120)
 def test_a_partition_heals_and_reliable_delivers_what_was_sent_during_it(bed, env) -> None:
     args = ("--rate", "5", "--depth", "50")  # 10 s of history: more than the cut
-    pairs = {q: _pair(bed, env, q, f"/{q}", *args) for q in ("best_effort", "reliable")}
+    pairs = {q: start_pair(bed, env, q, f"/{q}", *args) for q in ("best_effort", "reliable")}
     for p, s in pairs.values():
-        _go((p, s))
+        go_when_matched((p, s))
         s.wait(lambda s=s: len(s.received()) >= 5, 30, "flow before the cut")
     cut = 3.0
     t_cut = time.time()
@@ -225,10 +205,10 @@ def test_a_partition_heals_and_reliable_delivers_what_was_sent_during_it(bed, en
     for q, (_, s) in pairs.items():
         s.wait(lambda s=s: any(e["t"] > t_heal for e in s.received()), 60, f"{q} flow after the heal")
     during = {e["seq"] for e in rel_p.of("sent") if t_cut < e["t"] < t_heal}
-    rel_s.wait(lambda: during <= _seqs(rel_s), 60, "the reliable messages sent during the cut")
+    rel_s.wait(lambda: during <= seqs(rel_s), 60, "the reliable messages sent during the cut")
     first = {q: min(e["t"] for e in s.received() if e["t"] > t_heal) - t_heal for q, (_, s) in pairs.items()}
     be_got = len({e["seq"] for e in pairs["best_effort"][0].of("sent") if t_cut < e["t"] < t_heal}
-                 & _seqs(pairs["best_effort"][1]))
+                 & seqs(pairs["best_effort"][1]))
     print(f"\npartition {cut:.0f} s: first message after the heal: best effort {first['best_effort']:.1f} s, "
           f"reliable {first['reliable']:.1f} s; sent during the cut: reliable {len(during)} all delivered, "
           f"best effort {be_got} delivered")
@@ -237,9 +217,9 @@ def test_a_partition_heals_and_reliable_delivers_what_was_sent_during_it(bed, en
 
 @pytest.mark.timeout(90)
 def test_a_late_joiner_discovers_the_others(bed, env) -> None:
-    pair = _pair(bed, env, "reliable", "/late", "--rate", "5")
+    pair = start_pair(bed, env, "reliable", "/late", "--rate", "5")
     t_start = time.time()
-    _go(pair)
+    go_when_matched(pair)
     time.sleep(max(0.0, t_start + 5.0 - time.time()))  # the late joiner's delay: past everyone's first announcements
     t0 = time.time()
     late = Peer.start(bed, "b2", "sub", env, "--topic", "/late")

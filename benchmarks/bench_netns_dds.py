@@ -6,12 +6,12 @@ runs test/dds_peer.py endpoints in the hosts and prints what it measured. Discov
 
 Usage: python benchmarks/bench_netns_dds.py [EXPERIMENT ...] [--domain D]
   overhead   bytes a boat's participants put on the link: start-up burst and steady state, per discovery mode
-Modes (MODES): static, mtu, radio, radio1, localhost, server (--modes picks some).
+Modes (MODES): static, mtu, radio, lean, localhost, server (--modes picks some).
   loss       delivered fraction and latency at 20 % loss, best-effort vs reliable; time to match
   rate       a 20 kbit/s link (tbf): time to match, latency of a 100-byte message, reliable throughput
   partition  a host cut off for 5 s and 30 s: when matching and flow resume, reliable vs best-effort
   late       a participant started 10 s after the others: time to match
-  wire       IP bytes one 100-byte message costs (best effort vs reliable)
+  wire       IP bytes one message costs on the link (best effort vs reliable, 20 / 100 / 600 B)
   digest     bytes of today's incremental broadcast vs cumulative digests at 64x64 and 128x128 (no network)
 Default: all of them (about 25 minutes).
 """
@@ -36,11 +36,12 @@ from asv_sampling.procs import ros_env  # noqa: E402
 BOATS = ("b0", "b1", "b2")
 HOSTS = (*BOATS, "shore")
 RADIO = {"max_message_size": 1400, "announcement_s": 15, "lease_s": 60}
+LEAN = {"max_message_size": 1400, "peers_range": 1, "announcement_s": 5, "lease_s": 30}
 MODES = {  # discovery and transport settings compared; static peers = every host's address
     "static": "SUBNET + ROS_STATIC_PEERS, Fast DDS defaults (64 kB datagrams, announce 3 s, lease 20 s)",
     "mtu": "static + datagrams <= 1400 B (netns.radio_profile)",
     "radio": "mtu + announce every 15 s, lease 60 s",
-    "radio1": "radio + one port probed per peer (maxInitialPeersRange 1: one fleet participant per computer)",
+    "lean": "mtu + one port probed per peer (maxInitialPeersRange 1: one fleet participant per computer), announce 5 s, lease 30 s",
     "localhost": "LOCALHOST + ROS_STATIC_PEERS (rmw_fastrtps: 32 ports probed per peer, shared memory added)",
     "server": "Fast DDS discovery server on the shore (ROS_DISCOVERY_SERVER), datagrams <= 1400 B",
 }
@@ -62,13 +63,19 @@ def env_for(tb: netns.Testbed, base: dict[str, str], mode: str, tmp: Path) -> di
     if mode == "localhost":
         return netns.dds_env(base, peers=tb.addresses(), discovery_range="LOCALHOST")
     profile = {"static": None, "mtu": mtu, "radio": netns.radio_profile(tmp / "radio.xml", **RADIO),
-               "radio1": netns.radio_profile(tmp / "radio1.xml", peers_range=1, **RADIO)}[mode]
+               "lean": netns.radio_profile(tmp / "lean.xml", **LEAN)}[mode]
     return netns.dds_env(base, peers=tb.addresses(), profile=profile)
 
 
 def out_bytes(tb: netns.Testbed) -> dict[str, tuple[int, int]]:
     """(IP bytes, packets) each host has sent on its link so far (nft counter of what passed the loss rule)."""
     return {h: (c["pass_out_bytes"], c["pass_out_packets"]) for h in HOSTS for c in [tb.counters(h)]}
+
+
+def heading(*lines: str) -> None:
+    """An experiment's title (first line), notes and column header (last line)."""
+    print("\n== " + "\n".join(lines[:-1]).replace("\n", "\n   "))
+    print(lines[-1])
 
 
 def pct(values: list[float], q: float) -> float:
@@ -80,9 +87,9 @@ def overhead(base: dict[str, str], tmp: Path) -> None:
     print("   P participants per boat with E extra endpoints each; 'params': rclpy's parameter services too")
     print(f"{'mode':<10} {'P x E':>7} {'params':>6} | {'first 10 s B':>12} {'steady B/s':>10} {'kbit/s':>6} "
           f"{'pkt/s':>5} | {'shore B/s':>9}")
-    for mode in _modes("static", "radio", "radio1", "localhost", "server"):
-        # radio1 finds only participant 0 of each peer: one participant per computer
-        for n_part, n_ep, params in ((1, 8, False),) + (((4, 8, True),) if mode != "radio1" else ()):
+    for mode in _modes("static", "radio", "lean", "localhost", "server"):
+        # lean finds only participant 0 of each peer: one participant per computer
+        for n_part, n_ep, params in ((1, 8, False),) + (((4, 8, True),) if mode != "lean" else ()):
             with netns.Testbed(HOSTS) as tb:
                 env = env_for(tb, base, mode, tmp)
                 c0 = out_bytes(tb)
@@ -104,10 +111,10 @@ def overhead(base: dict[str, str], tmp: Path) -> None:
 
 
 def loss(base: dict[str, str], tmp: Path) -> None:
-    print("\n== loss: b0 -> b1, 200 messages of 100 B at 10 Hz, depth 50 (5 s of history); frames dropped by nft")
-    print("   'both': 20 % each way on b0 and b1 (36 % of b0 -> b1 frames lost); 'in': 20 % into b1 only")
-    print(f"{'mode':<10} {'loss':<5} | {'match s':>7} | {'BE got':>6} {'REL got':>7} | "
-          f"{'REL p50 ms':>10} {'p95':>6} {'max':>6}")
+    heading("loss: b0 -> b1, 200 messages of 100 B at 10 Hz, depth 50 (5 s of history); frames dropped by nft",
+            "'both': 20 % each way on b0 and b1 (36 % of b0 -> b1 frames lost); 'in': 20 % into b1 only",
+            f"{'mode':<10} {'loss':<5} | {'match s':>7} | {'BE got':>6} {'REL got':>7} | "
+            f"{'REL p50 ms':>10} {'p95':>6} {'max':>6}")
     for mode in _modes("static", "mtu", "radio", "server"):
         for where in ("both", "in"):
             with netns.Testbed(HOSTS) as tb:
@@ -133,11 +140,11 @@ def loss(base: dict[str, str], tmp: Path) -> None:
 
 
 def rate(base: dict[str, str], tmp: Path) -> None:
-    print("\n== rate: every host's link 20 kbit/s each way (tbf, burst 1600 B, queue 2 s) from the start; a pub on b0,")
-    print("   a sub on b1 (8 endpoints each), an idle participant on b2; then a 40 Hz reliable stream (4 kB/s offered)")
-    print(f"{'mode':<10} | {'match s':>7} | {'1 Hz 100 B: p50 ms':>18} {'p95':>6} {'max':>6} | "
-          f"{'40 Hz REL msg/s':>15} {'B/s':>6}")
-    for mode in _modes("static", "mtu", "radio", "server"):
+    heading("rate: every host's link 20 kbit/s each way (tbf, burst 1600 B, queue 2 s) from the start; a pub on b0,",
+            "a sub on b1 (8 endpoints each), an idle participant on b2; then a 40 Hz reliable stream (4 kB/s offered)",
+            f"{'mode':<10} | {'match s':>7} | {'1 Hz 100 B: p50 ms':>18} {'p95':>6} {'max':>6} | "
+            f"{'40 Hz REL msg/s':>15} {'B/s':>6}")
+    for mode in _modes("static", "mtu", "radio", "lean", "server"):
         with netns.Testbed(HOSTS) as tb:
             for h in HOSTS:
                 tb.set_rate(h, 20)
@@ -200,7 +207,7 @@ def partition(base: dict[str, str], tmp: Path) -> None:
 def late(base: dict[str, str], tmp: Path) -> None:
     print("\n== late joiner: b0 pub and b1 sub matched; a subscriber on b2 starts 10 s later; loss on every boat")
     print(f"{'mode':<10} {'loss':>5} | {'late joiner: first message s':>28}")
-    for mode in _modes("static", "radio", "server"):
+    for mode in _modes("static", "radio", "lean", "server"):
         for loss_pct in (0, 20):
             with netns.Testbed(HOSTS) as tb:
                 env = env_for(tb, base, mode, tmp)
@@ -216,29 +223,29 @@ def late(base: dict[str, str], tmp: Path) -> None:
 
 
 def wire(base: dict[str, str], tmp: Path) -> None:
-    print("\n== wire: IP bytes one 100-byte message costs, b0 -> b1 (matched, 10 Hz for 20 s, minus 20 s idle)")
-    print(f"{'mode':<10} {'qos':<12} | {'b0 out B/msg':>12} {'b1 out B/msg':>12}")
-    for mode in _modes("mtu"):
-        for q in ("best_effort", "reliable"):
+    print("\n== wire: IP bytes one message costs, b0 -> b1 only (static peers: the two), radio profile (announce every")
+    print("   15 s, so little background); 50 Hz for 10 s minus 10 s idle; payload = --size bytes of UInt8MultiArray data")
+    print(f"{'qos':<12} {'size':>5} | {'b0 out B/msg':>12} {'b1 out B/msg':>12}")
+    for q in ("best_effort", "reliable"):
+        for size in (20, 100, 600):
             with netns.Testbed(HOSTS) as tb:
-                env = env_for(tb, base, mode, tmp)
-                pair = start_pair(tb, env, q, "/w", "--rate", "10", "--size", "100")
+                env = netns.dds_env(base, peers=tb.addresses(("b0", "b1")),
+                                    profile=netns.radio_profile(tmp / "wire.xml", **RADIO))
+                pair = start_pair(tb, env, q, "/w", "--rate", "50", "--size", str(size))
                 pair[0].wait(lambda p=pair[0]: p.matched() >= 1, 120, "the writer's match")
                 pair[1].wait(lambda s=pair[1]: s.matched() >= 1, 120, "the reader's match")
                 time.sleep(5.0)  # discovery's first burst is over
-                w = 20.0
+                w = 10.0
                 c0 = out_bytes(tb)
                 time.sleep(w)
                 c1 = out_bytes(tb)
                 pair[0].go()
                 pair[1].wait(lambda s=pair[1]: len(s.received()) >= 1, 30, "the first message")
-                c2 = out_bytes(tb)
-                n0 = len(pair[0].of("sent"))
+                c2, n0 = out_bytes(tb), len(pair[1].received())
                 time.sleep(w)
-                c3 = out_bytes(tb)
-                n = len(pair[0].of("sent")) - n0
+                c3, n = out_bytes(tb), len(pair[1].received()) - n0
             per = {h: ((c3[h][0] - c2[h][0]) - (c1[h][0] - c0[h][0])) / n for h in ("b0", "b1")}
-            print(f"{mode:<10} {q:<12} | {per['b0']:>12.0f} {per['b1']:>12.0f}", flush=True)
+            print(f"{q:<12} {size:>5} | {per['b0']:>12.0f} {per['b1']:>12.0f}", flush=True)
 
 
 def digest(base: dict[str, str], tmp: Path) -> None:

@@ -149,8 +149,10 @@ def test_hosts_discover_each_other_by_unicast_with_multicast_dropped(bed, env) -
 
 @pytest.mark.timeout(120)
 def test_reliable_repairs_20_percent_loss_best_effort_does_not(bed, env) -> None:
-    for h in ("b0", "b1"):
-        bed.set_loss(h, 20, "both")  # b0 -> b1 crosses both: 36 % of the packets are lost on the way
+    # 20 % of what reaches b1 is lost: the simulator's per-delivery loss (core.radio). Not 20 % each way on both
+    # hosts (36 % of b0 -> b1 frames): there a repair round needs three frames through (heartbeat, ACKNACK, repair),
+    # and the last stragglers took up to 28 s in five runs (benchmarks/bench_netns_dds.py loss measures that case)
+    bed.set_loss("b1", 20, "in")
     n = 100
     args = ("--count", str(n), "--rate", "20", "--depth", str(n))  # the writer's history holds the whole run
     be = start_pair(bed, env, "best_effort", "/be", *args)
@@ -162,9 +164,9 @@ def test_reliable_repairs_20_percent_loss_best_effort_does_not(bed, env) -> None
     rel[1].wait(lambda: len(seqs(rel[1])) == n, 90, "every reliable message")
     got_be = len(seqs(be[1]))
     lat = latencies_ms(rel[1])
-    print(f"\n20 % loss each way on both hosts: best effort got {got_be}/{n}, reliable {n}/{n} "
+    print(f"\n20 % loss into b1: best effort got {got_be}/{n}, reliable {n}/{n} "
           f"(latency p50 {statistics.median(lat):.0f} ms, max {max(lat):.0f} ms); "
-          f"nft dropped b0 out {bed.counters('b0')['loss_out_packets']}, b1 in {bed.counters('b1')['loss_in_packets']}")
+          f"nft dropped {bed.counters('b1')['loss_in_packets']} frames into b1")
     assert 0 < got_be < n
 
 

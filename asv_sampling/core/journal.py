@@ -7,10 +7,19 @@ acts on it; a torn last line (killed mid-write) is dropped on reopen; a journal 
 
 Format (JSON lines, append-only):
 - line 1, header: ``{"kind": "header", "format": 1, "boat": 0, "seed": 7, "grid_shape": [H, W],
-  "theta_hash": "...", ...extra}``
+  "theta_hash": "...", ...extra}``; the planner's extra keys: ``greedy``, ``name`` (the boat's), and for a merge of
+  the boats' own records (``docs/DEPLOY.md``, "Boat records"): ``fleet_id`` (first 16 hex digits of the SHA-256 of
+  the fleet file's bytes; '' when the planner was started without one), ``start_wall`` (UTC epoch seconds on the
+  boat's clock when the journal was created, i.e. when the mission started: the start-cell sample follows at once)
+  and ``time_scale`` (mission seconds per wall second: 1 on real boats, a rehearsal's simulated clock otherwise).
+  Only ``boat``, ``seed``, ``grid_shape`` and ``theta_hash`` must match on resume; a resumed journal keeps its
+  first header.
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected,
-  "value": the boat's measurement current at the sample (null: none)}``
+  "value": the boat's measurement current at the sample (null: none), "wall": UTC epoch seconds on the boat's
+  clock when the sample was journaled}``. ``t`` is the ROS time of the pose that completed the sample (UTC epoch
+  seconds on a real boat, the boat's simulated seconds in a rehearsal), ``mission_time`` = ``t`` minus the start
+  sample's ``t``. ``wall`` is absent in journals written before it existed (read as None).
 - heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
 - value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
   sample itself: the sensor's first reading at or after the pose that completed the sample)
@@ -47,6 +56,7 @@ class SampleRecord:
     rng: dict[str, Any] | None  # numpy bit_generator.state at this point (None: not recorded)
     gained: float | None = None  # belief score collected (0 if heard or visited before); None: not recorded
     value: float | None = None  # the measured value current at the sample (None: no sensor)
+    wall: float | None = None  # UTC epoch seconds (boat clock) when journaled; None: older journal
 
 
 @dataclass
@@ -123,20 +133,22 @@ class Journal:
         rng: dict[str, Any] | None = None,
         gained: float | None = None,
         value: float | None = None,
+        wall: float | None = None,
     ) -> None:
-        self._write(
-            {
-                "kind": "sample",
-                "cell": [int(cell[0]), int(cell[1])],
-                "t": float(t),
-                "mission_time": float(mission_time),
-                "decisions": int(decisions),
-                "heading": int(heading),
-                "rng": _jsonable(rng),
-                "gained": None if gained is None else float(gained),
-                "value": None if value is None else float(value),
-            }
-        )
+        record = {
+            "kind": "sample",
+            "cell": [int(cell[0]), int(cell[1])],
+            "t": float(t),
+            "mission_time": float(mission_time),
+            "decisions": int(decisions),
+            "heading": int(heading),
+            "rng": _jsonable(rng),
+            "gained": None if gained is None else float(gained),
+            "value": None if value is None else float(value),
+        }
+        if wall is not None:
+            record["wall"] = float(wall)
+        self._write(record)
 
     def record_value(self, index: int, value: float) -> None:
         self._write({"kind": "value", "index": int(index), "value": float(value)})
@@ -228,6 +240,7 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                         rng=rec.get("rng"),
                         gained=None if rec.get("gained") is None else float(rec["gained"]),
                         value=None if rec.get("value") is None else float(rec["value"]),
+                        wall=None if rec.get("wall") is None else float(rec["wall"]),
                     )
                 )
             elif kind == "broadcast":

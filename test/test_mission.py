@@ -207,3 +207,71 @@ def test_cli_method_list_is_the_brains_online_methods():
     from asv_sampling.core.brains import ONLINE
 
     assert PLANNER_METHODS == ONLINE
+
+
+# --- cumulative broadcasts (a fleet on a real radio, docs/DEPLOY.md) -----------------------------------------------
+@pytest.mark.parametrize("method", ["policy", "coordinated", "maxima", "shaping", "lookahead"])
+def test_cumulative_broadcasts_make_the_same_decisions_without_loss(grid, policy, method):
+    """With no message lost (unlimited range: out of range is lost too), every boat hears the same cells at the same
+    instants either way: same paths."""
+    from asv_sampling.core.lookahead import LookaheadConfig
+
+    kw = dict(seed=SEED, policy=policy, comm_range=None, comm_period=4)
+    if method == "lookahead":
+        kw["lookahead"] = LookaheadConfig(rollouts=4, depth=4)
+    inc = simulate_team(grid, method, 3, 30, "corners", **kw)
+    cum = simulate_team(grid, method, 3, 30, "corners", cumulative=True, **kw)
+    assert [p.tolist() for p in cum.paths] == [p.tolist() for p in inc.paths]
+    assert cum.total_bytes > inc.total_bytes  # every message repeats the boat's earlier cells
+
+
+def test_cumulative_broadcasts_reconcile_what_range_or_loss_dropped(grid, policy):
+    """Out of range or lost, an increment is gone for good; a cumulative message brings it at the next one heard."""
+    kw = dict(seed=SEED, policy=policy, comm_period=3, keep_brains=True)
+    for extra in ({"comm_range": 0.25}, {"comm_range": None, "loss": 0.5}):
+        inc = simulate_team(grid, "policy", 3, 30, "corners", **kw, **extra)
+        cum = simulate_team(grid, "policy", 3, 30, "corners", cumulative=True, **kw, **extra)
+        def unheard(team):  # cells a teammate sampled before boat 0's last broadcast instant but boat 0 still values
+            b0 = team.brains[0].belief
+            return sum(1 for j in (1, 2) for r, c in team.paths[j][:28].tolist() if b0.value((r, c)) > 0)
+        assert unheard(cum) < unheard(inc)
+
+
+def test_a_cumulative_broadcast_repairs_a_lost_one(grid, policy):
+    """The receiver that lost message s gets its cells with message s + 1: nothing sent is needed afterwards."""
+    a = BoatMission.with_policy(grid, 0, policy, SEED, comm_period=3, cumulative=True)
+    b = BoatMission.with_policy(grid, 1, policy, SEED, comm_period=3, cumulative=True)
+    sent = drive(a, (3, 3), 9)
+    first, second, third = (decode_visits(x) for x in sent)
+    assert first.cells == list(dict.fromkeys(a.visited[:4])) and first.position == a.visited[3]
+    assert second.cells[: len(first.cells)] == first.cells  # the earlier cells again, in visit order
+    b.start((20, 20), 0.0)
+    b.hear(third)  # the first two were lost
+    assert set(b.heard) == set(a.visited)
+    assert b.hear(second).fresh == [] and b.hear(third).ignored == "duplicate"
+
+
+def test_a_long_cumulative_history_goes_out_in_pages(grid, policy):
+    """Beyond max_cells a message holds the newest half and one page of the older cells, in turn."""
+    m = BoatMission.with_policy(grid, 0, policy, SEED, comm_period=1, cumulative=True, max_cells=10)
+    msgs = [decode_visits(x) for x in drive(m, (12, 12), 120)]
+    own = list(dict.fromkeys(m.visited))
+    assert len(own) > 30 and all(len(x.cells) <= 10 for x in msgs)
+    assert msgs[-1].cells[-5:] == own[-5:]
+    pages = []
+    for seq in range(-(-(len(own) - 5) // 5)):  # a round of pages of a boat that stopped sampling (held, done)
+        m.seq = seq
+        pages.append(m._own_cells())
+    assert {c for p in pages for c in p} == set(own) and all(p[-5:] == own[-5:] for p in pages)
+    with pytest.raises(MissionError, match="max_cells"):
+        BoatMission.with_policy(grid, 0, policy, SEED, max_cells=1)
+
+
+def test_journal_samples_carry_the_boats_wall_time(grid, policy, tmp_path):
+    clock = iter(range(1000, 2000))
+    m = BoatMission.with_policy(grid, 0, policy, SEED, wall_clock=lambda: float(next(clock)))
+    m.open_journal(str(tmp_path / "j"), m.journal_header(SEED, policy, False, "boat0"))
+    drive(m, (3, 3), 3)
+    state, _ = read_journal(tmp_path / "j")
+    assert [s.wall for s in state.samples] == [1000.0, 1001.0, 1002.0, 1003.0]
+    assert [s.mission_time for s in state.samples] == [0.0, 1.0, 2.0, 3.0]

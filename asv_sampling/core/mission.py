@@ -16,6 +16,15 @@ Broadcast schedule: instants are the step indices t > 0 with t % k == 0 (k = ``c
 something at an instant when it has new cells (or extras): one message, the next ``seq``. A boat that was
 stopped between a sample and its broadcast (a crash) broadcasts at its next chance: the rule is "an instant
 passed since the last broadcast", not "t is an instant".
+
+What a broadcast carries: by default the cells sampled since the last broadcast (an *increment*: the paper's
+scheme, what the experiments measure). With ``cumulative`` (a fleet on a real radio, ``docs/DEPLOY.md``) every
+broadcast carries all of the boat's own distinct cells (up to ``max_cells``: beyond, the newest half and a
+round-robin page of the older ones) and always its position, so a lost, late or repeated message changes nothing
+once the next one arrives. Receivers need no change: they keep only cells new to them (a set union: idempotent,
+order-free) and drop a repeated ``(sender, seq)``. With no message lost a cumulative team makes exactly the
+decisions of an incremental one (the same cells reach the same boats at the same instants; a position more in a
+message is read only by brains that already send one), which ``test_mission`` checks for every method.
 """
 
 from __future__ import annotations
@@ -24,7 +33,7 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -38,6 +47,8 @@ from .journal import Journal, JournalState, read_journal
 from .online import PolicyBrain
 from .policy import Policy
 from .team_model import Roster
+
+MAX_CELLS = 800  # cells per cumulative broadcast: ~1-1.4 bytes each, so a message stays one 1400-byte datagram
 
 
 class MissionError(ValueError):
@@ -80,6 +91,8 @@ class BoatMission:
     ``keep_heard``: remember which cells were heard (journal, status, a new prior that must not resurrect them).
     The simulator switches it off: its beliefs are the same without the bookkeeping, which for 100-boat teams
     costs more than the decisions. ``n_boats`` > 0 refuses messages from boat indices outside the fleet.
+    ``cumulative`` / ``max_cells``: what a broadcast carries (module docstring). ``wall_clock``: the boat's
+    UTC clock, stamped on every journaled sample (``wall``) for a merge of the boats' own records.
     """
 
     def __init__(
@@ -93,6 +106,9 @@ class BoatMission:
         gossip: bool = False,
         keep_heard: bool = True,
         arrival_radius: float = 1.0,
+        cumulative: bool = False,
+        max_cells: int = MAX_CELLS,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.grid = grid
         self.brain = brain
@@ -103,6 +119,11 @@ class BoatMission:
         self.gossip = gossip
         self.keep_heard = keep_heard
         self.arrival_radius = float(arrival_radius)
+        self.cumulative = bool(cumulative)
+        if int(max_cells) < 2:
+            raise MissionError(f"max_cells must be >= 2, got {max_cells!r}")
+        self.max_cells = int(max_cells)
+        self.wall_clock = wall_clock  # UTC epoch seconds of this boat's clock (the journal's ``wall``)
         self.journal: Journal | None = None
         self.visited: list[Cell] = []
         self.stamps: list[float] = []  # time of each sample (ROS seconds in the node, the step in the simulator)
@@ -149,10 +170,13 @@ class BoatMission:
         """
         return cls(grid, make_brain(method, grid, index, roster, policy, method_options), **options)
 
-    def configure(self, *, comm_period: int, horizon: int | None, n_boats: int, arrival_radius: float) -> None:
+    def configure(self, *, comm_period: int, horizon: int | None, n_boats: int, arrival_radius: float,
+                  cumulative: bool | None = None) -> None:
         """Settings a running mission may change (the planner's run-time parameters)."""
         self.comm_period, self.horizon = int(comm_period), horizon
         self.n_boats, self.arrival_radius = int(n_boats), float(arrival_radius)
+        if cumulative is not None:
+            self.cumulative = bool(cumulative)
 
     # --- the boat's own samples ------------------------------------------------------------------------
     @property
@@ -227,7 +251,7 @@ class BoatMission:
             rng = self.brain.rng
             self.journal.record_sample(
                 cell, t, t - self.stamps[0], self.decisions, self.brain.heading,
-                rng.bit_generator.state if rng is not None else None, gained, value,
+                rng.bit_generator.state if rng is not None else None, gained, value, self.wall_clock(),
             )
         return gained
 
@@ -268,13 +292,15 @@ class BoatMission:
         if not self.broadcast_due(t):
             return None
         self.last_broadcast_t = t
-        cells = list(dict.fromkeys(self.outbox))
+        cells = self._own_cells() if self.cumulative else list(dict.fromkeys(self.outbox))
         if self.gossip:
             cells = [c for c in dict.fromkeys(cells + self._forward) if c not in self._sent]
             self._sent.update(cells)
             self._forward.clear()
         self.outbox.clear()
         extra = self.brain.extras()
+        if self.cumulative and self.visited:
+            extra.setdefault("position", self.cell)  # a rehearsal's range gate reads it (nodes/boat_radio.py)
         if not cells and not extra:
             return None
         data = encode_visits(self.index, self.seq, cells, **extra)
@@ -282,6 +308,18 @@ class BoatMission:
             self.journal.record_broadcast(self.seq, t)
         self.seq += 1
         return data
+
+    def _own_cells(self) -> list[Cell]:
+        """A cumulative broadcast's cells: every own distinct cell in visit order, or, beyond ``max_cells``, the
+        newest half of them and page ``seq % pages`` of the older ones (every cell goes out every ``pages``
+        broadcasts)."""
+        own = list(dict.fromkeys(self.visited))
+        if len(own) <= self.max_cells:
+            return own
+        recent = self.max_cells // 2
+        older, size = own[:-recent], self.max_cells - recent
+        page = self.seq % -(-len(older) // size)
+        return older[page * size:(page + 1) * size] + own[-recent:]
 
     def drop_outbox(self) -> int:
         """The boat failed: its unsent visits are lost. Returns how many distinct cells were dropped."""

@@ -211,6 +211,7 @@ def simulate_team(
     keep_brains: bool = False,
     lookahead: LookaheadConfig | None = None,
     coordination: CoordinationSettings | None = None,
+    cumulative: bool = False,
 ) -> TeamResult:
     """Run K online boats for ``horizon`` steps (module docstring); returns paths, traffic and metrics.
 
@@ -222,7 +223,9 @@ def simulate_team(
     final state (their beliefs) for inspection. ``lookahead``: rollout settings of ``lookahead`` boats;
     ``coordination``: failure and trust rules of model-based boats (``coordinated``, ``lookahead``,
     ``maxima``; their range and period are the channel's). Methods: ``core.brains``; the full-information
-    references (``sequential``, ``greedy``, ...) share one model and send nothing.
+    references (``sequential``, ``greedy``, ...) share one model and send nothing. ``cumulative``: every
+    broadcast carries the boat's whole visited set (``BoatMission``; what a fleet on a real radio sends, so a
+    lost message is repaired by the next one); without loss the paths are the same as with increments.
     """
     if method not in METHODS:
         raise TeamError(f"method {method!r} is not one of {METHODS}")
@@ -263,7 +266,8 @@ def simulate_team(
         raise TeamError(str(exc)) from None
     talk = channel.enabled and method not in REFERENCES
     missions = [
-        BoatMission(grid, b, comm_period=comm_period, gossip=gossip, keep_heard=False) for b in brains
+        BoatMission(grid, b, comm_period=comm_period, gossip=gossip, keep_heard=False, cumulative=cumulative)
+        for b in brains
     ]
 
     paths = np.empty((n, h_steps + 1, 2), dtype=np.int64)

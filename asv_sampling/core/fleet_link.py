@@ -1,0 +1,156 @@
+"""One boat's link to the fleet over a real radio, without ROS: what its radio node sends, repeats and passes on.
+
+Why here, in the pure core: a fleet on the water has no central relay. Each boat's radio node
+(``nodes/boat_radio.py``) is its only participant on the fleet's DDS domain; it carries the planner's visit
+broadcasts to the teammates and theirs back to the planner. What it decides (what to repeat and when, what to
+pass on, the rehearsal's range gate, the counters) is this module's, so a test drives it with a made-up clock.
+
+- **Out**: the planner's broadcasts are cumulative (``BoatMission(cumulative=True)``: the boat's whole visited
+  set and its latest state), so the newest one supersedes every older one. The link sends each as it comes and
+  repeats the newest every ``digest_period`` seconds, and at once when a new reader appears on the fleet topic (a
+  teammate that booted late or rebooted, a healed partition, the shore coming back). Nothing sent during a
+  partition is needed afterwards: the first message heard after it holds everything.
+- **In**: every teammate message is passed to the planner once per ``(sender, seq)`` (a repeat heard again is
+  dropped here, not logged by the planner); own messages, senders outside the fleet and junk are dropped and
+  counted. The planner's own rules (``BoatMission.hear``) still apply: set union, duplicates harmless.
+- **Range gate** (rehearsals only: physically the radio is the gate): a message whose sender ``position`` is
+  farther than ``range_cells`` from this boat's own cell is dropped, by the same disk rule as the simulator
+  (``core.radio.within_range``). A message without a position, or before this boat knows its cell, passes.
+
+Times are the caller's seconds (the radio node's clock: mission time in a rehearsal, UTC on a real boat).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from .comms import CommsError, VisitMessage, decode_visits
+from .grid import Cell
+from .radio import within_range
+
+LINK_COUNTERS = (
+    "sent_messages",  # visit messages this boat put on the fleet topic (first sends and repeats)
+    "sent_bytes",  # their payload bytes
+    "repeats",  # of which repeats of the newest broadcast
+    "heard_messages",  # visit messages heard on the fleet topic (own and repeats included)
+    "heard_bytes",
+    "passed",  # teammate messages passed on to the planner
+    "own",  # own messages heard back
+    "duplicate",  # a (sender, seq) passed on before
+    "out_of_range",  # dropped by the rehearsal's range gate
+    "unknown_sender",  # sender index outside the fleet
+    "junk",  # not a visits message
+)
+
+
+@dataclass
+class Verdict:
+    """What :meth:`FleetLink.hear` decided about one message: pass it on (``message`` set) or why not."""
+
+    reason: str  # "passed" or a LINK_COUNTERS drop reason
+    message: VisitMessage | None = None
+    error: str = ""  # the codec's error for junk
+
+    @property
+    def passed(self) -> bool:
+        return self.reason == "passed"
+
+
+@dataclass
+class FleetLink:
+    """The visits side of one boat's fleet link (module docstring).
+
+    ``boat``: this boat's index; ``n_boats``: the fleet size (senders at or above it are refused);
+    ``digest_period``: seconds between repeats of the newest broadcast (<= 0: never repeat);
+    ``range_cells``: the rehearsal's range gate in cells (None: no gate).
+    """
+
+    boat: int
+    n_boats: int
+    digest_period: float = 30.0
+    range_cells: float | None = None
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(LINK_COUNTERS, 0))
+    latest: bytes | None = None  # the newest own broadcast
+    last_sent: float = -math.inf  # when anything was last sent
+    own_cell: Cell | None = None  # this boat's cell now (the gate's centre)
+    _passed: set[tuple[int, int]] = field(default_factory=set)
+    _first_sent: float | None = None
+
+    # --- out ------------------------------------------------------------------------------------------------
+    def send(self, data: bytes, now: float) -> bytes:
+        """The planner's new broadcast: remember it as the newest and send it now."""
+        self.latest = bytes(data)
+        return self._sent(self.latest, now, repeat=False)
+
+    def repeat_due(self, now: float) -> bytes | None:
+        """The newest broadcast again when ``digest_period`` passed since anything was sent, else None."""
+        if self.latest is None or self.digest_period <= 0 or now - self.last_sent < self.digest_period:
+            return None
+        return self._sent(self.latest, now, repeat=True)
+
+    def new_reader(self, now: float) -> bytes | None:
+        """A reader appeared on the fleet topic: the newest broadcast at once (None before the first)."""
+        return None if self.latest is None else self._sent(self.latest, now, repeat=True)
+
+    def _sent(self, data: bytes, now: float, repeat: bool) -> bytes:
+        self.counts["sent_messages"] += 1
+        self.counts["sent_bytes"] += len(data)
+        self.counts["repeats"] += int(repeat)
+        self.last_sent = now
+        if self._first_sent is None:
+            self._first_sent = now
+        return data
+
+    # --- in -------------------------------------------------------------------------------------------------
+    def hear(self, data: bytes) -> Verdict:
+        """One message from the fleet topic: pass it on to the planner, or the reason it is dropped (counted)."""
+        self.counts["heard_messages"] += 1
+        self.counts["heard_bytes"] += len(data)
+        try:
+            msg = decode_visits(data)
+        except CommsError as exc:
+            return self._drop("junk", error=str(exc))
+        if msg.sender == self.boat:
+            return self._drop("own")
+        if msg.sender >= self.n_boats:
+            return self._drop("unknown_sender")
+        key = (msg.sender, msg.seq)
+        if key in self._passed:
+            return self._drop("duplicate")
+        if not self.in_range(msg.position):
+            return self._drop("out_of_range")  # not remembered: heard again in range, it passes
+        self._passed.add(key)
+        self.counts["passed"] += 1
+        return Verdict("passed", msg)
+
+    def in_range(self, position: Cell | None) -> bool:
+        """The gate: within ``range_cells`` of this boat's cell (True without a gate, a position or a cell)."""
+        if self.range_cells is None or position is None or self.own_cell is None:
+            return True
+        d = math.hypot(position[0] - self.own_cell[0], position[1] - self.own_cell[1])
+        return bool(within_range(d, self.range_cells))
+
+    def _drop(self, reason: str, error: str = "") -> Verdict:
+        self.counts[reason] += 1
+        return Verdict(reason, error=error)
+
+    # --- figures --------------------------------------------------------------------------------------------
+    def stats(self, now: float) -> dict[str, Any]:
+        """The counters, and the sent bytes per second since the first send (what the radio budget counts)."""
+        span = now - self._first_sent if self._first_sent is not None else 0.0
+        rate = self.counts["sent_bytes"] / span if span > 0 else 0.0
+        return {**self.counts, "sent_bytes_per_s": rate, "since": self._first_sent, "time": now}
+
+
+def status_summary(status: dict[str, Any], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The few fields of a planner status (docs/ARCHITECTURE.md) a boat tells the shore, about 200 bytes of JSON
+    whatever the mission's length (the status itself carries every visited cell)."""
+    visited = status.get("visited") or []
+    out = {k: status.get(k) for k in ("boat", "name", "state", "reason", "samples", "horizon", "heard",
+                                      "messages_sent", "mission_time", "lifecycle")}
+    out["cell"] = visited[-1] if visited else None
+    out["collected"] = round(float(status.get("collected", 0.0)), 6)
+    out.update(extra or {})
+    return out

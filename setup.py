@@ -24,6 +24,9 @@ EXECUTABLES = {
     "mavlink_bridge": "asv_sampling.nodes.mavlink_bridge:main",
     "mission_recorder": "asv_sampling.nodes.mission_recorder:main",
     "sensor_sim": "asv_sampling.nodes.sensor_sim:main",
+    "boat_radio": "asv_sampling.nodes.boat_radio:main",
+    "boat_recorder": "asv_sampling.nodes.boat_recorder:main",
+    "shore_station": "asv_sampling.nodes.shore_station:main",
 }
 
 setup(

@@ -22,3 +22,7 @@
     comm_range: -1.0           # the fleet radio's range, fraction of D_max (-1: unset)
     comm_range_m: -1.0         # ... or metres, which win when set (both -1: unlimited)
     decision_budget_ms: 40.0   # wall-clock budget of one lookahead decision (0 = the full rollout count)
+    cumulative: false          # broadcasts carry the boat's whole visited set (a fleet on a real radio: docs/DEPLOY.md)
+    fleet_id: ""               # the fleet file's identity, written in the journal header (fleet_mission --boat)
+    time_scale: 1.0            # mission seconds per wall second of this boat's clock, for the journal header
+    wall_clock_offset: 0.0     # rehearsals: seconds added to this computer's UTC clock (journal wall stamps)

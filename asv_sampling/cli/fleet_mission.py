@@ -5,6 +5,10 @@ launch file would start them; simulated time comes from ``sim_clock`` (/clock, e
 so the built-in default (3 boats, config/fields/demo_bay.npz: 40x40 cells of 5 m, 20 % range, 80 samples,
 2 m/s boats, x10 time) finishes in about a minute of wall time. Outputs in --out: report.json, paths.png,
 rewards.png, bag/ (rosbag2, MCAP unless --storage sqlite3), fleet.json (the resolved description), params/, logs/, journal/.
+
+A fleet on the water (docs/DEPLOY.md): ``--boat N`` starts only boat N's nodes on this computer (its map from the
+fleet file, its planner, simulator or MAVLink bridge, its radio node and its recorder) and exits 0 when that boat's
+mission is done; ``--shore`` starts the optional shore station. Every computer carries the same fleet file.
 """
 
 from __future__ import annotations
@@ -61,8 +65,81 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="rosbag2 storage of bag/ (%(default)s: Jazzy's default, opened by Foxglove; or sqlite3)")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
-    p.add_argument("--out", metavar="DIR", help="output folder (default: fleet_mission_out/<date-time>)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: fleet_mission_out/<date-time>); with "
+                   "--boat the boat's records folder, the same one again to resume a restarted boat")
+    one = p.add_argument_group("one computer of a fleet on a real radio (docs/DEPLOY.md)")
+    where = one.add_mutually_exclusive_group()
+    where.add_argument("--boat", metavar="N", help="start only boat N (name or index) on this computer")
+    where.add_argument("--shore", action="store_true", help="start the shore station on this computer")
+    one.add_argument("--clock-offset", type=float, default=0.0, metavar="S",
+                     help="rehearsals: this computer's clock runs S seconds ahead (--boat)")
+    one.add_argument("--monitor-only", action="store_true", help="--shore without a command key: watch only")
+    one.add_argument("--no-start", action="store_true", help="--shore: do not send the start at once (the "
+                     "boats start at start_at, or on `ros2 service call /fleet/start std_srvs/srv/Trigger`)")
     return p
+
+
+MISSION_OVERRIDES = ("scoremap", "boats", "comm_range", "comm_range_m", "comm_period", "horizon", "seed", "start",
+                     "dock", "autopilot", "method", "connections", "loss", "fail_at", "time_scale", "time_limit",
+                     "truth")
+
+
+def _one_computer(args: argparse.Namespace) -> int:
+    """--boat N / --shore: this computer's part of the fleet (fleet/bringup.py)."""
+    given = [f"--{k.replace('_', '-')}" for k in MISSION_OVERRIDES if getattr(args, k) not in (None, [], False)]
+    try:
+        if given:
+            raise FleetConfigError(f"command line: {', '.join(given)} cannot be used with --boat / --shore: every "
+                                   "computer must carry the same fleet file, so put them in it")
+        fleet = load_fleet(args.config)
+        from ..fleet.placement import load_field, with_starts
+        from ..fleet.processes import (
+            BOAT_RECORDER,
+            SHORE_STATION,
+            build_boat_processes,
+            build_shore_processes,
+            find_boat,
+        )
+
+        grid = load_field(fleet)
+        fleet = with_starts(fleet, grid)
+        if args.shore:
+            computer = "shore"
+            out = Path(args.out) if args.out else Path("fleet_mission_out") / f"shore-{time.strftime('%Y%m%d-%H%M%S')}"
+            specs = build_shore_processes(fleet, out, monitor_only=args.monitor_only, send_start=not args.no_start,
+                                          record=not args.no_bag)
+            main_node = SHORE_STATION
+        else:
+            computer = find_boat(fleet, args.boat).name
+            out = Path(args.out) if args.out else Path("fleet_mission_out") / computer
+            specs = build_boat_processes(fleet, computer, out, grid, clock_offset=args.clock_offset,
+                                         record=not args.no_bag, storage=args.storage)
+            main_node = BOAT_RECORDER
+    except FleetConfigError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    if not args.shore:
+        try:
+            warm_planner_kernels(fleet, lambda line: print(line, flush=True))
+        except KeyboardInterrupt:
+            return 130
+    from ..fleet.bringup import ComputerRunner
+
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        print(f"{PROG}: {signal.Signals(signum).name}: stopping {computer}, writing its records", file=sys.stderr,
+              flush=True)
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    code = ComputerRunner(fleet, computer, specs, out, main_node, log=lambda s: print(s, flush=True),
+                          stop_event=stop).run()
+    print(f"{PROG}: {computer}: records in {out}" + ("" if code == 0 else f" (exit {code})"), flush=True)
+    return code
 
 
 def _fail_at(items: list[str]) -> dict[str, float] | None:
@@ -113,6 +190,8 @@ def warm_planner_kernels(fleet: FleetConfig, log: Callable[[str], None] = print)
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.boat is not None or args.shore:
+        return _one_computer(args)
     try:
         overrides = {
             "scoremap": args.scoremap,

@@ -23,6 +23,7 @@ What it publishes goes through :class:`Outputs` (the node's publishers and logge
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -79,6 +80,14 @@ class PlannerSettings:
     decision_budget_ms: float | None
     journal_path: str
     name: str
+    cumulative: bool = False
+    fleet_id: str = ""
+    time_scale: float = 1.0
+    wall_clock_offset: float = 0.0
+
+    def wall_clock(self) -> float:
+        """This boat's UTC clock (seconds), as its journal stamps samples."""
+        return time.time() + self.wall_clock_offset
 
     def check_roster(self) -> None:
         """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""
@@ -110,7 +119,7 @@ class PlannerSettings:
     def mission_options(self) -> dict[str, Any]:
         """The settings a running mission may change (``BoatMission.configure``)."""
         return {"comm_period": self.comm_period, "horizon": self.horizon, "n_boats": self.n_boats,
-                "arrival_radius": self.arrival_radius}
+                "arrival_radius": self.arrival_radius, "cumulative": self.cumulative}
 
 
 def same_geometry(a: Grid, b: Grid) -> bool:
@@ -204,6 +213,7 @@ class BoatPlanner:
         s = self.settings
         self.mission = m = BoatMission.with_method(
             s.method, grid, s.boat, s.roster(grid), self.policy, s.method_options(grid), **s.mission_options(),
+            wall_clock=s.wall_clock,
         )
         for visit in self.pending:
             self.hear(visit)
@@ -217,9 +227,12 @@ class BoatPlanner:
                 self._decide()
 
     def journal_header(self) -> dict[str, Any]:
+        """The mission's identity (``BoatMission.journal_header``) and, for a merge of the boats' own records, the
+        fleet's identity, this boat's start on its UTC clock and its time scale (``core/journal.py``)."""
         assert self.mission is not None
         s = self.settings
-        return self.mission.journal_header(s.seed, self.policy, s.greedy, s.name)
+        return {**self.mission.journal_header(s.seed, self.policy, s.greedy, s.name), "fleet_id": s.fleet_id,
+                "start_wall": s.wall_clock(), "time_scale": s.time_scale}
 
     # --- the boat ---------------------------------------------------------------------------------------------
     def pose(self, xy: tuple[float, float], stamp: float) -> None:

@@ -154,3 +154,58 @@ def status_summary(status: dict[str, Any], extra: dict[str, Any] | None = None) 
     out["collected"] = round(float(status.get("collected", 0.0)), 6)
     out.update(extra or {})
     return out
+
+
+ENDED_PHASES = ("done", "failed", "aborted", "time_limit")
+
+
+@dataclass
+class ShoreView:
+    """What the shore station knows of each boat: its latest status summary and when it was heard (wall seconds).
+
+    The shore hears only part of the mission (range, loss, its own absences); the boats' records are the truth.
+    ``silence``: wall seconds unheard before a boat shows as silent.
+    """
+
+    boats: tuple[str, ...]
+    silence: float = 30.0
+    latest: dict[str, dict[str, Any]] = field(default_factory=dict)
+    heard: dict[str, float] = field(default_factory=dict)
+
+    def hear(self, summary: dict[str, Any], now: float) -> str | None:
+        """A boat's summary; returns its name (None for a boat not in the fleet)."""
+        name = summary.get("name")
+        if name not in self.boats:
+            return None
+        self.latest[name], self.heard[name] = summary, now
+        return str(name)
+
+    def phase(self, name: str) -> str:
+        return str(self.latest.get(name, {}).get("phase", "unheard"))
+
+    @property
+    def finished(self) -> bool:
+        """Every boat said its mission ended."""
+        return all(self.phase(n) in ENDED_PHASES for n in self.boats)
+
+    def health(self, name: str, now: float) -> tuple[str, str]:
+        """(level ok|warn|error|stale, message) of one boat as the shore sees it."""
+        s = self.latest.get(name)
+        if s is None:
+            return "stale", "never heard"
+        ago = now - self.heard[name]
+        text = f"{s.get('phase')}: {s.get('samples', 0)}/{(s.get('horizon') or 0) + 1} samples, heard {ago:.0f} s ago"
+        if s.get("phase") in ("failed", "aborted", "time_limit"):
+            return "error", text
+        if ago > self.silence:
+            return "stale", text
+        return ("warn" if s.get("refused_commands") or s.get("phase") == "paused" else "ok"), text
+
+    def line(self, now: float) -> str:
+        """One progress line: every boat's phase, samples and silence."""
+        parts = []
+        for n in self.boats:
+            s = self.latest.get(n)
+            parts.append(f"{n} unheard" if s is None else
+                         f"{n} {s.get('phase')} {s.get('samples', 0)} samples ({now - self.heard[n]:.0f} s ago)")
+        return "; ".join(parts)

@@ -496,6 +496,8 @@ class BoatMission:
             "heard": len(self.heard),
             "decisions": self.decisions,
             "decisions_cut": int(getattr(self.brain, "decisions_cut", 0)),  # lookahead only: cut by the budget
+            "corrections": int(getattr(self.brain, "corrections", 0)),  # coordinated: reports that broke the model
+            "declared_down": len(getattr(self.brain, "declared", ())),  # coordinated: teammates declared failed
             "collected": float(sum(self.gains)),
             "discounted_collected": float(sum(v * gamma**i for i, v in enumerate(self.gains))),
             "values": list(self.values),
@@ -542,6 +544,6 @@ def idle_status(boat: int, failure: str = "") -> dict[str, Any]:
     return {
         "boat": int(boat), "state": "failed" if failure else "waiting_scoremap", "reason": failure, "samples": 0,
         "visited_count": 0, "horizon": None, "waypoint": None, "mission_time": 0.0, "visited": [], "sampled_at": [],
-        "heard": 0, "decisions": 0, "decisions_cut": 0, "collected": 0.0, "discounted_collected": 0.0, "values": [], "messages_sent": 0,
+        "heard": 0, "decisions": 0, "decisions_cut": 0, "corrections": 0, "declared_down": 0, "collected": 0.0, "discounted_collected": 0.0, "values": [], "messages_sent": 0,
         "decision_ms": DecisionTimes().summary(),
     }

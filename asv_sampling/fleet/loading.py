@@ -29,6 +29,8 @@ Pure Python (no rclpy), tested without a ROS graph; ``fleet/placement.py`` puts 
     truth: {field: null, noise_std: 0.0, seed: null}   # rehearsal truth field -> sensor_sim per boat (null: off);
                                     # field: a scoremap file, prior, shifted:DX,DY, perturbed:S or a paper
                                     # distribution (core/truth.py); seed null: the mission seed
+    network: {}                     # a fleet on a real radio: domains, hosts, discovery (fleet/network.py)
+    start_at: null                  # UTC start of every boat, "2025-06-01T08:00:00Z" (fleet/network.py)
     boats:
       - {name: boat0, start: [r, c], theta: FILE, autopilot: sim, connection: "tcp:127.0.0.1:5760"}
 
@@ -63,6 +65,7 @@ from .model import (
     TruthConfig,
     field_error,
 )
+from .network import fleet_id_of, parse_network, parse_start_at
 
 if TYPE_CHECKING:
     from ..core.grid import Cell
@@ -71,7 +74,7 @@ if TYPE_CHECKING:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock", "network", "start_at",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -205,9 +208,12 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     p = Path(path) if path is not None else default_config_path()
     src = str(p)
     try:
-        text = p.read_text()
+        data = p.read_bytes()
+        text = data.decode()
     except OSError as exc:
         raise FleetConfigError(f"{src}: cannot read fleet file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise FleetConfigError(f"{src}: not a text file (byte {exc.start} is not UTF-8)") from None
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -218,7 +224,7 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
         raw = {}
     if not isinstance(raw, Mapping):
         raise FleetConfigError(f"{src}: top level must be a mapping of fields, got {type(raw).__name__}")
-    return fleet_from_dict(raw, src=src, src_dir=p.parent, overrides=overrides)
+    return fleet_from_dict(raw, src=src, src_dir=p.parent, overrides=overrides, fleet_id=fleet_id_of(data))
 
 
 def fleet_from_dict(
@@ -226,8 +232,10 @@ def fleet_from_dict(
     src: str = "<dict>",
     src_dir: Path | None = None,
     overrides: Mapping[str, Any] | None = None,
+    fleet_id: str | None = None,
 ) -> FleetConfig:
-    """Validate a fleet mapping (the YAML's content) plus overrides; see :func:`load_fleet`."""
+    """Validate a fleet mapping (the YAML's content) plus overrides; see :func:`load_fleet`. ``fleet_id``: the
+    fleet file's identity (default: that of the mapping's YAML dump)."""
     ov = {k: v for k, v in (overrides or {}).items() if v is not None}
     _check_keys(src, "the fleet file", raw, _TOP_KEYS)
     field_path = _resolve_file(src_dir, raw.get("field", "fields/demo_bay.npz"), src, "field")
@@ -268,11 +276,16 @@ def fleet_from_dict(
         raise field_error(src, "sim.fail_at", f"names boats not in the fleet: {unknown_fail}")
     if "start" in ov or "dock" in ov:  # an explicit --start (or --dock) beats per-boat starts in the file
         boats = tuple(replace(b, start=None) for b in boats)
+    network = parse_network(src, raw.get("network"), [b.name for b in boats], src_dir)
+    start_at = parse_start_at(src, raw.get("start_at"))
+    if fleet_id is None:
+        fleet_id = fleet_id_of(yaml.safe_dump(dict(raw), sort_keys=True).encode())
     return FleetConfig(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, truth=truth, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
+        planner=planner, truth=truth, network=network, start_at=start_at, fleet_id=fleet_id,
+        source=src, field_source=OVERRIDES if "scoremap" in ov else src,
         start_source=OVERRIDES if ("start" in ov or "dock" in ov) else src,
     )
 

@@ -77,6 +77,52 @@ class TruthConfig:
 
 
 @dataclass(frozen=True)
+class NetworkConfig:
+    """How the fleet's computers talk over the radio (``fleet/network.py`` reads it and makes every process's
+    environment from it; docs/DEPLOY.md explains each setting and its measured cost).
+
+    ``fleet_domain_id``: the DDS domain of the one fleet participant per computer (each boat's radio node, the
+    shore station). ``local_domains``: computer name -> its own DDS domain for everything else on it (LOCALHOST,
+    never on the radio); ``local_domain_id`` for computers not named there. ``hosts``: computer name -> address
+    (every boat, the shore optional): the static peers. ``servers``: (computer, port) of Fast DDS discovery servers
+    (``discovery: server``). ``max_datagram``, ``announce_period``, ``lease``, ``peers_range``: the radio profile
+    of the fleet participant (``peers_range`` None: as many as fleet computers share one address); ``profile``: a
+    Fast DDS XML file instead of the generated one. ``digest_period``: seconds between repeats of a boat's newest
+    broadcast; ``status_period``: wall seconds between status messages to the shore; ``command_period``: seconds
+    between the shore's repeats of an unacknowledged command; ``range_gate``: rehearsals drop messages from
+    farther than comm_range; ``keys``: the key store (None: ``<fleet stem>.keys`` beside the fleet file);
+    ``linger``: seconds a finished boat keeps its radio up for teammates that missed its last broadcast.
+    """
+
+    fleet_domain_id: int = 42
+    local_domain_id: int = 0
+    local_domains: Mapping[str, int] = field(default_factory=dict)
+    discovery: str = "simple"
+    hosts: Mapping[str, str] = field(default_factory=dict)
+    servers: tuple[tuple[str, int], ...] = ()
+    max_datagram: int = 1400
+    announce_period: float = 5.0
+    lease: float = 30.0
+    peers_range: int | None = None
+    profile: str | None = None
+    digest_period: float = 30.0
+    status_period: float = 10.0
+    command_period: float = 2.0
+    range_gate: bool = False
+    keys: str | None = None
+    linger: float = 10.0
+
+    def local_domain(self, computer: str) -> int:
+        return int(self.local_domains.get(computer, self.local_domain_id))
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["local_domains"], d["hosts"] = dict(self.local_domains), dict(self.hosts)
+        d["servers"] = [{"host": h, "port": p} for h, p in self.servers]
+        return d
+
+
+@dataclass(frozen=True)
 class Dock:
     """The fleet's one launch point (``start: dock``): a cell, or a geodetic point that needs a geo_origin.
 
@@ -120,6 +166,9 @@ class FleetConfig:
     lost_after: float = 10.0
     planner: Mapping[str, Any] = field(default_factory=dict)
     truth: TruthConfig = TruthConfig()
+    network: NetworkConfig = NetworkConfig()
+    start_at: float | None = None  # UTC epoch seconds: every boat starts then, with or without the shore
+    fleet_id: str = ""  # the fleet's identity: first 16 hex digits of the SHA-256 of the fleet file's bytes
     source: str = "<defaults>"
     field_source: str = "<defaults>"
     start_source: str = "<defaults>"
@@ -148,6 +197,9 @@ class FleetConfig:
             "lost_after": self.lost_after,
             "planner": dict(self.planner),
             "truth": dict(self.truth.__dict__),
+            "network": self.network.to_dict(),
+            "start_at": self.start_at,
+            "fleet_id": self.fleet_id,
             "boats": [
                 {"name": b.name, "index": b.index, "start": list(b.start) if b.start else None, "theta": b.theta,
                  "autopilot": b.autopilot, "connection": b.connection}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -38,7 +38,9 @@ class ProcessSpec:
     """One process of a mission: a ROS node (``ros=True``) or a plain executable (e.g. the MAVLink simulator).
 
     ``executable`` is the console script (``ros2 run asv_sampling <executable>``), ``module`` the Python module
-    that ``procs.spawn_module`` runs; ``args`` precede any ``--ros-args``.
+    that ``procs.spawn_module`` runs; ``args`` precede any ``--ros-args``. ``env``: variables this process needs
+    beyond its computer's (the fleet participant's radio profile). ``argv``: a program that is not one of ours
+    (the Fast DDS discovery server), run as it is.
     """
 
     name: str
@@ -49,6 +51,8 @@ class ProcessSpec:
     args: tuple[str, ...] = ()
     ros: bool = True
     boat: str | None = None
+    env: Mapping[str, str] = field(default_factory=dict)
+    argv: tuple[str, ...] = ()
 
     @property
     def key(self) -> str:
@@ -118,6 +122,104 @@ def build_processes(
 
 
 _SIM_TIME = {"use_sim_time": True}
+
+
+# --- one computer of a fleet on a real radio (docs/DEPLOY.md) ------------------------------------------------------
+BOAT_RECORDER = "boat_recorder"
+SHORE_STATION = "shore_station"
+
+
+def boat_uses_sim_time(fleet: FleetConfig) -> bool:
+    """A boat runs its own simulated clock (``sim.time_scale`` x wall, from its own start) in a rehearsal; real
+    boats (time scale 1) run on the wall clock: GPS-disciplined UTC, no shared /clock."""
+    return float(fleet.sim.time_scale) != 1.0
+
+
+def find_boat(fleet: FleetConfig, boat: str | int) -> BoatConfig:
+    """Boat ``boat`` (its name or index) of the fleet; FleetConfigError naming the fleet file otherwise."""
+    for b in fleet.boats:
+        if str(boat) in (b.name, str(b.index)):
+            return b
+    raise field_error(fleet.source, "boats", f"has no boat {boat!r} (boats: {', '.join(b.name for b in fleet.boats)})")
+
+
+def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Path, grid: Grid | None = None,
+                         clock_offset: float = 0.0, record: bool = True, storage: str = "mcap") -> list[ProcessSpec]:
+    """Every process of one boat's computer, in start order (docs/DEPLOY.md, "Bring-up"): its scoremap publisher
+    (the map from the fleet file: no shore needed to plan), its own sim_clock in a rehearsal, its simulator or
+    MAVLink chain, sensor_sim with a ``truth`` field, its planner (cumulative broadcasts, journal in
+    ``out_dir/journal``), its radio node (the computer's one fleet participant) and its recorder (``out_dir``),
+    whose exit ends the boat's bring-up. Lifecycle nodes start unconfigured: the recorder configures them at once
+    and activates them at the start. ``clock_offset``: a rehearsal's error of this computer's clock, in seconds.
+    """
+    from .network import fleet_process_env, fleet_settings, key_store_path
+
+    if grid is None:
+        grid = load_field(fleet)
+    if any(b.start is None for b in fleet.boats):
+        fleet = with_starts(fleet, grid)
+    b = find_boat(fleet, boat)
+    out = Path(out_dir).resolve()
+    sim_time = boat_uses_sim_time(fleet)
+    clock = {"use_sim_time": sim_time}
+    specs = [replace(_scoremap_publisher(fleet), parameters={**_scoremap_publisher(fleet).parameters, **clock})]
+    if sim_time:
+        specs.append(ProcessSpec("sim_clock", "sim_clock", f"{PKG}.nodes.sim_clock", parameters={
+            "time_scale": float(fleet.sim.time_scale), "rate": float(fleet.sim.clock_rate), "autostart": False}))
+    for spec in _autopilot_chain(fleet, b, grid):
+        own = {**spec.parameters, **clock} if spec.ros else {}
+        if spec.executable == "mavlink_bridge":
+            own["autostart"] = False
+        specs.append(replace(spec, parameters=own))
+    if fleet.truth.field is not None:
+        specs.append(replace(_sensor_sim(fleet, b), parameters={**_sensor_sim(fleet, b).parameters, **clock}))
+    planner = {**planner_parameters(fleet, b, out / "journal"), **clock, "autostart": False, "cumulative": True,
+               "fleet_id": fleet.fleet_id, "time_scale": float(fleet.sim.time_scale),
+               "wall_clock_offset": float(clock_offset)}
+    specs.append(ProcessSpec("planner", "planner", f"{PKG}.nodes.planner", f"/{b.name}", parameters=planner,
+                             boat=b.name))
+    net = fleet.network
+    radio = {"boat_index": b.index, "n_boats": fleet.n_boats, **fleet_settings(fleet),
+             "digest_period": float(net.digest_period), "status_period": float(net.status_period),
+             "range_gate": bool(net.range_gate),
+             "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
+             "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
+             "fleet_id": fleet.fleet_id, "keys": str(key_store_path(fleet)),
+             "command_state": str(out / "commands.json"), **clock}
+    specs.append(ProcessSpec("boat_radio", "boat_radio", f"{PKG}.nodes.boat_radio", f"/{b.name}", parameters=radio,
+                             boat=b.name, env=fleet_process_env(out / "params" / "fleet_radio.xml")))
+    specs += _discovery_servers(fleet, b.name)
+    specs.append(ProcessSpec(BOAT_RECORDER, BOAT_RECORDER, f"{PKG}.nodes.boat_recorder", f"/{b.name}", parameters={
+        "fleet_file": str(Path(fleet.source).resolve()), "boat": b.name, "out_dir": str(out),
+        "clock_offset": float(clock_offset), "record": bool(record), "storage": storage}, boat=b.name))
+    return specs
+
+
+def build_shore_processes(fleet: FleetConfig, out_dir: str | Path, *, monitor_only: bool = False,
+                          send_start: bool = True, record: bool = True) -> list[ProcessSpec]:
+    """The shore station's processes: a discovery server if the shore hosts one, then the shore station node (the
+    shore computer's one fleet participant; its services and displays on the shore's own domain)."""
+    from .network import fleet_process_env, fleet_settings, key_store_path
+
+    out = Path(out_dir).resolve()
+    net = fleet.network
+    params = {**fleet_settings(fleet), "fleet_file": str(Path(fleet.source).resolve()), "out_dir": str(out),
+              "keys": str(key_store_path(fleet)), "command_period": float(net.command_period),
+              "monitor_only": bool(monitor_only), "send_start": bool(send_start), "record": bool(record)}
+    return [*_discovery_servers(fleet, "shore"),
+            ProcessSpec(SHORE_STATION, SHORE_STATION, f"{PKG}.nodes.shore_station", parameters=params,
+                        env=fleet_process_env(out / "params" / "fleet_radio.xml"))]
+
+
+def _discovery_servers(fleet: FleetConfig, computer: str) -> list[ProcessSpec]:
+    import sys
+
+    from .network import discovery_server_argv
+
+    exe = str(Path(sys.prefix) / "bin" / "fast-discovery-server")  # shipped by the ros_fastrtps wheel
+    return [ProcessSpec(f"discovery_server{i}", "fast-discovery-server", "", argv=tuple(argv), ros=False,
+                        env={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+            for i, argv in enumerate(discovery_server_argv(fleet, computer, exe))]
 
 
 def _scoremap_publisher(fleet: FleetConfig) -> ProcessSpec:

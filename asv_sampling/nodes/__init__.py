@@ -19,7 +19,7 @@ from typing import Any
 
 NODE_EXECUTABLES = frozenset(
     {"planner", "scoremap_publisher", "comms_emulator", "kinematic_sim", "sim_clock", "mavlink_bridge",
-     "mission_recorder", "sensor_sim"}
+     "mission_recorder", "sensor_sim", "boat_radio", "boat_recorder", "shore_station"}
 )
 # Nodes built on nodes/lifecycle.ManagedNode (they take ``autostart``); add a node here when it becomes one.
 LIFECYCLE_NODES = frozenset({"sim_clock", "planner", "mavlink_bridge"})

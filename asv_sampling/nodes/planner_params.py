@@ -71,6 +71,14 @@ SPECS = (
               _metres_or_unset, read_only=True),
     ParamSpec("decision_budget_ms", 40.0, "wall-clock budget of one lookahead decision (0 = always the full "
               "rollout count, as in simulation)", check.non_negative, read_only=True),
+    ParamSpec("cumulative", False, "every broadcast carries the boat's whole visited set and its position, so a "
+              "lost message is repaired by the next (a fleet on a real radio, docs/DEPLOY.md)", read_only=True),
+    ParamSpec("fleet_id", "", "the fleet file's identity (SHA-256 prefix), written in the journal header",
+              read_only=True),
+    ParamSpec("time_scale", 1.0, "mission seconds per wall second of this boat's clock (a rehearsal's sim_clock), "
+              "written in the journal header", check.positive, read_only=True),
+    ParamSpec("wall_clock_offset", 0.0, "seconds added to this computer's UTC clock for the journal's wall stamps "
+              "(rehearsals of clock errors between boats)", read_only=True),
 )
 
 
@@ -86,4 +94,6 @@ def planner_settings(p: dict[str, Any], name: str) -> PlannerSettings:
         comm_range=float(p["comm_range"]) if p["comm_range"] >= 0 else None,
         comm_range_m=float(p["comm_range_m"]) if p["comm_range_m"] >= 0 else None,
         decision_budget_ms=budget if budget > 0 else None, journal_path=str(p["journal_path"]), name=name,
+        cumulative=bool(p["cumulative"]), fleet_id=str(p["fleet_id"]), time_scale=float(p["time_scale"]),
+        wall_clock_offset=float(p["wall_clock_offset"]),
     )

@@ -34,6 +34,15 @@ VEHICLE_STATE = "vehicle_state"
 SENSOR = "sensor"  # sensor_msgs/Temperature: the measured value at the boat (nodes/sensor_sim.py, docs/FIELDS.md)
 WAYPOINT_REACHED = "waypoint_reached"  # PoseStamped, latched: the target the autopilot declared reached
 
+# a fleet on a real radio (docs/DEPLOY.md): the fleet domain's topics (one participant per computer) ...
+FLEET_VISITS = "/fleet/visits"  # UInt8MultiArray: every boat's cumulative broadcasts (core/comms.py bytes)
+FLEET_COMMAND = "/fleet/command"  # UInt8MultiArray: signed shore commands (core/fleet_commands.py)
+FLEET_STATUS = "/fleet/status"  # String JSON: each boat's status summary and acknowledgements, to the shore
+# ... and a boat's local topics between its radio node and its recorder
+BOAT_COMMAND = "fleet_command"  # String JSON: a verified shore command, for the boat recorder to apply
+RADIO_STATS = "radio/stats"  # String JSON: the radio node's counters (messages and bytes sent and heard)
+BOAT_STATE = "boat_state"  # String JSON: the boat recorder's phase (waiting_start, running, paused, ...)
+
 POSE_DEPTH = 10
 SENSOR_DEPTH = 10
 VISITS_DEPTH = 50
@@ -77,3 +86,24 @@ def visits_qos() -> QoSProfile:
 
 def sensor_qos() -> QoSProfile:
     return reliable_qos(SENSOR_DEPTH)
+
+
+def fleet_visits_qos(n_computers: int) -> QoSProfile:
+    """BEST_EFFORT, VOLATILE, KEEP_LAST one per computer: each broadcast supersedes its sender's last (cumulative),
+    so a lost one is repaired by the next, where RELIABLE would add heartbeats, ACKNACKs and seconds of head-of-line
+    delay on a lossy link and still deliver nothing written during a cut longer than the lease (docs/DEPLOY.md).
+    The topic has no key, so every sender shares the reader's history: one slot per computer keeps one of each."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=max(1, int(n_computers)), reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def fleet_command_qos(n_boats: int) -> QoSProfile:
+    """RELIABLE, TRANSIENT_LOCAL: a boat that (re)joins gets the shore's recent commands at once; the shore also
+    repeats each until acknowledged. Depth: a pause and a resume per boat and the two fleet-wide commands."""
+    return latched_qos(2 * max(1, int(n_boats)) + 2)
+
+
+def fleet_status_qos(n_computers: int) -> QoSProfile:
+    """BEST_EFFORT, KEEP_LAST one per boat: the newest status is all the shore wants; the boats keep the rest."""
+    return fleet_visits_qos(n_computers)

@@ -124,10 +124,15 @@ def test_sim_time_stamps_and_start_cell_from_scoremap(probe, ros_env, tmp_path):
     try:
         probe.spin_until(lambda: len(probe.poses) >= 2, 30, "poses on sim time")
         assert _xy(probe.poses[-1][1]) == grid.cell_center((3, 4))
-        probe.spin_until(lambda: len(probe.poses) >= 12, 20, "12 poses")
-        (w0, m0), (w1, m1) = probe.poses[1], probe.poses[-1]
-        s0 = m0.header.stamp.sec + 1e-9 * m0.header.stamp.nanosec
-        s1 = m1.header.stamp.sec + 1e-9 * m1.header.stamp.nanosec
+        # Over a window of ~4 wall seconds (80 simulated): a loaded machine delivers poses in bursts, and over a
+        # short window (12 poses = 0.3 wall s) the burst alone can make the ratio anything.
+        def stamp(m) -> float:
+            return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+        first = probe.poses[1]
+        probe.spin_until(lambda: stamp(probe.poses[-1][1]) - stamp(first[1]) >= 80.0, 30, "80 simulated seconds")
+        (w0, m0), (w1, m1) = first, probe.poses[-1]
+        s0, s1 = stamp(m0), stamp(m1)
         ratio = (s1 - s0) / (w1 - w0)
         assert 10.0 < ratio < 30.0  # simulated seconds per wall second ~ time_scale
         assert s1 < 1e6  # sim time starts at 0, not at the epoch

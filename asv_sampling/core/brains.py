@@ -9,7 +9,10 @@ Methods (``METHODS``):
 - ``maxima`` — multi-robot maxima search with the same roster and model (claims predicted, not only heard);
 - ``maxima_paper`` — the paper's maxima baseline: claims travel only in broadcasts (boats from one start chase
   the same maximum until they hear each other);
-- ``random`` — uniform random walk; ``shaping`` — the paper's Eq. 6 reward shaping.
+- ``random`` — uniform random walk; ``shaping`` — the paper's Eq. 6 reward shaping;
+- ``adaptive:METHOD`` (METHOD in ``core.adaptive.ADAPTIVE_BASES``) — METHOD's brain on the posterior belief
+  (the prior corrected by the measurements, ``core.adaptive``);
+- ``gp_ucb`` — no prior: GP-UCB targets of the measurements alone (``core.gp_ucb``), the adaptive IPP baseline.
 
 Full-information references, simulator only (``REFERENCES``; one team model shared by all boats, so they need
 no messages and a single boat cannot run them): ``sequential`` (θ), ``greedy`` (one-step greedy),
@@ -24,8 +27,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .adaptive import ADAPTIVE_BASES, PREFIX, AdaptiveBrain, AdaptiveSettings
 from .coordination import CoordinatedBrain, CoordinationSettings, Roster, SharedBrain, TeamModel
 from .features import Belief
+from .gp_ucb import GPUCBBrain, GPUCBSettings
 from .grid import Grid
 from .lookahead import LookaheadConfig
 from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
@@ -36,8 +41,11 @@ REFERENCE_KINDS = {"sequential": "policy", "greedy": "greedy", "sequential_maxim
                    "sequential_lookahead": "lookahead"}
 REFERENCES = tuple(REFERENCE_KINDS)
 ONLINE = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping")
-METHODS = ONLINE + REFERENCES
+ADAPTIVE = tuple(PREFIX + m for m in ADAPTIVE_BASES)
+METHODS = ONLINE + REFERENCES + ADAPTIVE + ("gp_ucb",)
+MEASURING = ADAPTIVE + ("gp_ucb",)  # methods that plan on measured values (their boats need a sensor)
 NEEDS_THETA = ("policy", "coordinated", "lookahead", "shaping", "sequential", "sequential_lookahead")
+NEEDS_THETA += tuple(PREFIX + m for m in ADAPTIVE_BASES if m in NEEDS_THETA)
 
 
 class MethodError(ValueError):
@@ -58,6 +66,8 @@ class MethodOptions:
     horizon: int | None = None
     lookahead: LookaheadConfig = field(default_factory=LookaheadConfig)
     coordination: CoordinationSettings = field(default_factory=CoordinationSettings)
+    adaptive: AdaptiveSettings = field(default_factory=AdaptiveSettings)
+    gp_ucb: GPUCBSettings = field(default_factory=GPUCBSettings)
 
 
 def check_method(method: str) -> str:
@@ -113,6 +123,15 @@ def make_brain(
     if not 0 <= int(index) < n:
         raise MethodError(f"boat index {index} is not in the roster of {n} boats")
     i = int(index)
+    if method.startswith(PREFIX):
+        base = method[len(PREFIX):]
+        inner = make_brain(base, grid, i, roster, policy, opts, belief=belief, memo=memo)
+        sync = opts.adaptive.sync
+        synced = sync == "instant" or (sync == "auto" and base in MODELLED and n > 1)
+        post_memo = memo.setdefault("posterior", {}) if memo is not None else None
+        return AdaptiveBrain(inner, grid, opts.adaptive, synced=synced, memo=post_memo)
+    if method == "gp_ucb":
+        return GPUCBBrain(grid, i, roster.starts, opts.gp_ucb, adaptive=opts.adaptive)
     start, heading = roster.starts[i], roster.headings[i]
     if method == "maxima_paper":
         labels = components(grid)

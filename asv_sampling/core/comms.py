@@ -27,8 +27,22 @@ fields, appended after the target in flag-bit order. S also covers the intent ce
     bit 6  varint D, D x varint   down: the boat indices the sender believes have failed, ascending, as
                         deltas from the previous index + 1 (the first from 0)
 
-:func:`encode_visits` writes version 1 whenever the message holds only version-1 fields (so a plain
-broadcast is byte-for-byte what it always was) and version 2 otherwise; :func:`decode_visits` reads both.
+Version 3 (adaptive boats, ``core.adaptive``): version 2 plus the values measured at the cells, after ``down``::
+
+    bit 7  zigzag q        the value quantum is 2**q (units of the measurements; q = -10 for a unit-peak field)
+           varint M        how many of the N cells carry a value
+           [ceil(N/8) B]   when M < N: presence bitmap, bit i % 8 of byte i // 8 set = cell i has a value
+           M x zigzag      value codes round(v / 2**q), deltas chained from 0, in cell order
+
+The quantisation error is at most half a quantum (2**q / 2; uniform, standard deviation 2**q / sqrt(12)): with
+the default quantum of 1/1024 of the prior's peak that is 0.05 % of the peak, 0.03 % standard deviation, far below
+any sensor's noise. Values along a path are smooth, so most deltas take one byte: a message of ten cells grows
+by about 13 bytes (2.6 bytes per cell in all; ~100 bit/s per boat at a broadcast per second, against a ~20
+kbit/s radio).
+
+:func:`encode_visits` writes the lowest version that carries what is given: version 1 when the message holds only
+version-1 fields (so a plain broadcast is byte-for-byte what it always was), version 2 with any later field but
+values, version 3 with values; :func:`decode_visits` reads all three.
 Cells keep the sender's order (a boat's consecutive visits are neighbours, so most deltas are +-1 or +-S:
 one or two bytes per cell). Anything truncated, over-long, of an unknown version, with unknown flags or
 trailing bytes raises :class:`CommsError`.
@@ -42,6 +56,7 @@ means no communication at all, even between boats on the same cell. Range, liven
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -51,8 +66,8 @@ import numpy as np
 from .grid import Cell, Grid
 from .radio import RadioError, RadioModel, RadioSettings, within_range
 
-WIRE_VERSION = 2  # the newest version written; 1 is still written for plain messages and read
-WIRE_VERSIONS = (1, 2)
+WIRE_VERSION = 3  # the newest version written; 1 and 2 are still written for messages without values, and read
+WIRE_VERSIONS = (1, 2, 3)
 FLAG_POSITION = 0x01
 FLAG_TARGET = 0x02
 FLAG_STEP = 0x04
@@ -60,8 +75,10 @@ FLAG_HEADING = 0x08
 FLAG_DECISIONS = 0x10
 FLAG_INTENTS = 0x20
 FLAG_DOWN = 0x40
+FLAG_VALUES = 0x80
 _V1_FLAGS = FLAG_POSITION | FLAG_TARGET
-_KNOWN_FLAGS = {1: _V1_FLAGS, 2: _V1_FLAGS | FLAG_STEP | FLAG_HEADING | FLAG_DECISIONS | FLAG_INTENTS | FLAG_DOWN}
+_V2_FLAGS = _V1_FLAGS | FLAG_STEP | FLAG_HEADING | FLAG_DECISIONS | FLAG_INTENTS | FLAG_DOWN
+_KNOWN_FLAGS = {1: _V1_FLAGS, 2: _V2_FLAGS, 3: _V2_FLAGS | FLAG_VALUES}
 _MAX_VARINT_BYTES = 10  # 64-bit values
 
 
@@ -73,7 +90,8 @@ class CommsError(ValueError):
 class VisitMessage:
     """One decoded broadcast: the sender's newly visited cells, optionally its state, claim and intents.
 
-    Version-2 fields (``step`` ... ``down``) are None / empty in a version-1 message.
+    Version-2 fields (``step`` ... ``down``) are None / empty in a version-1 message; ``values`` (version 3) is
+    empty or one entry per cell (None where the cell has no value), ``value_exponent`` its quantum 2**q.
     """
 
     sender: int
@@ -87,6 +105,8 @@ class VisitMessage:
     intents: tuple[Cell, ...] = ()
     down: tuple[int, ...] = ()
     version: int = 1
+    values: tuple[float | None, ...] = ()
+    value_exponent: int | None = None
 
     @cached_property
     def cells_array(self) -> np.ndarray:
@@ -164,10 +184,13 @@ def encode_visits(
     decisions: int | None = None,
     intents: Sequence[Cell] | np.ndarray = (),
     down: Sequence[int] = (),
+    values: Sequence[float | None] = (),
+    value_exponent: int = -10,
 ) -> bytes:
     """Compact bytes for one broadcast (format in the module docstring); inverse of :func:`decode_visits`.
 
-    Version 1 when only ``position`` / ``target`` are given, version 2 when any later field is.
+    Version 1 when only ``position`` / ``target`` are given, version 2 when any later field but values is,
+    version 3 with ``values`` (one per cell, None for none; quantised to 2**value_exponent).
     """
     s = _check_uint(sender, "sender")
     q = _check_uint(seq, "seq")
@@ -180,13 +203,14 @@ def encode_visits(
     if heading is not None and not 0 <= int(heading) < 8:
         raise CommsError(f"encode_visits: heading must be in 0..7, got {heading!r}")
     failed = sorted({_check_uint(b, "down") for b in down})
+    codes = _value_codes(values, len(checked), value_exponent)
     cols = [c for _, c in checked] + [p[1] for p, _ in extras] + [c for _, c in plan]
     stride = 1 + max(cols) if cols else 1
     flags = (FLAG_POSITION if position is not None else 0) | (FLAG_TARGET if target is not None else 0)
     for _, flag in counters:
         flags |= flag
-    flags |= (FLAG_INTENTS if plan else 0) | (FLAG_DOWN if failed else 0)
-    version = 1 if not flags & ~_V1_FLAGS else 2
+    flags |= (FLAG_INTENTS if plan else 0) | (FLAG_DOWN if failed else 0) | (FLAG_VALUES if codes else 0)
+    version = 1 if not flags & ~_V1_FLAGS else (2 if not flags & FLAG_VALUES else 3)
     out = bytearray((version,))
     if version == 1:
         out.append(flags)
@@ -211,7 +235,52 @@ def encode_visits(
         for b in failed:
             _put_varint(out, b - prev)
             prev = b + 1
+    if codes:
+        _put_varint(out, _zigzag(int(value_exponent)))
+        present = [c for c in codes if c is not None]
+        _put_varint(out, len(present))
+        if len(present) < len(codes):
+            bitmap = bytearray((len(codes) + 7) // 8)
+            for i, c in enumerate(codes):
+                if c is not None:
+                    bitmap[i // 8] |= 1 << (i % 8)
+            out += bitmap
+        prev = 0
+        for c in present:
+            _put_varint(out, _zigzag(c - prev))
+            prev = c
     return bytes(out)
+
+
+def _value_codes(values: Sequence[float | None], n_cells: int, exponent: int) -> list[int | None]:
+    """Integer codes round(v / 2**q) per cell ([] when no cell has a value); CommsError on a bad value."""
+    vals = list(values) if values is not None else []
+    if not vals or all(v is None for v in vals):
+        return []
+    if len(vals) != n_cells:
+        raise CommsError(f"encode_visits: {len(vals)} values given for {n_cells} cells")
+    try:
+        q = int(exponent)
+    except (TypeError, ValueError):
+        raise CommsError(f"encode_visits: value_exponent must be an integer, got {exponent!r}") from None
+    if q != exponent or not -60 <= q <= 60:
+        raise CommsError(f"encode_visits: value_exponent must be an integer in [-60, 60], got {exponent!r}")
+    codes: list[int | None] = []
+    for i, v in enumerate(vals):
+        if v is None:
+            codes.append(None)
+            continue
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            raise CommsError(f"encode_visits: values[{i}] must be a number or None, got {v!r}") from None
+        if not math.isfinite(f):
+            raise CommsError(f"encode_visits: values[{i}] must be finite, got {v!r}")
+        code = round(math.ldexp(f, -q))
+        if abs(code) >= 1 << 62:
+            raise CommsError(f"encode_visits: values[{i}] = {v!r} is too large for the quantum 2**{q}")
+        codes.append(code)
+    return codes
 
 
 class _Reader:
@@ -240,7 +309,7 @@ class _Reader:
 
 
 def decode_visits(data: bytes | bytearray | memoryview | Sequence[int]) -> VisitMessage:
-    """Parse :func:`encode_visits` bytes (version 1 or 2); raises CommsError naming the field on anything malformed."""
+    """Parse :func:`encode_visits` bytes (version 1, 2 or 3); raises CommsError naming the field on anything malformed."""
     try:
         raw = bytes(data)
     except (TypeError, ValueError):
@@ -287,12 +356,47 @@ def decode_visits(data: bytes | bytearray | memoryview | Sequence[int]) -> Visit
             b = prev + rd.varint(f"down[{i}]")
             down.append(b)
             prev = b + 1
+    values: list[float | None] = []
+    exponent: int | None = None
+    if flags & FLAG_VALUES:
+        exponent, values = _read_values(rd, raw, len(cells))
     if rd.pos != len(raw):
         raise CommsError(f"visit message has {len(raw) - rd.pos} trailing byte(s) after byte {rd.pos}")
     return VisitMessage(
         sender, seq, cells, position, target, step, heading, decisions,  # type: ignore[arg-type]
-        tuple(intents), tuple(down), version,
+        tuple(intents), tuple(down), version, tuple(values), exponent,
     )
+
+
+def _read_values(rd: _Reader, raw: bytes, n: int) -> tuple[int, list[float | None]]:
+    """The version-3 values field: exponent, count, optional presence bitmap, chained codes."""
+    q = _unzigzag(rd.varint("value exponent"))
+    if not -60 <= q <= 60:
+        raise CommsError(f"visit message field 'value exponent' = {q}, must be in [-60, 60]")
+    m = rd.varint("values count")
+    if m > n:
+        raise CommsError(f"visit message field 'values count' = {m} but the message has only {n} cell(s)")
+    present = [True] * n
+    if m < n:
+        nbytes = (n + 7) // 8
+        if rd.pos + nbytes > len(raw):
+            raise CommsError(f"visit message truncated in field 'values bitmap' at byte {rd.pos} (length {len(raw)})")
+        bitmap = raw[rd.pos : rd.pos + nbytes]
+        rd.pos += nbytes
+        present = [bool(bitmap[i // 8] >> (i % 8) & 1) for i in range(n)]
+        if sum(present) != m:
+            raise CommsError(f"visit message field 'values bitmap' marks {sum(present)} cell(s), 'values count' = {m}")
+        if any(bitmap[n // 8] >> b & 1 for b in range(n % 8, 8)) if n % 8 else False:
+            raise CommsError("visit message field 'values bitmap' has bits set past the last cell")
+    out: list[float | None] = []
+    code = 0
+    for i in range(n):
+        if present[i]:
+            code += _unzigzag(rd.varint(f"values[{i}]"))
+            out.append(math.ldexp(float(code), q))
+        else:
+            out.append(None)
+    return q, out
 
 
 def _read_chain(rd: _Reader, raw: bytes, count_name: str, name: str, stride: int, start: int) -> list[Cell]:

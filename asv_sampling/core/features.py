@@ -223,6 +223,18 @@ def restore_cells(values: np.ndarray, fen: np.ndarray, cells: np.ndarray, amount
 
 
 @njit(cache=True)
+def set_cells(values: np.ndarray, fen: np.ndarray, cells: np.ndarray, new: np.ndarray) -> None:
+    """Set cells (N, 2) to ``new`` through the Fenwick tree of removed mass (``current = prior - removed``)."""
+    for n in range(cells.shape[0]):
+        r = cells[n, 0]
+        c = cells[n, 1]
+        d = values[r, c] - new[n]
+        if d != 0.0:
+            values[r, c] = new[n]
+            fen_add(fen, r, c, d)
+
+
+@njit(cache=True)
 def _clip(x: int, hi: int) -> int:
     if x < 0:
         return 0
@@ -431,6 +443,31 @@ class Belief:
             raise ValueError(f"restore: {len(arr)} cells but {len(amt)} amounts")
         if len(arr):
             restore_cells(self._values, self._fen, arr, amt)
+
+    def refill(self, values: np.ndarray) -> None:
+        """Take new current scores everywhere (a posterior update, ``core.adaptive``): the summed-area table is
+        rebuilt from them and the removed mass forgotten (O(H W)). The value array is updated in place, so
+        whoever shares it (a maxima brain of a team model) sees the new scores; copies keep their own tables.
+        """
+        vals = np.asarray(values, dtype=np.float64)
+        if vals.shape != self._values.shape:
+            raise ValueError(f"refill: values have shape {vals.shape}, the belief {self._values.shape}")
+        self._values[...] = vals
+        self._values[~self._nav] = 0.0
+        h, w = self._values.shape
+        sat = np.zeros((h + 1, w + 1))
+        np.cumsum(np.cumsum(self._values, axis=0), axis=1, out=sat[1:, 1:])
+        self._prior_sat = sat  # a new table: copies share the old one
+        self._fen[...] = 0.0
+
+    def set_many(self, cells: np.ndarray, values: np.ndarray) -> None:
+        """Set a few cells to new values (O(log H log W) each): a posterior update that moved few cells."""
+        arr = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+        vals = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1))
+        if len(arr) != len(vals):
+            raise ValueError(f"set_many: {len(arr)} cells but {len(vals)} values")
+        if len(arr):
+            set_cells(self._values, self._fen, arr, vals)
 
     def remaining(self) -> float:
         """Total current belief mass."""

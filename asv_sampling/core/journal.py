@@ -11,12 +11,18 @@ Format (JSON lines, append-only):
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected,
   "value": the boat's measurement current at the sample (null: none)}``
-- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
+- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...]}``  (cells:
+  only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's posterior)
 - value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
   sample itself: the sensor's first reading at or after the pose that completed the sample)
 - broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
   the broadcast instant of path index ``i``, so a restart knows which visits its teammates may not have had yet;
   records without ``t``, from older journals, mean the instant ``(s + 1) * k``)
+- instant: ``{"kind": "instant", "t": i}``  (an adaptive boat synced its posterior after the messages of the
+  broadcast instant at path index ``i``; ``core.adaptive``)
+
+``JournalState.events`` keeps the order of samples, values, heard messages and instants: a resumed adaptive boat
+replays its posterior from them exactly as it was built.
 """
 
 from __future__ import annotations
@@ -59,6 +65,8 @@ class JournalState:
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
     broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
     broadcast_t: int | None = None  # path index of the last broadcast instant (None: not recorded)
+    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...]), ("instant", t)
+    events: list[tuple] = field(default_factory=list)
 
     def last_broadcast_t(self, comm_period: int) -> int:
         """Path index of the last broadcast instant used (0 when none)."""
@@ -141,10 +149,15 @@ class Journal:
     def record_value(self, index: int, value: float) -> None:
         self._write({"kind": "value", "index": int(index), "value": float(value)})
 
-    def record_heard(self, sender: int, seq: int, cells: list[Cell]) -> None:
-        self._write(
-            {"kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
-        )
+    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None) -> None:
+        rec: dict[str, Any] = {
+            "kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
+        if obs:
+            rec["obs"] = [[int(r), int(c), float(v)] for r, c, v in obs]
+        self._write(rec)
+
+    def record_instant(self, t: int) -> None:
+        self._write({"kind": "instant", "t": int(t)})
 
     def record_broadcast(self, seq: int, t: int) -> None:
         self._write({"kind": "broadcast", "seq": int(seq), "t": int(t)})
@@ -221,6 +234,7 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                         value=None if rec.get("value") is None else float(rec["value"]),
                     )
                 )
+                state.events.append(("sample", len(state.samples) - 1, state.samples[-1].value))
             elif kind == "broadcast":
                 if int(rec["seq"]) + 1 >= state.broadcasts:
                     state.broadcasts = int(rec["seq"]) + 1
@@ -228,6 +242,7 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
             elif kind == "value":
                 i = int(rec["index"])
                 state.samples[i] = replace(state.samples[i], value=float(rec["value"]))
+                state.events.append(("value", i, float(rec["value"])))
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
                 for r, c in rec["cells"]:
@@ -235,6 +250,10 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                     if cell not in heard_set:
                         heard_set.add(cell)
                         state.heard.append(cell)
+                if rec.get("obs"):
+                    state.events.append(("heard", [(int(r), int(c), float(v)) for r, c, v in rec["obs"]]))
+            elif kind == "instant":
+                state.events.append(("instant", int(rec["t"])))
             else:
                 raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
         except JournalError:

@@ -30,6 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .adaptive import message_observations
 from .brains import MethodOptions, make_brain
 from .comms import VisitMessage, encode_visits
 from .coordination import Roster
@@ -111,8 +112,9 @@ class BoatMission:
         self.heard: list[Cell] = []  # in the order first heard (keep_heard)
         self._heard_set: set[Cell] = set()
         self._heard_msgs: set[tuple[int, int]] = set()
-        self._unjournaled: list[tuple[int, int, list[Cell]]] = []  # heard before a journal was attached
+        self._unjournaled: list[tuple[int, int, list[Cell], list]] = []  # heard before a journal was attached
         self.outbox: list[Cell] = []
+        self._outvals: dict[Cell, float] = {}  # values of outbox (and forwarded) cells, for brains that share them
         self._forward: list[Cell] = []  # gossip: heard cells to pass on
         self._sent: set[Cell] = set()  # gossip: cells already passed on
         self.seq = 0
@@ -209,7 +211,8 @@ class BoatMission:
     ) -> float:
         """The boat is in ``cell`` (default: the target): collect it, queue it for broadcast, journal it.
 
-        ``value``: what the boat's sensor measured there (recorded with the sample, not used for planning).
+        ``value``: what the boat's sensor measured there: recorded with the sample, and given to a brain that
+        learns from measurements (``core.adaptive``: its ``measure``), which also puts it in the broadcasts.
         """
         if cell is None:
             if self.target is None:
@@ -223,6 +226,8 @@ class BoatMission:
         self.gains.append(gained)
         self.values.append(None if value is None else float(value))
         self.outbox.append(cell)
+        if value is not None:
+            self._measured(cell, float(value))
         if self.journal is not None:
             rng = self.brain.rng
             self.journal.record_sample(
@@ -239,7 +244,21 @@ class BoatMission:
         self.values[-1] = float(value)
         if self.journal is not None:
             self.journal.record_value(len(self.values) - 1, value)
+        cell = self.visited[-1]
+        if cell not in self.outbox:  # already broadcast without its value: the value goes out with the next one
+            self.outbox.append(cell)
+        self._measured(cell, float(value))
         return True
+
+    @property
+    def shares_values(self) -> bool:
+        """Whether the brain learns from measurements (its broadcasts then carry values: wire version 3)."""
+        return hasattr(self.brain, "measure")
+
+    def _measured(self, cell: Cell, value: float) -> None:
+        if self.shares_values:
+            self._outvals[cell] = value
+            self.brain.measure(cell, value)
 
     def end_reason(self, now: float | None = None, time_budget: float = 0.0) -> str:
         """Why the mission is over ('' while it is not): the horizon, or the time budget since the start."""
@@ -277,6 +296,10 @@ class BoatMission:
         extra = self.brain.extras()
         if not cells and not extra:
             return None
+        if self.shares_values:
+            extra = {**extra, "values": [self._outvals.get(c) for c in cells],
+                     "value_exponent": self.brain.exponent}
+            self._outvals.clear()
         data = encode_visits(self.index, self.seq, cells, **extra)
         if self.journal is not None:
             self.journal.record_broadcast(self.seq, t)
@@ -288,6 +311,7 @@ class BoatMission:
         n = len(dict.fromkeys(self.outbox + self._forward))
         self.outbox.clear()
         self._forward.clear()
+        self._outvals.clear()
         return n
 
     def hear(self, msg: VisitMessage) -> Heard:
@@ -297,7 +321,7 @@ class BoatMission:
             cells = np.array(result.fresh, dtype=np.int64).reshape(-1, 2)
             self.brain.hear_all(cells, [msg])
             if self.gossip:
-                self._forward.extend(msg.cells)
+                self._pass_on(msg)
         return result
 
     def hear_all(self, msgs: Sequence[VisitMessage]) -> None:
@@ -313,10 +337,20 @@ class BoatMission:
         self.brain.hear_all(arr, kept)
         if self.gossip:
             for m in kept:
-                self._forward.extend(m.cells)
+                self._pass_on(m)
+
+    def _pass_on(self, msg: VisitMessage) -> None:
+        """Gossip: the message's cells (and their values) go out again with this boat's next broadcast."""
+        self._forward.extend(msg.cells)
+        if self.shares_values:
+            for r, c, v in message_observations(msg):
+                self._outvals.setdefault((r, c), v)
 
     def at_broadcast_instant(self) -> None:
+        """After the messages of a broadcast instant: adaptive brains sync their posterior now (journaled)."""
         self.brain.at_broadcast_instant()
+        if self.journal is not None and self.shares_values:
+            self.journal.record_instant(self.step_index)
 
     def _accept(self, msg: VisitMessage) -> bool:
         return self._why_ignored(msg) == ""
@@ -339,6 +373,7 @@ class BoatMission:
     def _take(self, msg: VisitMessage) -> Heard:
         """Keep the message's valid cells new to this boat; journal them."""
         out = Heard()
+        obs = [o for o in message_observations(msg) if self.grid.is_navigable((o[0], o[1]))]
         for cell in msg.cells:
             if not self.grid.is_navigable(cell):
                 out.bad.append(cell)
@@ -346,11 +381,11 @@ class BoatMission:
                 self._heard_set.add(cell)
                 self.heard.append(cell)
                 out.fresh.append(cell)
-        if out.fresh:
+        if out.fresh or obs:
             if self.journal is not None:
-                self.journal.record_heard(msg.sender, msg.seq, out.fresh)
+                self.journal.record_heard(msg.sender, msg.seq, out.fresh, obs)
             else:
-                self._unjournaled.append((msg.sender, msg.seq, out.fresh))
+                self._unjournaled.append((msg.sender, msg.seq, out.fresh, obs))
         return out
 
     # --- journal and resume ---------------------------------------------------------------------------
@@ -376,8 +411,8 @@ class BoatMission:
         self.journal = journal
         if state is not None:
             self._restore_heard(state)
-        for sender, seq, cells in self._unjournaled:
-            journal.record_heard(sender, seq, cells)
+        for sender, seq, cells, obs in self._unjournaled:
+            journal.record_heard(sender, seq, cells, obs)
         self._unjournaled.clear()
 
     def resume(self, journal: Journal, state: JournalState) -> None:
@@ -411,6 +446,11 @@ class BoatMission:
         self.last_broadcast_t = state.last_broadcast_t(self.comm_period)
         self.outbox = list(self.visited[self.last_broadcast_t + 1 if self.seq > 0 else 0:])
         self.attach_journal(journal, state)
+        if hasattr(self.brain, "replay"):  # an adaptive brain: the same posterior, from the same events in order
+            self.brain.replay(journal_events(state))
+            for i in range(self.last_broadcast_t + 1 if self.seq > 0 else 0, len(self.visited)):
+                if self.values[i] is not None:
+                    self._outvals[self.visited[i]] = float(self.values[i])  # type: ignore[arg-type]
 
     def _restore_heard(self, state: JournalState) -> None:
         """Take the journal's heard cells and message keys back (zeroed in the belief): never forget a teammate."""
@@ -481,6 +521,20 @@ class DecisionTimes:
 
     def summary(self) -> dict[str, float | None]:
         return {"last": self.last, "mean": self.total / self.count if self.count else None, "max": self.max}
+
+
+def journal_events(state: JournalState) -> list[tuple]:
+    """A journal's measurement events in order, as ``AdaptiveBrain.replay`` takes them."""
+    out: list[tuple] = []
+    for ev in state.events:
+        if ev[0] in ("sample", "value") and ev[2] is not None:
+            r, c = state.samples[ev[1]].cell
+            out.append(("own", (r, c, float(ev[2]))))
+        elif ev[0] == "heard":
+            out.append(("heard", ev[1]))
+        elif ev[0] == "instant":
+            out.append(("instant",))
+    return out
 
 
 def policy_hash(policy: Policy) -> str:

@@ -15,7 +15,14 @@ Boats never see each other's decisions within a step (synchronous). Randomness: 
 ``np.random.default_rng([seed, i])`` (the ROS planner reproduces this); message loss uses
 ``default_rng([seed, COMM_STREAM, 0])`` and random start cells ``default_rng([seed, STARTS_STREAM, 0])`` —
 separate streams, so switching loss on does not change any boat's decisions. Rewards come from
-``metrics.evaluate_paths`` on the TRUE field, exactly like the offline planners' paths.
+``metrics.evaluate_paths`` on the grid (the prior score), exactly like the offline planners' paths, and with a
+``truth`` field also on it (``truth_metrics``: what the boats really found).
+
+Measurements: with a ``truth`` (or for methods that learn from measurements, ``brains.MEASURING``, on the prior
+itself) every sample reads ``core.truth.TruthSensor`` (noise ``noise_std``, keyed on (seed, boat, cell)) and the
+value goes to the boat's mission (``BoatMission.sample``); adaptive boats learn from it and broadcast it.
+``TeamResult.observations`` keeps every (row, col, value) and ``final_map`` the map the team ends with (the
+posterior of all of them for adaptive methods, the GP of gp_ucb, the prior for the others).
 """
 
 from __future__ import annotations
@@ -26,14 +33,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .brains import METHODS, NEEDS_THETA, REFERENCES, MethodError, MethodOptions, make_team_brains
+from .adaptive import AdaptiveSettings, fleet_map, split_method
+from .brains import MEASURING, METHODS, NEEDS_THETA, REFERENCES, MethodError, MethodOptions, make_team_brains
 from .comms import Channel, CommsError, comm_range_cells
 from .coordination import CoordinationError, CoordinationSettings, Roster
+from .gp_ucb import GPUCBSettings
 from .grid import Cell, Grid
 from .lookahead import LookaheadConfig
 from .metrics import evaluate_paths
 from .mission import BoatMission
 from .policy import Policy, load_theta
+from .truth import TruthSensor
 
 COMM_STREAM = 0xC0C0
 STARTS_STREAM = 0x5A5A
@@ -60,6 +70,9 @@ class TeamResult:
     failures: dict[int, int] = field(default_factory=dict)
     lost_cells: dict[int, int] = field(default_factory=dict)  # per failed boat: distinct cells never sent
     brains: list | None = None  # the boats' final state (beliefs, claims), only with keep_brains=True
+    truth_metrics: dict | None = None  # evaluate_paths on the truth field (with a truth)
+    observations: list[tuple[int, int, float]] = field(default_factory=list)  # every measurement, boat order
+    final_map: np.ndarray | None = None  # the team's map at the end (with a truth; module docstring)
 
     @property
     def total_messages(self) -> int:
@@ -211,6 +224,10 @@ def simulate_team(
     keep_brains: bool = False,
     lookahead: LookaheadConfig | None = None,
     coordination: CoordinationSettings | None = None,
+    truth: Grid | None = None,
+    noise_std: float = 0.0,
+    adaptive: AdaptiveSettings | None = None,
+    gp_ucb: GPUCBSettings | None = None,
 ) -> TeamResult:
     """Run K online boats for ``horizon`` steps (module docstring); returns paths, traffic and metrics.
 
@@ -222,7 +239,9 @@ def simulate_team(
     final state (their beliefs) for inspection. ``lookahead``: rollout settings of ``lookahead`` boats;
     ``coordination``: failure and trust rules of model-based boats (``coordinated``, ``lookahead``,
     ``maxima``; their range and period are the channel's). Methods: ``core.brains``; the full-information
-    references (``sequential``, ``greedy``, ...) share one model and send nothing.
+    references (``sequential``, ``greedy``, ...) share one model and send nothing. ``truth``: the field the
+    boats measure (same geometry as ``grid``; module docstring), ``noise_std`` its sensor noise; ``adaptive`` /
+    ``gp_ucb``: settings of ``adaptive:METHOD`` and ``gp_ucb`` boats.
     """
     if method not in METHODS:
         raise TeamError(f"method {method!r} is not one of {METHODS}")
@@ -238,6 +257,8 @@ def simulate_team(
     h_steps = int(horizon)
     if h_steps < 0:
         raise TeamError(f"horizon must be >= 0, got {horizon!r}")
+    if truth is not None and (truth.shape != grid.shape or not np.array_equal(truth.navigable, grid.navigable)):
+        raise TeamError(f"truth: shape {truth.shape} or navigability differs from the grid's {grid.shape}")
     start_cells = resolve_starts(grid, starts, n, np.random.default_rng([seed_i, STARTS_STREAM, 0]))
     fail = _failures(failures, n)
     try:
@@ -255,22 +276,41 @@ def simulate_team(
         opts = MethodOptions(
             greedy=greedy, shaping_refresh=0 if channel.enabled else int(shaping_refresh), horizon=h_steps,
             lookahead=lookahead if lookahead is not None else LookaheadConfig(), coordination=settings,
+            adaptive=adaptive if adaptive is not None else AdaptiveSettings(),
+            gp_ucb=gp_ucb if gp_ucb is not None else GPUCBSettings(),
         )
         roster = Roster(tuple(start_cells), seed_i, tuple(heads))
         pols = _policies(policy, n) if method in NEEDS_THETA or policy is not None else None
         brains = make_team_brains(method, grid, roster, pols, opts)
-    except (MethodError, CoordinationError) as exc:
+    except (MethodError, CoordinationError, ValueError) as exc:
         raise TeamError(str(exc)) from None
     talk = channel.enabled and method not in REFERENCES
     missions = [
         BoatMission(grid, b, comm_period=comm_period, gossip=gossip, keep_heard=False) for b in brains
     ]
 
+    sensors = None
+    if truth is not None or method in MEASURING:
+        try:
+            sensors = [TruthSensor(truth if truth is not None else grid, noise_std=noise_std, seed=seed_i,
+                                   boat_index=i) for i in range(n)]
+        except ValueError as exc:
+            raise TeamError(str(exc)) from None
+    observations: list[tuple[int, int, float]] = []
+
+    def reading(i: int, cell: Cell) -> float | None:
+        if sensors is None:
+            return None
+        v = sensors[i].at(cell)
+        if v is not None:
+            observations.append((int(cell[0]), int(cell[1]), v))
+        return v
+
     paths = np.empty((n, h_steps + 1, 2), dtype=np.int64)
     alive = np.ones(n, dtype=bool)
     lost: dict[int, int] = {}
     for i, m in enumerate(missions):
-        m.start(start_cells[i], 0)
+        m.start(start_cells[i], 0, reading(i, start_cells[i]))
         paths[i, 0] = m.cell
     for i, tf in fail.items():
         if tf == 0:
@@ -279,7 +319,7 @@ def simulate_team(
     for t in range(1, h_steps + 1):
         for i, m in enumerate(missions):
             if alive[i] and m.decide() is not None:
-                m.sample(None, t)
+                m.sample(None, t, value=reading(i, m.target))  # type: ignore[arg-type]
             paths[i, t] = m.cell
         for i, tf in fail.items():
             if tf == t:
@@ -296,6 +336,9 @@ def simulate_team(
                     m.at_broadcast_instant()
     path_list = [paths[i].copy() for i in range(n)]
     st = channel.stats
+    final_map = None
+    if truth is not None:
+        final_map = team_map(grid, method, observations, opts.adaptive)
     return TeamResult(
         method=method,
         paths=path_list,
@@ -309,4 +352,20 @@ def simulate_team(
         failures=fail,
         lost_cells=lost,
         brains=brains if keep_brains else None,
+        truth_metrics=evaluate_paths(truth, path_list, gamma) if truth is not None else None,
+        observations=observations,
+        final_map=final_map,
     )
+
+
+def team_map(grid: Grid, method: str, observations: list[tuple[int, int, float]],
+             settings: AdaptiveSettings | None = None) -> np.ndarray:
+    """The map a team ends with: the posterior mean of all its measurements for ``adaptive:*``, their GP
+    (constant mean, no prior) for ``gp_ucb``, the prior itself for methods that never learn."""
+    adaptive, _ = split_method(method)
+    if adaptive:
+        return fleet_map(grid, observations, settings).mean()
+    if method == "gp_ucb":
+        gp = GPUCBSettings()
+        return fleet_map(grid, observations, AdaptiveSettings(posterior=gp.posterior), zero_prior=True).mean()
+    return np.where(grid.navigable, grid.scores, 0.0)

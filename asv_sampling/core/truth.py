@@ -142,7 +142,12 @@ class TruthSensor:
     def measure(self, x: float, y: float) -> float | None:
         """The value at map point (x, y); None off the grid or on land (nothing to measure)."""
         cell = self.truth.cell_at(x, y)
-        if cell is None or not self.truth.navigable[cell]:
+        return None if cell is None else self.at(cell)
+
+    def at(self, cell: tuple[int, int]) -> float | None:
+        """The value measured in ``cell`` (what :meth:`measure` gives anywhere in it); None on land."""
+        cell = (int(cell[0]), int(cell[1]))
+        if not self.truth.in_bounds(cell) or not self.truth.navigable[cell]:
             return None
         value = float(self.truth.scores[cell])
         if self.noise_std > 0:

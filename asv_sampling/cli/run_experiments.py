@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, NoReturn
 if TYPE_CHECKING:
     from ..experiments.suites import Options
 
-SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "coordination", "all")
+SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "coordination", "adaptive", "all")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,6 +53,19 @@ def _positive_int(name: str) -> Callable[[str], int]:
 
 
 _nonneg_int = _int_at_least(0)
+
+
+def _nonneg_float(name: str) -> Callable[[str], float]:
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number >= 0, got {text!r}") from None
+        if not (v >= 0 and v != float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text}")
+        return v
+
+    return conv
 
 
 def _fraction(name: str) -> Callable[[str], float]:
@@ -194,8 +207,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--start", type=_start, default="random", help="same|random|corners|R,C[;R,C...] (random)")
     s.add_argument("--methods", type=_methods, default=None, help="comma list (policy,darp,maxima,lawnmower,"
                    "random,shaping); also coordinated, lookahead, maxima_paper, greedy, sequential, "
-                   "sequential_maxima, sequential_lookahead")
+                   "sequential_maxima, sequential_lookahead, adaptive:METHOD, gp_ucb, oracle:METHOD (with --truth)")
     _loss_and_failure(s)
+    s.add_argument("--truth", default=None, metavar="FILE|SPEC",
+                   help="the field the boats measure (a scoremap file, prior, shifted:DX,DY, perturbed:S, "
+                        "missing:A,W, phantom:W, affine:G,B, contrast:C or a distribution): scores every method on "
+                        "it too (truth_discounted_reward) and gives the final map's RMSE")
+    s.add_argument("--noise-std", type=_nonneg_float("--noise-std"), default=0.0, metavar="S",
+                   help="standard deviation of the sensor noise, in the field's units (0)")
     s = sub.add_parser("failure", parents=[common], help="one boat fails after 75 steps (Fig. 10b)")
     s.add_argument("--fail-step", type=_nonneg_int, default=None, help="failure step (75; 20 with --quick)")
     s.add_argument("--start", type=_start, default="same", help="start configuration (same)")
@@ -213,6 +232,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--periods", type=_ints_named("--periods"), default=None, help="broadcast periods (1,10)")
     s.add_argument("--starts", type=_start_names, default=None, help="start configurations (same,corners)")
     _loss_and_failure(s)
+    s = sub.add_parser("adaptive", parents=[common],
+                       help="adaptive boats on wrong priors: METHOD, adaptive:METHOD, oracle:METHOD, gp_ucb (issue 19)")
+    s.add_argument("--methods", type=_methods, default=None,
+                   help="comma list (coordinated,adaptive:coordinated,oracle:coordinated,lookahead,"
+                        "adaptive:lookahead,oracle:lookahead,gp_ucb)")
+    s.add_argument("--scenarios", type=_names, default=None,
+                   help="comma list from correct,shifted15,shifted30,missing,phantom,gain (all)")
+    s.add_argument("--noise", type=_names, default=None, help="sensor noise std values (0.02,0.1)")
+    s.add_argument("--team-sizes", type=_ints, default=None, help="team sizes, one dock (1,2,3)")
     s = sub.add_parser("all", parents=[common], help="the full reproduction: every subcommand into DIR/<name>")
     s.add_argument("--theta-heading3", default=None, metavar="FILE", help="as for constrained")
     return p
@@ -232,6 +260,8 @@ def _options(args: argparse.Namespace, argv: list[str]) -> Options:
         fail_step=getattr(args, "fail_step", None), ranges=getattr(args, "ranges", None),
         team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress,
         loss=getattr(args, "loss", 0.0), fail_at=getattr(args, "fail_at", None), periods=getattr(args, "periods", None),
+        truth=getattr(args, "truth", None), noise_std=getattr(args, "noise_std", 0.0),
+        scenarios=getattr(args, "scenarios", None), noise_levels=getattr(args, "noise", None),
         argv={k: v for k, v in vars(args).items()} | {"argv": argv},
     )
 
@@ -252,6 +282,8 @@ def _run(args: argparse.Namespace, argv: list[str]) -> dict:
         return suites.failure(opts)
     if args.command == "coordination":
         return suites.coordination(opts)
+    if args.command == "adaptive":
+        return suites.adaptive(opts)
     if args.command == "constrained":
         from ..experiments.heading3 import heading3_theta
 

@@ -11,6 +11,13 @@ Truth specs (:func:`truth_field`), all on the prior's cells:
 - ``prior``: the prior itself (a perfect prior);
 - ``shifted:DX,DY``: the prior moved DX metres east and DY north (hotspots not where the prior put them);
 - ``perturbed:S``: the prior plus smooth seeded noise of relative strength S (0..1), clipped at 0;
+- ``missing:A,W``: the prior plus a hotspot it lacks: a Gaussian of amplitude A × the prior's peak and width
+  (standard deviation) W metres, centred on a seeded cell among the quarter of the water where the prior (blurred
+  by W) is lowest;
+- ``phantom:W``: a hotspot of the prior that is not in the water: the prior times ``1 - exp(-d²/2W²)``, d the
+  distance in metres from the prior's highest cell;
+- ``affine:G,B``: ``max(G × prior + B × peak, 0)`` (a sensor gain and offset the prior does not share);
+- ``contrast:C``: ``peak × (prior / peak)**C`` (C > 1 sharper hotspots, C < 1 flatter);
 - a distribution of ``fields.PAPER_DISTRIBUTIONS`` (``gauss_a``, ``reef``, ...): a fresh seeded field.
 
 Noise (:class:`TruthSensor`): Gaussian, standard deviation ``noise_std``; the draw is keyed on
@@ -47,10 +54,27 @@ def check_truth_spec(spec: str) -> None:
         (strength,) = _numbers(s, 1)
         if not 0.0 <= strength <= 1.0:
             raise TruthError(f"truth: {s!r}: strength must be in [0, 1]")
+    elif s.startswith("missing:"):
+        amp, width = _numbers(s, 2)
+        if not (amp > 0 and width > 0):
+            raise TruthError(f"truth: {s!r}: amplitude and width must be > 0")
+    elif s.startswith("phantom:"):
+        (width,) = _numbers(s, 1)
+        if not width > 0:
+            raise TruthError(f"truth: {s!r}: width must be > 0")
+    elif s.startswith("affine:"):
+        gain, _ = _numbers(s, 2)
+        if not gain >= 0:
+            raise TruthError(f"truth: {s!r}: gain must be >= 0")
+    elif s.startswith("contrast:"):
+        (power,) = _numbers(s, 1)
+        if not power > 0:
+            raise TruthError(f"truth: {s!r}: contrast must be > 0")
     elif s != "prior" and s not in PAPER_DISTRIBUTIONS:
         if not Path(s).suffix:
             raise TruthError(
-                f"truth: {s!r} is not a file, 'prior', 'shifted:DX,DY', 'perturbed:S' or one of {', '.join(PAPER_DISTRIBUTIONS)}"
+                f"truth: {s!r} is not a file, 'prior', 'shifted:DX,DY', 'perturbed:S', 'missing:A,W', 'phantom:W', "
+                f"'affine:G,B', 'contrast:C' or one of {', '.join(PAPER_DISTRIBUTIONS)}"
             )
         if not Path(s).is_file():
             raise TruthError(f"truth: {s}: truth file does not exist")
@@ -67,6 +91,8 @@ def truth_field(prior: Grid, spec: str, *, seed: int = 0) -> Grid:
         scores = _shifted(prior, s)
     elif s.startswith("perturbed:"):
         scores = _perturbed(prior, s, rng)
+    elif s.split(":", 1)[0] in ("missing", "phantom", "affine", "contrast"):
+        scores = _edited(prior, s, rng)
     else:
         from .fields import PAPER_DISTRIBUTIONS, make_field
 
@@ -103,6 +129,34 @@ def _perturbed(prior: Grid, spec: str, rng: np.random.Generator) -> np.ndarray:
     noise /= max(float(np.abs(noise).max()), 1e-12)
     peak = float(np.asarray(prior.scores).max()) or 1.0
     return np.clip(np.asarray(prior.scores) + strength * peak * noise, 0.0, None)
+
+
+def _edited(prior: Grid, spec: str, rng: np.random.Generator) -> np.ndarray:
+    """The ``missing``, ``phantom``, ``affine`` and ``contrast`` truths (module docstring)."""
+    kind = spec.split(":", 1)[0]
+    p = np.asarray(prior.scores, dtype=np.float64)
+    nav = np.asarray(prior.navigable, dtype=bool)
+    peak = float(p.max()) or 1.0
+    h, w = prior.shape
+    rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+    if kind == "affine":
+        gain, offset = _numbers(spec, 2)
+        return np.clip(gain * p + offset * peak, 0.0, None)
+    if kind == "contrast":
+        (power,) = _numbers(spec, 1)
+        return peak * (p / peak) ** power
+    if kind == "phantom":
+        (width,) = _numbers(spec, 1)
+        r0, c0 = np.unravel_index(int(np.argmax(np.where(nav, p, -1.0))), p.shape)
+        sig = width / prior.resolution
+        return p * (1.0 - np.exp(-0.5 * ((rows - r0) ** 2 + (cols - c0) ** 2) / sig**2))
+    amp, width = _numbers(spec, 2)
+    sig = width / prior.resolution
+    blurred = gaussian_filter(p, sigma=max(sig, 0.5))
+    water = np.argwhere(nav)
+    low = water[blurred[nav] <= np.quantile(blurred[nav], 0.25)]
+    r0, c0 = low[int(rng.integers(len(low)))]
+    return p + amp * peak * np.exp(-0.5 * ((rows - r0) ** 2 + (cols - c0) ** 2) / sig**2)
 
 
 def _from_file(prior: Grid, path: str) -> np.ndarray:

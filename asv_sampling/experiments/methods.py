@@ -10,19 +10,21 @@ import numpy as np
 from ..core.baselines.bound import upper_bound
 from ..core.baselines.darp import plan_darp
 from ..core.baselines.lawnmower import plan_lawnmower
+from ..core.brains import MEASURING, NEEDS_THETA, REFERENCES
 from ..core.brains import METHODS as CORE_METHODS
-from ..core.brains import NEEDS_THETA
 from ..core.grid import Cell, Grid
 from ..core.metrics import evaluate_paths
 from ..core.policy import Policy, default_theta_path, load_theta
-from ..core.team import resolve_starts, simulate_team
+from ..core.team import resolve_starts, simulate_team, team_map
 
 if TYPE_CHECKING:
     from .runner import Trial
 
 ONLINE_METHODS = CORE_METHODS  # core.brains: the paper's, the coordinated ones and the full-information references
 OFFLINE_METHODS = ("darp", "lawnmower")
-ALL_METHODS = ONLINE_METHODS + OFFLINE_METHODS
+ORACLE = "oracle:"  # oracle:METHOD: METHOD planning on the truth as its prior (needs a truth; the upper reference)
+ORACLE_METHODS = tuple(ORACLE + m for m in CORE_METHODS if m not in MEASURING and m not in REFERENCES)
+ALL_METHODS = ONLINE_METHODS + OFFLINE_METHODS + ORACLE_METHODS
 DEFAULT_METHODS = ("policy", "darp", "maxima", "lawnmower", "random", "shaping")  # compare without --methods
 
 
@@ -50,27 +52,59 @@ def load_policy(theta: str | None) -> Policy:
 
 
 # ---- running ----------------------------------------------------------------------------------------------
-def run_method(grid: Grid, trial: Trial, starts: list[Cell]) -> dict[str, Any]:
-    """Paths (and message counts) of one method on one trial."""
+def run_method(grid: Grid, trial: Trial, starts: list[Cell], truth: Grid | None = None) -> dict[str, Any]:
+    """Paths (and message counts) of one method on one trial; with a ``truth`` (the field the boats measure)
+    also ``row``: the truth-score reward and the map RMSE of the team's final map against the truth."""
     opts = dict(trial.options)
-    if trial.method in ONLINE_METHODS:
+    opts.pop("truth", None)
+    oracle = trial.method.startswith(ORACLE)
+    method = trial.method[len(ORACLE):] if oracle else trial.method
+    if oracle and truth is None:
+        raise ValueError(f"method {trial.method!r} needs a truth field (--truth)")
+    if oracle:  # the same method with the truth as its prior: it plans on what it will measure
+        grid = truth  # type: ignore[assignment]
+    if truth is not None and method in ONLINE_METHODS:
+        opts["truth"] = truth
+    out = _run(grid, trial, method, starts, opts)
+    if truth is not None:
+        tm = evaluate_paths(truth, out["paths"], gamma=trial.gamma)
+        final = out.pop("final_map", None)
+        if final is None:
+            final = team_map(grid, method, [])
+        out["row"] = {"truth_discounted_reward": float(tm["discounted_reward"]),
+                      "truth_total_reward": float(tm["total_reward"]), "map_rmse": map_rmse(final, truth)}
+    out.pop("final_map", None)
+    return out
+
+
+def map_rmse(estimate: np.ndarray, truth: Grid) -> float:
+    """RMSE over the water of a final map against the truth (core.adaptive.map_rmse)."""
+    from ..core.adaptive import map_rmse as rmse
+
+    return rmse(estimate, truth)
+
+
+def _run(grid: Grid, trial: Trial, method: str, starts: list[Cell], opts: dict[str, Any]) -> dict[str, Any]:
+    if method in ONLINE_METHODS:
         kwargs: dict[str, Any] = {
             "seed": trial.seed,
             "comm_range": trial.comm_range,
             "comm_period": trial.comm_period,
             "gamma": trial.gamma,
         }
-        if trial.method in NEEDS_THETA:
+        if method in NEEDS_THETA:
             kwargs["policy"] = load_policy(trial.theta)
         if trial.fail_boat is not None and trial.inject_failure:
             kwargs["failures"] = {int(trial.fail_boat): int(trial.fail_step)}
         kwargs.update(opts)
-        res = simulate_team(grid, trial.method, trial.n_boats, trial.horizon, starts, **kwargs)
+        res = simulate_team(grid, method, trial.n_boats, trial.horizon, starts, **kwargs)
         return {"paths": [np.asarray(p, dtype=int) for p in res.paths], "messages": int(res.messages.sum()),
-                "bytes": int(res.bytes.sum()), "messages_received": int(res.messages_received.sum())}
-    if trial.method == "darp":
+                "bytes": int(res.bytes.sum()), "messages_received": int(res.messages_received.sum()),
+                "final_map": res.final_map}
+    opts.pop("noise_std", None)
+    if method == "darp":
         paths = plan_darp(grid, starts, trial.horizon, seed=trial.seed, **opts)
-    elif trial.method == "lawnmower":
+    elif method == "lawnmower":
         paths = plan_lawnmower(grid, starts, trial.horizon, **opts)
     else:
         raise ValueError(f"unknown method {trial.method!r}; expected one of {', '.join(ALL_METHODS)}")

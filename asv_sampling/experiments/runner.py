@@ -84,7 +84,8 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     grid = _GRIDS[trial.grid_key]
     start_rng = np.random.default_rng(trial.start_seed)
     starts = _methods.resolve(grid, trial.start, trial.n_boats, start_rng)
-    out = _methods.run_method(grid, trial, starts)
+    truth_key = dict(trial.options).get("truth")  # the field the boats measure (compare --truth, adaptive suite)
+    out = _methods.run_method(grid, trial, starts, _GRIDS[truth_key] if truth_key is not None else None)
     paths = out["paths"]
     metrics = _methods.evaluate(grid, paths, trial.gamma)
     row: dict[str, Any] = {
@@ -106,6 +107,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         "bytes": int(out.get("bytes", 0)),
         "messages_received": int(out.get("messages_received", 0)),
         "starts": ";".join(f"{int(r)},{int(c)}" for r, c in starts),
+        **out.get("row", {}),
     }
     if "loss" in dict(trial.options):
         row["loss"] = float(dict(trial.options)["loss"])

@@ -1,6 +1,7 @@
 """The paper's experiments (Figs. 7-10) as functions writing CSV, summary.json and PNG figures to a folder.
 
-One module per suite (``comm_sweep``, ``team_size``, ``compare``, ``failure``, ``constrained``, ``coordination``), each a function
+One module per suite (``comm_sweep``, ``team_size``, ``compare``, ``failure``, ``constrained``, ``coordination``,
+``adaptive``), each a function
 ``suite(opts) -> summary``; ``options`` holds :class:`Options`, ``common`` what they share, ``starts`` the start
 specifications. Design choices (docs/EXPERIMENTS.md explains them):
 
@@ -14,6 +15,7 @@ specifications. Design choices (docs/EXPERIMENTS.md explains them):
 
 from __future__ import annotations
 
+from .adaptive import adaptive
 from .comm_sweep import comm_sweep
 from .compare import compare
 from .constrained import constrained
@@ -23,5 +25,5 @@ from .options import Options, with_out
 from .starts import check_start, parse_cells
 from .team_size import team_size
 
-__all__ = ["Options", "check_start", "comm_sweep", "compare", "constrained", "coordination", "failure", "parse_cells",
+__all__ = ["Options", "adaptive", "check_start", "comm_sweep", "compare", "constrained", "coordination", "failure", "parse_cells",
            "team_size", "with_out"]

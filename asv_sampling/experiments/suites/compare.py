@@ -29,6 +29,29 @@ from .common import (
 from .options import Options
 from .starts import check_start
 
+TRUTH_METRICS = ("truth_discounted_reward", "truth_total_reward", "map_rmse")
+
+
+def truth_grids(opts: Options, grids: dict[str, Grid]) -> dict[str, Grid]:
+    """``--truth``: the truth of each field (seeded from the run seed and the field), keyed ``<field>@truth``."""
+    from ...core.truth import TruthError, truth_field
+    from ..runner import derive_seed
+
+    if opts.truth is None:
+        return {}
+    try:
+        return {f"{k}@truth": truth_field(g, opts.truth, seed=derive_seed(opts.seed, "truth", k))
+                for k, g in grids.items()}
+    except TruthError as exc:
+        raise ExperimentError(f"--truth: {exc}") from None
+
+
+def truth_options(opts: Options, key: str) -> tuple[tuple[str, Any], ...]:
+    """Trial options that make the boats measure the truth of field ``key`` (nothing without --truth)."""
+    if opts.truth is None:
+        return ()
+    return (("truth", f"{key}@truth"), ("noise_std", float(opts.noise_std)))
+
 
 def _method_entry(rows: list[dict]) -> dict[str, Any]:
     """The per-method block of compare's summary.json (docs/EXPERIMENTS.md)."""
@@ -37,6 +60,9 @@ def _method_entry(rows: list[dict]) -> dict[str, Any]:
     for m in ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "messages_received",
               "bytes", "fraction_of_bound"):
         e[f"{m}_mean"], e[f"{m}_sem"] = mean_sem(r[m] for r in rows)
+    for m in TRUTH_METRICS:  # with --truth: the score on the field the boats measured, the final map's error
+        if m in first:
+            e[f"{m}_mean"], e[f"{m}_sem"] = mean_sem(r[m] for r in rows)
     e["first_trial_discounted_reward"] = first["discounted_reward"]
     e["first_trial_paths"] = first.get("_paths")
     e["first_trial_starts"] = first["starts"]
@@ -58,8 +84,11 @@ def compare(opts: Options) -> dict[str, Any]:
     for g in grids.values():
         check_start(g, start, opts.robots)
     check_methods(methods)
-    if any(m in NEEDS_THETA for m in methods):
+    if any(m.removeprefix(M.ORACLE) in NEEDS_THETA for m in methods):
         check_policy(opts.theta)
+    if opts.truth is None and any(m.startswith(M.ORACLE) for m in methods):
+        raise ExperimentError("oracle:METHOD needs --truth (the field it plans on)")
+    truths = truth_grids(opts, grids)
     fail = fail_spec(opts)
     out = make_out(opts)
     trials = []
@@ -69,9 +98,9 @@ def compare(opts: Options) -> dict[str, Any]:
                 trials.append(scenario_trial(
                     opts, {"distribution": key}, ("compare", key, start, opts.robots), t, grid_key=key, method=m,
                     n_boats=opts.robots, start=start, keep_paths=(t == 0), keep_curve=True, **fail,
-                    options=loss_options(opts, m),
+                    options=loss_options(opts, m) + truth_options(opts, key),
                 ))
-    rows = run(opts, trials, grids, "compare")
+    rows = run(opts, trials, {**grids, **truths}, "compare")
     write_csv(out / "trials.csv", rows)
     curves = []
     per = {}
@@ -112,7 +141,8 @@ def compare(opts: Options) -> dict[str, Any]:
         figs["curves"] = str(plots.grid_of_band_plots(out / "compare_curves.png", panels, "time step",
                                                       "cumulative discounted reward"))
     summary = common_summary(opts, "compare", time.perf_counter() - t0, len(rows))
-    summary.update({"start": start, "methods": list(methods), "scoremap": opts.scoremap, "figures": figs})
+    summary.update({"start": start, "methods": list(methods), "scoremap": opts.scoremap, "figures": figs,
+                    "truth": opts.truth, "noise_std": opts.noise_std})
     if opts.scoremap is not None:
         block = per["scoremap"]
         summary.update({"bound": block["bound"], "bound_first_trial": block["bound_first_trial"],

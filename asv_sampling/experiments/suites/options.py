@@ -44,6 +44,10 @@ class Options:
     fail_step: int | None = None
     fail_at: int | None = None  # compare, coordination: boat 0 fails after this many steps
     loss: float = 0.0  # compare, coordination: probability that a delivery is lost
+    truth: str | None = None  # compare: the truth field the boats measure (core.truth spec or file)
+    noise_std: float = 0.0  # compare: the sensor's noise standard deviation
+    scenarios: Sequence[str] | None = None  # adaptive: which wrong priors
+    noise_levels: Sequence[str] | None = None  # adaptive: sensor noise std values
     ranges: Sequence[float] | None = None
     periods: Sequence[int] | None = None
     team_sizes: Sequence[int] | None = None

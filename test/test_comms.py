@@ -78,6 +78,56 @@ def test_version_2_refuses_truncation_and_bad_fields():
         decode_visits(bytes([0x02, 0x40, 0, 0, 1, 0, 9]))
 
 
+def test_golden_bytes_of_version_3():
+    # version 3, flags varint 0x80 (values), sender 1, seq 0, stride 1+3, two cells (row-major 11, 15), then the
+    # values: zigzag(-10) = 19, two values, codes 512 (0.5 * 1024) and 513 as deltas from 0: zigzag 1024, 2
+    data = encode_visits(1, 0, [(2, 3), (3, 3)], values=[0.5, 0.5009], value_exponent=-10)
+    assert data == bytes([0x03, 0x80, 0x01, 0x01, 0x00, 0x04, 0x02, 22, 8, 19, 0x02, 0x80, 0x08, 0x02])
+    msg = decode_visits(data)
+    assert (msg.version, msg.values, msg.value_exponent) == (3, (0.5, 513 / 1024), -10)
+
+
+def test_version_3_carries_values_and_only_when_given():
+    cells = [(5, c) for c in range(10)]
+    vals = [0.1 * c + 0.0003 * (c % 3) for c in range(10)]
+    vals[4] = None
+    kw = dict(position=(5, 9), step=12, heading=2, decisions=12)
+    msg = decode_visits(encode_visits(2, 3, cells, values=vals, **kw))
+    assert msg.version == 3 and msg.values[4] is None and msg.step == 12
+    for v, got in zip(vals, msg.values, strict=True):
+        if v is not None:
+            assert abs(got - v) <= 2.0**-10 / 2  # at most half a quantum
+    # the lowest version that carries what is given: no value at all is version 2 (or 1), byte for byte
+    assert encode_visits(2, 3, cells, values=[None] * 10, **kw) == encode_visits(2, 3, cells, **kw)
+    assert encode_visits(2, 3, cells, values=[None] * 10)[0] == 1
+    assert decode_visits(encode_visits(0, 0, cells[:1], values=[-3.25], value_exponent=-2)).values == (-3.25,)
+    # compact: smooth values along a path (1 % of the peak from cell to cell) cost a byte each, plus 3 bytes
+    plain = encode_visits(2, 3, cells, **kw)
+    assert len(encode_visits(2, 3, cells, values=[0.01 * c for c in range(10)], **kw)) <= len(plain) + 1 + 2 + 10
+
+
+def test_version_3_refuses_bad_values():
+    data = encode_visits(3, 2, [(1, 2), (1, 3)], position=(1, 3), step=2, values=[0.25, None])
+    for n in range(len(data)):
+        with pytest.raises(CommsError):
+            decode_visits(data[:n])
+    with pytest.raises(CommsError, match="values"):
+        encode_visits(0, 0, [(1, 1)], values=[0.1, 0.2])
+    with pytest.raises(CommsError, match=r"values\[0\]"):
+        encode_visits(0, 0, [(1, 1)], values=[float("nan")])
+    with pytest.raises(CommsError, match="value_exponent"):
+        encode_visits(0, 0, [(1, 1)], values=[1.0], value_exponent=99)
+    # header v3, flags 0x80, sender, seq, stride 1, one cell (index 0), exponent 0, then a bad count or bitmap
+    with pytest.raises(CommsError, match="values count"):
+        decode_visits(bytes([3, 0x80, 0x01, 0, 0, 1, 1, 0, 0, 2, 0]))
+    with pytest.raises(CommsError, match="bitmap"):  # two cells, one value, but a bitmap marking both
+        decode_visits(bytes([3, 0x80, 0x01, 0, 0, 2, 2, 0, 2, 0, 1, 0x03, 0]))
+    with pytest.raises(CommsError, match="past the last cell"):
+        decode_visits(bytes([3, 0x80, 0x01, 0, 0, 2, 2, 0, 2, 0, 1, 0x05, 0]))
+    with pytest.raises(CommsError, match="flags"):  # values are not a version-2 field
+        decode_visits(bytes([2, 0x80, 0x01, 0, 0, 1, 1, 0, 0, 1, 0]))
+
+
 @pytest.mark.parametrize(
     "sender,seq,cells",
     [
@@ -129,7 +179,7 @@ def test_every_truncation_is_refused():
 @pytest.mark.parametrize(
     "data,what",
     [
-        (bytes([3, 0, 0, 0, 1, 0]), "version"),
+        (bytes([4, 0, 0, 0, 1, 0]), "version"),
         (bytes([2, 0x80, 0x01, 0, 0, 1, 0]), "flags"),
         (bytes([1, 0x84, 0, 0, 1, 0]), "flags"),
         (bytes([1, 0, 0, 0, 1, 0, 7]), "trailing"),

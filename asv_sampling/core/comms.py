@@ -384,10 +384,10 @@ def _read_values(rd: _Reader, raw: bytes, n: int) -> tuple[int, list[float | Non
         bitmap = raw[rd.pos : rd.pos + nbytes]
         rd.pos += nbytes
         present = [bool(bitmap[i // 8] >> (i % 8) & 1) for i in range(n)]
+        if n % 8 and bitmap[-1] >> (n % 8):
+            raise CommsError("visit message field 'values bitmap' has bits set past the last cell")
         if sum(present) != m:
             raise CommsError(f"visit message field 'values bitmap' marks {sum(present)} cell(s), 'values count' = {m}")
-        if any(bitmap[n // 8] >> b & 1 for b in range(n % 8, 8)) if n % 8 else False:
-            raise CommsError("visit message field 'values bitmap' has bits set past the last cell")
     out: list[float | None] = []
     code = 0
     for i in range(n):

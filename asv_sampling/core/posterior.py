@@ -24,10 +24,14 @@ spaced subsample. At each refit the mean function is chosen among *identity*, *a
 each by its best marginal likelihood minus ``penalty`` nats per extra parameter (the shift search counts as
 two parameters plus the log of the number of shifts tried: many candidates, more evidence needed).
 
-Cost. Between refits a sample is one row of an incremental Cholesky factor (a triangular solve, O(n²)) and the
-weights one more (O(n²)); the mean field is a sum of truncated kernels (radius ``truncate · ℓ``, weight
-exp(−truncate²/2) = 3e-4 of the peak at the edge) over the data, O(n ℓ²) in a numba kernel — never the dense
-O(n · H · W) cross-covariance. ``benchmarks/bench_posterior.py`` measures it against scikit-learn's
+Cost. Between refits a sample is one row of an incremental Cholesky factor (a triangular solve, O(n²)) and a
+rank-one update of the mean field: ``Δm(x) = c(x) · (y − m(x_new)) / s²`` with ``c`` the posterior covariance with
+the new point, a sum of truncated kernels over the data whose weight in it exceeds ``1e-4`` of the largest (the
+neighbours along the path), so only the new point's surroundings are touched. Every ``exact_every`` samples and
+at each refit the mean is recomputed exactly: a sum of truncated kernels (radius ``truncate · ℓ``, weight
+exp(−truncate²/2) = 3e-4 of the peak at the edge) over the data: O(n ℓ²) patch sums in a numba kernel while
+that is cheaper, else one FFT convolution of the scattered weights with the kernel (O(H W log(H W)), whatever
+n and ℓ) — never the dense O(n · H · W) cross-covariance. ``benchmarks/bench_posterior.py`` measures it against scikit-learn's
 GaussianProcessRegressor and dense scipy solves.
 
 Threads: the posterior's linear algebra runs on one BLAS thread (``threadpoolctl``). Its matrices are small
@@ -46,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from scipy import fft
 from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
 from threadpoolctl import ThreadpoolController
 
@@ -90,6 +95,7 @@ class PosteriorSettings:
     growth: float = 1.4
     fit_points: int = 200
     truncate: float = 4.0
+    exact_every: int = 64  # samples between exact recomputations of the incrementally updated mean
     lengths: int = 10  # grid points of the length-scale search
     ratios: int = 6  # grid points of the λ search
 
@@ -194,6 +200,30 @@ def _downdate(var, rows, cols, a, table, radius, r0, c0, sf2, s2):
             var[r, c] = v if v > 0.0 else 0.0
 
 
+@njit(cache=True)
+def _forward(chol, b, n):
+    """Solve L x = b for the leading n x n block of a lower-triangular factor (rows contiguous: no copy)."""
+    x = b.copy()
+    for j in range(n):
+        s = x[j]
+        for k in range(j):
+            s -= chol[j, k] * x[k]
+        x[j] = s / chol[j, j]
+    return x
+
+
+@njit(cache=True)
+def _backward(chol, b, n):
+    """Solve Lᵀ x = b for the leading n x n block (row-oriented: each row of L is read once, contiguously)."""
+    x = b.copy()
+    for j in range(n - 1, -1, -1):
+        x[j] = x[j] / chol[j, j]
+        xj = x[j]
+        for k in range(j):
+            x[k] -= chol[j, k] * xj
+    return x
+
+
 def _sq_dists(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     dr = rows[:, None].astype(np.float64) - rows[None, :]
     dc = cols[:, None].astype(np.float64) - cols[None, :]
@@ -249,9 +279,10 @@ class Posterior:
         self.fits = 0
         self._hash = 0x9E3779B97F4A7C15
         self._m0: np.ndarray | None = None
-        self._mean: np.ndarray | None = None
+        self._mean: np.ndarray | None = None  # kept up to date sample by sample (module docstring)
         self._var: np.ndarray | None = None  # tracked incrementally once computed (between refits)
         self._set_kernel()
+        self._mean = self._exact_mean()
 
     # --- state ------------------------------------------------------------------------------------------
     @property
@@ -279,6 +310,24 @@ class Posterior:
         self.radius = max(1, int(math.ceil(self.settings.truncate * self.length)))
         d = np.arange(self.radius + 1, dtype=np.float64)
         self._table = np.exp(-0.5 * (d / self.length) ** 2)
+        self._kfft: np.ndarray | None = None  # the kernel's transform for FFT sums, built when first needed
+
+    def _fft_sum(self, weights: np.ndarray) -> np.ndarray:
+        """Σᵢ weights[i] k(x − xᵢ) on every cell by one circular convolution padded beyond the kernel's reach."""
+        h, w = self.shape
+        rad = min(self.radius, max(h, w))
+        ph, pw = fft.next_fast_len(h + rad, real=True), fft.next_fast_len(w + rad, real=True)
+        if self._kfft is None or self._kfft_shape != (ph, pw):
+            t = self._table[: rad + 1]
+            kr = np.zeros(ph)
+            kc = np.zeros(pw)
+            kr[: rad + 1], kc[: rad + 1] = t, t
+            kr[ph - rad :], kc[pw - rad :] = t[1:][::-1], t[1:][::-1]
+            self._kfft = fft.rfft2(np.outer(kr, kc), workers=1)
+            self._kfft_shape = (ph, pw)
+        img = np.zeros((ph, pw))
+        np.add.at(img, (self.rows, self.cols), weights)
+        return fft.irfft2(fft.rfft2(img, workers=1) * self._kfft, s=(ph, pw), workers=1)[:h, :w]
 
     def _grow(self) -> None:
         cap = self._rows.shape[0] * 2
@@ -312,7 +361,6 @@ class Posterior:
                     self.next_fit = int(math.ceil(self.next_fit * self.settings.growth))
             else:
                 self._append(i)
-        self._mean = None
 
     def _kvec(self, i: int) -> np.ndarray:
         dr = self._rows[:i] - self._rows[i]
@@ -323,17 +371,30 @@ class Posterior:
         """Extend the Cholesky factor of K + σn² I by datum i (no refit)."""
         k = self._kvec(i)
         chol = self._chol
-        lrow = solve_triangular(chol[:i, :i], k, lower=True, check_finite=False) if i else k
+        lrow = _forward(chol, k, i) if i else k
         d2 = self.sf2 + self.sn2 - float(lrow @ lrow)
         d = math.sqrt(max(d2, 1e-12 * (self.sf2 + self.sn2)))
         chol[i, :i] = lrow
         chol[i, i] = d
         resid = self._y[i] - self._m0_at(i)
         self._z[i] = (resid - float(lrow @ self._z[:i])) / d
+        a = _backward(chol, lrow, i) if i else np.zeros(0)
         if self._var is not None:
-            a = cho_solve((chol[:i, :i], True), k, check_finite=False) if i else np.zeros(0)
             _downdate(self._var, self._rows[:i], self._cols[:i], a, self._table, self.radius,
                       int(self._rows[i]), int(self._cols[i]), self.sf2, d * d)
+        if self.n % int(self.settings.exact_every) == 0 or self._mean is None:
+            self._mean = self._exact_mean()
+            return
+        # rank-one update: Δm = sf2 (k(x, x_i) − Σ_j a_j k(x, x_j)) · innovation / s², innovation / s² = z_i / d
+        step = float(self._z[i]) / d
+        keep = np.flatnonzero(np.abs(a) > 1e-4 * float(np.abs(a).max())) if i else np.zeros(0, dtype=np.int64)
+        rows = np.append(self._rows[keep], self._rows[i])
+        cols = np.append(self._cols[keep], self._cols[i])
+        wts = np.append(-a[keep], 1.0) * (self.sf2 * step)
+        delta = np.zeros(self.shape)
+        _kernel_sum(delta, rows, cols, wts, self._table, self.radius)
+        delta[~self.nav] = 0.0
+        self._mean += delta
 
     # --- the mean function --------------------------------------------------------------------------------
     def _m0_field(self) -> np.ndarray:
@@ -371,21 +432,31 @@ class Posterior:
         out.append((_affine(p, y, (0, 0), "affine"), 2 * pen))
         if mode == "full" and self.max_shift > 0:
             k = self.max_shift
-            sr, sc = np.mgrid[-k : k + 1, -k : k + 1]
-            shifts = np.stack([sr.ravel(), sc.ravel()], axis=1)
-            ps = self._shifted_prior_at(rows, cols, shifts)  # (S, n)
-            pm = ps.mean(axis=1, keepdims=True)
-            pc = ps - pm
-            yc = y - y.mean()
-            var = (pc * pc).sum(axis=1)
-            cov = pc @ yc
-            gain = np.clip(np.where(var > 0, cov / np.where(var > 0, var, 1.0), 0.0), 0.0, 10.0)
-            sse = ((yc[None, :] - gain[:, None] * pc) ** 2).sum(axis=1)
-            best = int(np.argmin(sse + 1e-12 * (shifts * shifts).sum(axis=1)))  # ties: the smallest shift
-            s = (int(shifts[best, 0]), int(shifts[best, 1]))
+            stride = max(1, k // 10)  # coarse to fine past 10 cells: a lattice, then every shift round its best
+            lattice = np.arange(-(k // stride) * stride, k + 1, stride)
+            s, p_best = self._best_shift(rows, cols, y, lattice, lattice)
+            if stride > 1:
+                fr = np.arange(max(s[0] - stride, -k), min(s[0] + stride, k) + 1)
+                fc = np.arange(max(s[1] - stride, -k), min(s[1] + stride, k) + 1)
+                s, p_best = self._best_shift(rows, cols, y, fr, fc)
             if s != (0, 0):
-                out.append((_affine(ps[best], y, s, "shifted"), 4 * pen + math.log(len(shifts))))
+                out.append((_affine(p_best, y, s, "shifted"), 4 * pen + math.log((2 * k + 1) ** 2)))
         return out
+
+    def _best_shift(self, rows: np.ndarray, cols: np.ndarray, y: np.ndarray, srows: np.ndarray,
+                    scols: np.ndarray) -> tuple[tuple[int, int], np.ndarray]:
+        """The shift of the lattice srows × scols whose least-squares affine fit leaves the least residual."""
+        sr, sc = np.meshgrid(srows, scols, indexing="ij")
+        shifts = np.stack([sr.ravel(), sc.ravel()], axis=1)
+        ps = self._shifted_prior_at(rows, cols, shifts)  # (S, n)
+        pc = ps - ps.mean(axis=1, keepdims=True)
+        yc = y - y.mean()
+        var = (pc * pc).sum(axis=1)
+        cov = pc @ yc
+        gain = np.clip(np.where(var > 0, cov / np.where(var > 0, var, 1.0), 0.0), 0.0, 10.0)
+        sse = (yc @ yc) - 2 * gain * cov + gain * gain * var
+        best = int(np.argmin(sse + 1e-12 * (shifts * shifts).sum(axis=1)))  # ties: the smallest shift
+        return (int(shifts[best, 0]), int(shifts[best, 1])), ps[best]
 
     # --- fitting ------------------------------------------------------------------------------------------
     def _fit_subset(self) -> np.ndarray:
@@ -450,6 +521,7 @@ class Posterior:
         self._chol[:n, :n] = cholesky(k, lower=True, check_finite=False)
         resid = self._y[:n] - self._m0_field()[rows, cols]
         self._z[:n] = solve_triangular(self._chol[:n, :n], resid, lower=True, check_finite=False)
+        self._mean = self._exact_mean()
         if self._var is not None:
             self._var = None
             self.variance()
@@ -460,18 +532,31 @@ class Posterior:
         n = self.n
         if n == 0:
             return np.zeros(0)
-        return solve_triangular(self._chol[:n, :n], self._z[:n], lower=True, trans="T", check_finite=False)
+        return _backward(self._chol, self._z[:n].copy(), n)
 
     def mean(self) -> np.ndarray:
-        """The posterior mean on every cell (0 on land); a cached array, do not write to it."""
+        """The posterior mean on every cell (0 on land); a cached array, do not write to it.
+
+        Exact after a refit and every ``exact_every`` samples, rank-one updated in between (module docstring);
+        kept eagerly, so it is a function of the ordered observations only, not of when it is asked for.
+        """
         if self._mean is None:
-            out = np.zeros(self.shape)
-            if self.n:
-                _kernel_sum(out, self.rows, self.cols, self.weights() * self.sf2, self._table, self.radius)
-            out += self._m0_field()
-            out[~self.nav] = 0.0
-            self._mean = out
+            self._mean = self._exact_mean()
         return self._mean
+
+    @_one_thread
+    def _exact_mean(self) -> np.ndarray:
+        out = np.zeros(self.shape)
+        if self.n:
+            wts = self.weights() * self.sf2
+            h, w = self.shape
+            if self.n * (2 * self.radius + 1) ** 2 > 12 * (h + self.radius) * (w + self.radius):
+                out += self._fft_sum(wts)
+            else:
+                _kernel_sum(out, self.rows, self.cols, wts, self._table, self.radius)
+        out += self._m0_field()
+        out[~self.nav] = 0.0
+        return out
 
     @_one_thread
     def variance(self) -> np.ndarray:

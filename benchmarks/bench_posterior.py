@@ -48,7 +48,7 @@ def _median_ms(xs: list[float]) -> float:
     return float(np.median(xs)) * 1e3
 
 
-def bench_update(side: int, n: int, reps: int) -> dict[str, float]:
+def bench_update(side: int, n: int, reps: int, spec: str) -> dict[str, float]:
     from asv_sampling.core.adaptive import AdaptiveBrain
     from asv_sampling.core.brains import make_brain
     from asv_sampling.core.coordination import Roster
@@ -57,7 +57,7 @@ def bench_update(side: int, n: int, reps: int) -> dict[str, float]:
     from asv_sampling.core.truth import truth_field
 
     grid = make_field("gauss_a", (side, side), 90210, resolution=2.5)
-    truth = truth_field(grid, "shifted:30,20")
+    truth = truth_field(grid, spec, seed=4)
     rng = np.random.default_rng(1)
     path = _walk(grid.shape, n + reps, rng)
     values = [float(truth.scores[c] + 0.02 * rng.standard_normal()) for c in path]
@@ -181,14 +181,15 @@ def main() -> None:
     side, n, reps = (128, 300, 10) if args.quick else (256, 1000, 30)
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} "
           f"on {os.cpu_count()} cores")
-    ours = bench_update(side, n, reps)
-    post = ours.pop("_post")
-    print(f"ours @ {side}x{side}, {ours['n']} measurements: update median {ours['update_ms']:.2f} ms "
-          f"(p90 {ours['update_p90_ms']:.2f} ms; target <= 20), decision (adaptive:coordinated, 1 boat) median "
-          f"{ours['decision_ms']:.2f} ms (target <= 50)")
-    print(f"  refits on the way: {ours['refits']} (mean {ours['refit_mean_ms']:.0f} ms, max "
-          f"{ours['refit_max_ms']:.0f} ms); building {n} took {ours['build_s']:.1f} s; ℓ = {ours['length_cells']:.1f} "
-          f"cells, registration {ours['registration']} {ours['shift']}")
+    for spec in ("perturbed:0.3", "shifted:30,20"):  # a smooth residual (long ℓ: the costly case), a shift
+        ours = bench_update(side, n, reps, spec)
+        post = ours.pop("_post")
+        print(f"ours @ {side}x{side}, truth {spec}, {ours['n']} measurements: update median {ours['update_ms']:.2f} "
+              f"ms (p90 {ours['update_p90_ms']:.2f} ms; target <= 20), decision (adaptive:coordinated, 1 boat) "
+              f"median {ours['decision_ms']:.2f} ms (target <= 50)")
+        print(f"  refits on the way: {ours['refits']} (mean {ours['refit_mean_ms']:.0f} ms, max "
+              f"{ours['refit_max_ms']:.0f} ms); building {n} took {ours['build_s']:.1f} s; ℓ = "
+              f"{ours['length_cells']:.1f} cells, registration {ours['registration']} {ours['shift']}")
     dense = bench_dense(post, max(3, reps // 10))
     print(f"scipy dense refactor + dense mean: {dense['dense_ms_threads_1']:.0f} ms on 1 BLAS thread, "
           f"{dense['dense_ms_threads_all']:.0f} ms on all ({dense['dense_ms_threads_1'] / ours['update_ms']:.0f}x "

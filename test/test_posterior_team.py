@@ -114,3 +114,55 @@ def test_a_resumed_mission_rebuilds_the_same_posterior(tmp_path, field, policy):
     assert np.array_equal(pr.mean(), pa.mean())
     assert np.array_equal(resumed.brain.inner.belief.values, a.brain.inner.belief.values)
     assert resumed.decide() == a.decide()  # the same next move, from the same belief and random stream
+
+
+@pytest.mark.timeout(300)
+def test_compare_scores_every_method_on_the_truth(tmp_path, capsys):
+    import json
+
+    from asv_sampling.cli.run_experiments import main
+
+    np.save(tmp_path / "f.npy", make_field("gauss_a", (16, 16), 5).scores)
+    out = tmp_path / "c"
+    base = ["compare", "--scoremap", str(tmp_path / "f.npy"), "--robots", "2", "--horizon", "30", "--trials", "2",
+            "--start", "same", "--workers", "1", "--no-progress"]
+    methods = "coordinated,adaptive:coordinated,oracle:coordinated,gp_ucb,lawnmower"
+    assert main([*base, "--truth", "shifted:4,3", "--noise-std", "0.02", "--methods", methods, "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["truth"] == "shifted:4,3" and s["noise_std"] == 0.02
+    for m in methods.split(","):
+        for key in ("truth_discounted_reward_mean", "truth_discounted_reward_sem", "map_rmse_mean",
+                    "discounted_reward_mean"):
+            assert key in s[m], (m, key)
+    assert s["oracle:coordinated"]["map_rmse_mean"] == 0.0  # it planned on the truth itself
+    assert s["adaptive:coordinated"]["map_rmse_mean"] < s["coordinated"]["map_rmse_mean"]  # the prior's error
+    # the prior score and the truth score differ once the prior is wrong
+    assert s["coordinated"]["truth_discounted_reward_mean"] != s["coordinated"]["discounted_reward_mean"]
+    with pytest.raises(SystemExit) as exc:
+        main([*base, "--methods", "oracle:coordinated", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "--truth" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(300)
+def test_adaptive_suite_quick(tmp_path):
+    import json
+
+    from asv_sampling.cli.run_experiments import main
+
+    out = tmp_path / "a"
+    rc = main(["adaptive", "--quick", "--size", "16", "--horizon", "30", "--distributions", "gauss_a",
+               "--methods", "coordinated,adaptive:coordinated,oracle:coordinated,gp_ucb", "--workers", "1",
+               "--no-progress", "--out", str(out)])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    res = s["results"]
+    assert set(res) == {"correct|noise=0.02|K=2", "shifted15|noise=0.02|K=2"}
+    assert set(res["shifted15|noise=0.02|K=2"]) == {"coordinated", "adaptive:coordinated", "oracle:coordinated",
+                                                     "gp_ucb"}
+    # on a correct prior the oracle is the method itself (not run twice)
+    c = res["correct|noise=0.02|K=2"]
+    assert c["oracle:coordinated"]["truth_mean"] == c["coordinated"]["truth_mean"]
+    t = s["targets"]
+    assert {"coordinated_gap_recovered", "coordinated_correct_prior_loss", "adaptive_coordinated_over_gp_ucb"} <= set(t)
+    for name in ("trials.csv", "by_config.csv", "by_distribution.csv"):
+        assert (out / name).stat().st_size > 0

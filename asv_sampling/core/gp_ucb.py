@@ -17,7 +17,9 @@ prior is worth, the baseline must be as strong as it honestly can be, with the s
   the index order, the same tie rule as the team model's) are excluded with a disk of one length scale round
   each, so boats from one dock fan out instead of chasing one maximum; heard cells are visited.
 
-``β`` and ``γ_d`` defaults were chosen on the tuning fields (docs/EXPERIMENTS.md, adaptive suite).
+``β`` = 2 and ``γ_d`` = 0.9 were the best of β ∈ {0, 0.5, 1, 2} × γ_d ∈ {0.9, 0.97, 0.99} on the tuning fields
+(2 boats, 48², H 200; docs/EXPERIMENTS.md, adaptive suite): 123.7 against 117.5-120.2 for the other β at 0.9 and
+86-111 at 0.97-0.99.
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ class GPUCBSettings:
     """``beta``: weight of σ; ``gamma``: per-step discount of a target's distance; ``hysteresis``: keep the
     current target while it scores at least (1 - hysteresis) of the best."""
 
-    beta: float = 1.0
-    gamma: float = 0.97
+    beta: float = 2.0
+    gamma: float = 0.9
     hysteresis: float = 0.1
     posterior: PosteriorSettings = field(default_factory=lambda: PosteriorSettings(register="offset"))
 

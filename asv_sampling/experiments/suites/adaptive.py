@@ -52,7 +52,7 @@ METHODS = ("coordinated", "adaptive:coordinated", "oracle:coordinated", "lookahe
 NOISE = (0.02, 0.1)
 TEAM_SIZES = (1, 2, 3)
 RESOLUTION = 2.5  # metres per cell: 15 m = 6 cells
-SIZE, HORIZON, TRIALS = (48, 48), 200, 3
+SIZE, HORIZON, TRIALS = (40, 40), 150, 2
 QUICK = {"size": (24, 24), "horizon": 40, "trials": 1, "scenarios": ("correct", "shifted15"), "noise": (0.02,),
          "sizes": (2,)}
 GAP_SCENARIOS = ("shifted15", "shifted30", "missing")

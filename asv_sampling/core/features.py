@@ -354,6 +354,15 @@ def ring_features(
 
 
 # ----------------------------------------------------------------------------------------------- Belief
+def _cells_and_values(cells: np.ndarray, values: np.ndarray, who: str) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) int64 cells and N float64 values, contiguous for the kernels; ValueError if the counts differ."""
+    arr = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    vals = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1))
+    if len(arr) != len(vals):
+        raise ValueError(f"{who}: {len(arr)} cells but {len(vals)} values")
+    return arr, vals
+
+
 class Belief:
     """A boat's own current scoremap, with the incremental structure that makes features cheap.
 
@@ -437,10 +446,7 @@ class Belief:
         Why it exists: scores otherwise only decrease; a coordinated boat zeroes the cells it predicts its
         teammates visit and must undo that when a report shows the prediction wrong. Cells not zero are left.
         """
-        arr = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
-        amt = np.ascontiguousarray(np.asarray(amounts, dtype=np.float64).reshape(-1))
-        if len(arr) != len(amt):
-            raise ValueError(f"restore: {len(arr)} cells but {len(amt)} amounts")
+        arr, amt = _cells_and_values(cells, amounts, "restore")
         if len(arr):
             restore_cells(self._values, self._fen, arr, amt)
 
@@ -462,10 +468,7 @@ class Belief:
 
     def set_many(self, cells: np.ndarray, values: np.ndarray) -> None:
         """Set a few cells to new values (O(log H log W) each): a posterior update that moved few cells."""
-        arr = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
-        vals = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1))
-        if len(arr) != len(vals):
-            raise ValueError(f"set_many: {len(arr)} cells but {len(vals)} values")
+        arr, vals = _cells_and_values(cells, values, "set_many")
         if len(arr):
             set_cells(self._values, self._fen, arr, vals)
 

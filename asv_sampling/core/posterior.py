@@ -178,29 +178,6 @@ def _pair_variance(out, rows, cols, ainv, table, radius, sf2):
 
 
 @njit(cache=True)
-def _downdate(var, rows, cols, a, table, radius, r0, c0, sf2, s2):
-    """One observation at (r0, c0) lowers var by c(x)² / s2, c(x) = sf2 (k(x, x0) − Σᵢ aᵢ k(x, xᵢ))."""
-    hh, ww = var.shape
-    cov = np.zeros((hh, ww))
-    for r in range(max(r0 - radius, 0), min(r0 + radius + 1, hh)):
-        for c in range(max(c0 - radius, 0), min(c0 + radius + 1, ww)):
-            cov[r, c] = table[abs(r - r0)] * table[abs(c - c0)]
-    for i in range(rows.shape[0]):
-        ai = a[i]
-        if ai == 0.0:
-            continue
-        ri, ci = rows[i], cols[i]
-        for r in range(max(ri - radius, 0), min(ri + radius + 1, hh)):
-            kr = ai * table[abs(r - ri)]
-            for c in range(max(ci - radius, 0), min(ci + radius + 1, ww)):
-                cov[r, c] -= kr * table[abs(c - ci)]
-    for r in range(hh):
-        for c in range(ww):
-            v = var[r, c] - sf2 * sf2 * cov[r, c] * cov[r, c] / s2
-            var[r, c] = v if v > 0.0 else 0.0
-
-
-@njit(cache=True)
 def _forward(chol, b, n):
     """Solve L x = b for the leading n x n block of a lower-triangular factor (rows contiguous: no copy)."""
     x = b.copy()
@@ -379,21 +356,22 @@ class Posterior:
         resid = self._y[i] - self._m0_at(i)
         self._z[i] = (resid - float(lrow @ self._z[:i])) / d
         a = _backward(chol, lrow, i) if i else np.zeros(0)
-        if self._var is not None:
-            _downdate(self._var, self._rows[:i], self._cols[:i], a, self._table, self.radius,
-                      int(self._rows[i]), int(self._cols[i]), self.sf2, d * d)
+        if self._var is not None:  # Δσ² = −(sf2 c)² / s², c/sf2 = k(x, x_i) − Σ_j a_j k(x, x_j) over all the data
+            cov = np.zeros(self.shape)
+            _kernel_sum(cov, np.append(self._rows[i], self._rows[:i]), np.append(self._cols[i], self._cols[:i]),
+                        np.append(1.0, -a), self._table, self.radius)
+            self._var = np.maximum(self._var - self.sf2 * self.sf2 * cov * cov / (d * d), 0.0)
         if self.n % int(self.settings.exact_every) == 0 or self._mean is None:
             self._mean = self._exact_mean()
             return
-        # rank-one update: Δm = sf2 (k(x, x_i) − Σ_j a_j k(x, x_j)) · innovation / s², innovation / s² = z_i / d
-        step = float(self._z[i]) / d
+        # the mean's rank-one update Δm = sf2 c · innovation / s² (innovation / s² = z_i / d), with c summed over
+        # the data that weigh in it (|a_j| > 1e-4 of the largest: the new point's neighbours along the path)
         keep = np.flatnonzero(np.abs(a) > 1e-4 * float(np.abs(a).max())) if i else np.zeros(0, dtype=np.int64)
-        rows = np.append(self._rows[keep], self._rows[i])
-        cols = np.append(self._cols[keep], self._cols[i])
-        wts = np.append(-a[keep], 1.0) * (self.sf2 * step)
-        delta = np.zeros(self.shape)
-        _kernel_sum(delta, rows, cols, wts, self._table, self.radius)
-        delta[~self.nav] = 0.0
+        cov = np.zeros(self.shape)
+        _kernel_sum(cov, np.append(self._rows[keep], self._rows[i]), np.append(self._cols[keep], self._cols[i]),
+                    np.append(-a[keep], 1.0), self._table, self.radius)
+        cov[~self.nav] = 0.0
+        delta = cov * (self.sf2 * float(self._z[i]) / d)
         self._mean += delta
 
     # --- the mean function --------------------------------------------------------------------------------

@@ -1,8 +1,9 @@
 """Issue 19's targets from one or more ``run_experiments adaptive`` runs (their trials.csv merged).
 
 Why merge: the suite is long on a shared 2-core machine, so it can run in parts (team sizes, noise levels,
-methods) into separate folders with the same ``--seed``; a trial's seeds depend on its scenario, team size and
-index only, never on the method or the noise, so rows of different parts pair up exactly.
+methods) into separate folders; a trial's seeds depend on the run's ``--seed``, its scenario, team size and index
+only, never on the method or the noise, so rows of parts with the same ``--seed`` pair up exactly, and parts with
+another ``--seed`` add trials (other fields).
 
 Run: ``python benchmarks/eval_adaptive.py DIR [DIR ...]``. Prints the truth reward table (mean ± SE per scenario,
 noise, team size and method), the map RMSE, and the targets (gap recovered, loss on a correct prior,
@@ -20,8 +21,10 @@ from pathlib import Path
 def _rows(folders: list[str]) -> list[dict]:
     rows, seen = [], set()
     for folder in folders:
+        run_seed = int(json.loads((Path(folder) / "summary.json").read_text())["seed"])
         with open(Path(folder) / "trials.csv", newline="") as fh:
             for r in csv.DictReader(fh):
+                r["trial"] = str(int(r["trial"]) + 100_000 * run_seed)  # runs with other --seed: other trials
                 key = (r["distribution"], r["scenario"], r["noise_std"], r["n_boats"], r["trial"], r["method"])
                 if key in seen:
                     continue

@@ -201,9 +201,17 @@ def targets(rows: list[dict]) -> dict[str, Any]:
             gap = float(np.mean(o - m))
             rec = float(np.mean(a - m))
             se = float(np.std(a - m, ddof=1) / math.sqrt(len(a))) if len(a) > 1 else 0.0
+            per = {}
+            for sc in GAP_SCENARIOS:
+                ms, os_ = _paired(rows, base, orc, lambda r, sc=sc: gap_rows(r) and r["scenario"] == sc)
+                as_, _ = _paired(rows, ada, orc, lambda r, sc=sc: gap_rows(r) and r["scenario"] == sc)
+                if len(ms) and len(as_) == len(ms):
+                    g = float(np.mean(os_ - ms))
+                    per[sc] = {"fraction": float(np.mean(as_ - ms)) / g if g > 0 else None, "gap_mean": g,
+                               "recovered_mean": float(np.mean(as_ - ms)), "n": len(ms)}
             out[f"{base}_gap_recovered"] = {
                 "fraction": rec / gap if gap > 0 else None, "recovered_mean": rec, "recovered_sem": se,
-                "gap_mean": gap, "n": len(m), "target": 0.6}
+                "gap_mean": gap, "n": len(m), "target": 0.6, "per_scenario": per}
         m, a = _paired(rows, base, ada, lambda r: r["scenario"] == "correct")
         if len(m):
             mm, ms = mean_sem(m)

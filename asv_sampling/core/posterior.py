@@ -289,7 +289,16 @@ class Posterior:
         self._table = np.exp(-0.5 * (d / self.length) ** 2)
         self._kfft: np.ndarray | None = None  # the kernel's transform for FFT sums, built when first needed
 
-    def _fft_sum(self, weights: np.ndarray) -> np.ndarray:
+    def _sum(self, rows: np.ndarray, cols: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Σᵢ weights[i] k(x − xᵢ) on every cell: patch sums while they are cheaper, else one FFT convolution."""
+        h, w = self.shape
+        if len(rows) * (2 * self.radius + 1) ** 2 > 12 * (h + self.radius) * (w + self.radius):
+            return self._fft_sum(rows, cols, weights)
+        out = np.zeros(self.shape)
+        _kernel_sum(out, rows, cols, weights, self._table, self.radius)
+        return out
+
+    def _fft_sum(self, rows: np.ndarray, cols: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Σᵢ weights[i] k(x − xᵢ) on every cell by one circular convolution padded beyond the kernel's reach."""
         h, w = self.shape
         rad = min(self.radius, max(h, w))
@@ -303,7 +312,7 @@ class Posterior:
             self._kfft = fft.rfft2(np.outer(kr, kc), workers=1)
             self._kfft_shape = (ph, pw)
         img = np.zeros((ph, pw))
-        np.add.at(img, (self.rows, self.cols), weights)
+        np.add.at(img, (rows, cols), weights)
         return fft.irfft2(fft.rfft2(img, workers=1) * self._kfft, s=(ph, pw), workers=1)[:h, :w]
 
     def _grow(self) -> None:
@@ -357,9 +366,8 @@ class Posterior:
         self._z[i] = (resid - float(lrow @ self._z[:i])) / d
         a = _backward(chol, lrow, i) if i else np.zeros(0)
         if self._var is not None:  # Δσ² = −(sf2 c)² / s², c/sf2 = k(x, x_i) − Σ_j a_j k(x, x_j) over all the data
-            cov = np.zeros(self.shape)
-            _kernel_sum(cov, np.append(self._rows[i], self._rows[:i]), np.append(self._cols[i], self._cols[:i]),
-                        np.append(1.0, -a), self._table, self.radius)
+            cov = self._sum(np.append(self._rows[i], self._rows[:i]), np.append(self._cols[i], self._cols[:i]),
+                            np.append(1.0, -a))
             self._var = np.maximum(self._var - self.sf2 * self.sf2 * cov * cov / (d * d), 0.0)
         if self.n % int(self.settings.exact_every) == 0 or self._mean is None:
             self._mean = self._exact_mean()
@@ -367,9 +375,8 @@ class Posterior:
         # the mean's rank-one update Δm = sf2 c · innovation / s² (innovation / s² = z_i / d), with c summed over
         # the data that weigh in it (|a_j| > 1e-4 of the largest: the new point's neighbours along the path)
         keep = np.flatnonzero(np.abs(a) > 1e-4 * float(np.abs(a).max())) if i else np.zeros(0, dtype=np.int64)
-        cov = np.zeros(self.shape)
-        _kernel_sum(cov, np.append(self._rows[keep], self._rows[i]), np.append(self._cols[keep], self._cols[i]),
-                    np.append(-a[keep], 1.0), self._table, self.radius)
+        cov = self._sum(np.append(self._rows[keep], self._rows[i]), np.append(self._cols[keep], self._cols[i]),
+                        np.append(-a[keep], 1.0))
         cov[~self.nav] = 0.0
         delta = cov * (self.sf2 * float(self._z[i]) / d)
         self._mean += delta
@@ -524,14 +531,7 @@ class Posterior:
 
     @_one_thread
     def _exact_mean(self) -> np.ndarray:
-        out = np.zeros(self.shape)
-        if self.n:
-            wts = self.weights() * self.sf2
-            h, w = self.shape
-            if self.n * (2 * self.radius + 1) ** 2 > 12 * (h + self.radius) * (w + self.radius):
-                out += self._fft_sum(wts)
-            else:
-                _kernel_sum(out, self.rows, self.cols, wts, self._table, self.radius)
+        out = self._sum(self.rows, self.cols, self.weights() * self.sf2) if self.n else np.zeros(self.shape)
         out += self._m0_field()
         out[~self.nav] = 0.0
         return out

@@ -39,6 +39,9 @@ imports:  # top-level import name -> {rosdep, pypi}
   pymavlink: {rosdep: python3-pymavlink-pip, pypi: pymavlink}
   rosbags: {rosdep: python3-rosbags-pip, pypi: rosbags}
   cryptography: {rosdep: python3-cryptography, pypi: cryptography}  # core/auth: Ed25519 shore commands
+  # core/posterior: BLAS held to one thread. rosdistro has no key of its own for it; Debian's and Ubuntu's
+  # python3-sklearn depends on python3-threadpoolctl (checked: apt-cache show python3-sklearn, Debian 12)
+  threadpoolctl: {rosdep: python3-sklearn, pypi: threadpoolctl}
 
 not_imported:  # declared for what runs without an import by this name
   ros2launch: {rosdep: ros2launch, pypi: null, why: "`ros2 launch asv_sampling fleet.launch.py`"}
@@ -47,3 +50,6 @@ test:  # test_depend: what the tests import or load as plugins
   pytest: {rosdep: python3-pytest, pypi: pytest}
   pytest_timeout: {rosdep: python3-pytest-timeout, pypi: pytest-timeout}  # every test's @pytest.mark.timeout
   hypothesis: {rosdep: python3-hypothesis, pypi: hypothesis}  # test/test_fuzz*.py
+
+optional:  # imported only inside try/except by a benchmark, as a comparison when present; never installed by us
+  sklearn: {rosdep: python3-sklearn, pypi: scikit-learn, why: "benchmarks/bench_posterior.py: GaussianProcessRegressor"}

@@ -16,7 +16,8 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = yaml.safe_load((Path(__file__).parent / "dependency_keys.yaml").read_text())
 RUNTIME = {**TABLE["imports"], **TABLE["not_imported"]}
-LOCAL = {"asv_sampling", "conftest", "rosharness"}  # this repository's own modules (test helpers included)
+# this repository's own modules: the package and every helper module beside the tests and benchmarks
+LOCAL = {"asv_sampling"} | {p.stem for folder in ("test", "benchmarks") for p in (ROOT / folder).glob("*.py")}
 
 
 def third_party_imports(*folders: str) -> dict[str, set[str]]:
@@ -74,7 +75,7 @@ def test_every_import_of_the_code_is_declared_in_package_xml():
 
 def test_the_tests_and_benchmarks_import_only_declared_packages():
     imports = third_party_imports("test", "benchmarks")
-    known = set(TABLE["imports"]) | set(TABLE["test"])
+    known = set(TABLE["imports"]) | set(TABLE["test"]) | set(TABLE["optional"])
     assert not {n: sorted(f) for n, f in imports.items() if n not in known}
     assert {TABLE["test"][n]["rosdep"] for n in TABLE["test"]} <= set(declared("test_depend"))
 

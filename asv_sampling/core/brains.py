@@ -28,7 +28,7 @@ from .coordination import CoordinatedBrain, CoordinationSettings, Roster, Shared
 from .features import Belief
 from .grid import Grid
 from .lookahead import LookaheadConfig
-from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
+from .online import PaperMaximaBrain, PolicyBrain, ShapingBrain, components
 from .policy import Policy, RandomWalkPolicy
 
 MODELLED = {"coordinated": "policy", "lookahead": "lookahead", "maxima": "maxima"}
@@ -116,7 +116,7 @@ def make_brain(
     start, heading = roster.starts[i], roster.headings[i]
     if method == "maxima_paper":
         labels = components(grid)
-        return MaximaBrain(grid, i, start, labels == labels[start])
+        return PaperMaximaBrain(grid, i, start, labels == labels[start])
     if method == "random":
         return PolicyBrain(grid, i, start, np.random.default_rng([roster.seed, i]), RandomWalkPolicy("four"),
                            belief.copy() if belief is not None else Belief(grid))

@@ -16,7 +16,7 @@ its time between choosing a move and arriving:
   (sampled or heard) zeroed.
 
 Methods: ``policy`` (the paper's learnt policy), ``random`` (uniform random walk over the valid 4-connected
-moves), ``maxima`` (multi-robot maxima search with A*), ``shaping`` (the policy on an Eq.-6 reweighted belief).
+moves), ``maxima`` (multi-robot maxima search; ``maxima_paper``: its literal variant), ``shaping`` (the policy on an Eq.-6 reweighted belief).
 Offline planners are not brains: they produce whole paths, and both end up in ``metrics.evaluate_paths``.
 """
 
@@ -25,11 +25,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .astar import astar
+from .astar import astar, best_shortest_path, distances
 from .comms import VisitMessage
 from .features import Belief
 from .grid import Cell, Grid
 from .policy import Policy, RandomWalkPolicy
+
+PATH_GAMMA = 0.99  # the reward's discount (metrics): what a maxima leg's path is chosen by
 
 
 class PolicyBrain:
@@ -184,21 +186,27 @@ class ShapingBrain(PolicyBrain):
 
 
 class MaximaBrain:
-    """Multi-robot maxima search (Meghjani et al. 2016), the paper's baseline.
+    """Multi-robot maxima search (Meghjani et al. 2016), the paper's baseline, as good as it honestly can be.
 
-    The boat heads for the highest-value cell of its own belief that no teammate has claimed, along an A*
-    path on the navigable 4-connected grid, sampling (zeroing) every cell on the way. It re-targets when it
-    reaches the target, when the target is zeroed (a heard visit), or when it hears that a lower-index
-    teammate claims the same cell (the deterministic tie rule). Claims travel only in broadcasts (the
-    ``target`` field), so at limited range boats may chase the same maximum. The claims a boat respects are
-    those heard at the latest broadcast instant: a teammate gone silent (out of range, failed) no longer
-    blocks its target, so survivors take over a failed boat's maximum. Candidates are restricted to the
-    boat's connected water body; value ties go to the lowest row-major cell. When every positive cell left
-    is claimed by others, or nothing positive is left, the boat waits where it is.
+    The boat heads for the highest-value cell of its own belief that no teammate claims; among value ties the
+    nearest (fewest moves), then the lowest row-major cell. It goes there along the shortest path that collects
+    the most (``astar.best_shortest_path``: a dynamic programme over all shortest paths on the navigable
+    4-connected grid, discounted by γ = ``gamma``), sampling (zeroing) every cell on the way, and plans that leg
+    again when a cell on it is zeroed by somebody else (a heard visit). It re-targets as soon as the target is
+    sampled by anybody (reached, or a heard visit), or when it hears that a lower-index teammate claims the same
+    cell (the deterministic tie rule). Maxima search has no heading: its moves are the four-connected ones.
+
+    Claims travel only in broadcasts (the ``target`` field), so at limited range boats may chase the same
+    maximum; inside a team model (``core.coordination``: the ``maxima`` method) the claims are the modelled
+    teammates' targets. The claims a boat respects are those heard at the latest broadcast instant: a teammate
+    gone silent (out of range, failed) no longer blocks its target, so survivors take over a failed boat's
+    maximum. Candidates are restricted to the boat's connected water body. When every positive cell left is
+    claimed by others, or nothing positive is left, the boat waits where it is.
     """
 
     def __init__(
-        self, grid: Grid, index: int, start: Cell, component: np.ndarray, values: np.ndarray | None = None
+        self, grid: Grid, index: int, start: Cell, component: np.ndarray, values: np.ndarray | None = None,
+        gamma: float = PATH_GAMMA,
     ) -> None:
         self.grid = grid
         self.index = index
@@ -207,10 +215,12 @@ class MaximaBrain:
         # ``values``: a belief array shared with others (the coordination model's), else a private copy
         self.values = values if values is not None else np.array(grid.scores, dtype=np.float64, copy=True)
         self.reachable = component
+        self.gamma = float(gamma)
         self.claims: dict[int, Cell] = {}
         self._incoming: dict[int, Cell] = {}
         self.target: Cell | None = None
         self.plan: list[Cell] = []
+        self._planned: list[float] = []  # the belief's value of each plan cell when the leg was planned
 
     rng = None  # deterministic: no random draws to journal
 
@@ -218,27 +228,48 @@ class MaximaBrain:
         self.cell = cell
         if self.plan and self.plan[0] == cell:
             self.plan.pop(0)
+            if self._planned:
+                self._planned.pop(0)
         gained = float(self.values[cell])
         self.values[cell] = 0.0
         return gained
 
-    def _choose(self) -> None:
+    def _candidates(self) -> np.ndarray:
+        """The belief on the boat's water body, -1 on other water and on cells teammates claim."""
         cand = np.where(self.reachable, self.values, -1.0)
         for j, c in self.claims.items():
             if j != self.index:
                 cand[c] = -1.0
-        flat = int(np.argmax(cand))
-        if cand.flat[flat] <= 0.0:
-            self.target, self.plan = None, []
+        return cand
+
+    def _choose(self) -> None:
+        cand = self._candidates()
+        best = float(cand.max())
+        if best <= 0.0:
+            self.target, self.plan, self._planned = None, [], []
             return
-        target = divmod(flat, self.grid.shape[1])
-        path = astar(self.grid, self.cell, target)
+        ties = np.flatnonzero(cand == best)
+        if len(ties) > 1:  # the nearest of equal maxima, then row-major (flat order)
+            d = distances(self.grid, self.cell).ravel()[ties]
+            ties = ties[d == d[d >= 0].min()] if (d >= 0).any() else ties
+        target = divmod(int(ties[0]), self.grid.shape[1])
+        self.target = (int(target[0]), int(target[1]))
+        self._plan_leg()
+
+    def _plan_leg(self) -> None:
+        assert self.target is not None
+        path = best_shortest_path(self.grid, self.values, self.cell, self.target, self.gamma)
         if path is None:  # cannot happen within one component; guard against a bad component map
             self.reachable = self.reachable.copy()
-            self.reachable[target] = False
-            self.target, self.plan = None, []
+            self.reachable[self.target] = False
+            self.target, self.plan, self._planned = None, [], []
             return
-        self.target, self.plan = (int(target[0]), int(target[1])), path[1:]
+        self.plan = path
+        self._planned = [float(self.values[c]) for c in path]
+
+    def _leg_changed(self) -> bool:
+        """A cell of the planned leg changed value since it was planned (a teammate sampled it)."""
+        return any(self.values[c] != v for c, v in zip(self.plan, self._planned, strict=False))
 
     def _needs_target(self) -> bool:
         t = self.target
@@ -249,6 +280,8 @@ class MaximaBrain:
     def propose(self) -> tuple[Cell, int] | None:
         if self._needs_target():
             self._choose()
+        elif self._leg_changed():
+            self._plan_leg()
         if not self.plan:
             return None
         return self.plan[0], 0
@@ -273,7 +306,30 @@ class MaximaBrain:
             self.values[cleared[:, 0], cleared[:, 1]] = 0.0
         labels = components(grid)
         self.reachable = labels == labels[self.cell]
-        self.target, self.plan = None, []
+        self.target, self.plan, self._planned = None, [], []
+
+
+class PaperMaximaBrain(MaximaBrain):
+    """The literal variant (``maxima_paper``): the global maximum with ties to the lowest row-major cell, one A*
+    path (ties by insertion order), no re-planning of a leg. Kept to reproduce the paper's baseline as published."""
+
+    def _choose(self) -> None:
+        cand = self._candidates()
+        flat = int(np.argmax(cand))
+        if cand.flat[flat] <= 0.0:
+            self.target, self.plan = None, []
+            return
+        target = divmod(flat, self.grid.shape[1])
+        path = astar(self.grid, self.cell, target)
+        if path is None:
+            self.reachable = self.reachable.copy()
+            self.reachable[target] = False
+            self.target, self.plan = None, []
+            return
+        self.target, self.plan = (int(target[0]), int(target[1])), path[1:]
+
+    def _leg_changed(self) -> bool:
+        return False
 
 
 def components(grid: Grid) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Lawnmower, the relaxation upper bound and Savitzky-Golay smoothing, on small maps with known answers."""
+"""Lawnmower, the upper bounds (assignment relaxation, Lagrangian), the exact optimum (MILP) and Savitzky-Golay
+smoothing, on small maps with known answers."""
 
 from __future__ import annotations
 
@@ -10,8 +11,11 @@ import pytest
 from asv_sampling.core.baselines import BaselineError
 from asv_sampling.core.baselines.bound import bound_curve, bound_curves, upper_bound
 from asv_sampling.core.baselines.darp import plan_darp
+from asv_sampling.core.baselines.lagrangian import lagrangian_bound
 from asv_sampling.core.baselines.lawnmower import lawnmower_strips, plan_lawnmower
+from asv_sampling.core.baselines.optimum import exact_optimum
 from asv_sampling.core.baselines.smoothing import segment_clear, smooth_path
+from asv_sampling.core.fields import mixture_of_gaussians
 from asv_sampling.core.grid import Grid
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1))
@@ -271,3 +275,76 @@ def test_smoothing_rejects_bad_input():
         smooth_path(grid, np.array([[1, 0], [1, 2]]))
     with pytest.raises(BaselineError, match="max_waypoints"):
         smooth_path(grid, np.array([[0, 0], [0, 1]]), max_waypoints=1)
+
+
+# --- the Lagrangian bound and the exact optimum -----------------------------------------------------------------
+
+
+def _tiny(seed: int, shape=(4, 4), land: bool = True) -> Grid:
+    rng = np.random.default_rng(seed)
+    nav = np.ones(shape, dtype=bool)
+    if land:
+        nav[1, 2] = False
+    return Grid(rng.random(shape) ** 2 * (rng.random(shape) < 0.7), nav)
+
+
+def test_optimum_equals_brute_force_and_the_bound_covers_it():
+    for seed, starts, horizon in ((0, [(0, 0), (0, 0)], 3), (1, [(0, 0), (3, 3)], 3), (2, [(2, 1)], 5)):
+        grid = _tiny(seed)
+        teams = itertools.product(*[all_paths(grid, s, horizon) for s in starts])
+        best = max(first_visit_curve(grid, list(team), 0.9)[-1] for team in teams)
+        opt = exact_optimum(grid, starts, horizon, 0.9, waits=False, time_limit=20)
+        assert opt.status == "optimal" and opt.value == pytest.approx(best)
+        assert_valid_paths(grid, opt.paths, starts, horizon)
+        assert first_visit_curve(grid, opt.paths, 0.9)[-1] == pytest.approx(opt.value)
+        lag = lagrangian_bound(grid, starts, horizon, 0.9)
+        assert lag.bound >= exact_optimum(grid, starts, horizon, 0.9, time_limit=20).value - 1e-12 >= best - 1e-12
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lagrangian_bound_is_valid_and_tighter_than_the_assignment_bound(seed):
+    rng = np.random.default_rng(40 + seed)
+    grid = Grid(mixture_of_gaussians((10, 10), rng, n_components=3), obstacle_map(10) if seed % 2 else None)
+    cells = grid.navigable_cells()
+    k = 1 + seed % 3
+    starts = [tuple(int(x) for x in cells[int(rng.integers(len(cells)))])] * k if seed < 2 else \
+        [tuple(int(x) for x in cells[j]) for j in rng.choice(len(cells), k, replace=False)]
+    horizon = 12
+    lag = lagrangian_bound(grid, starts, horizon, 0.95)
+    opt = exact_optimum(grid, starts, horizon, 0.95, time_limit=30)
+    assert opt.value <= opt.dual_bound + 1e-9 and opt.status in ("optimal", "time_limit")
+    assert lag.bound >= opt.value - 1e-12  # a team (the optimum when HiGHS proved it) never beats the bound
+    assert lag.lagrangian <= lag.relaxation * (1 + 1e-9) and lag.bound <= lag.relaxation * (1 + 1e-8)
+    teams = [[random_walk(grid, s, horizon, rng) for s in starts] for _ in range(30)]
+    teams.append(plan_darp(grid, starts, horizon, seed=seed))
+    for paths in teams:
+        assert first_visit_curve(grid, paths, 0.95)[-1] <= lag.bound + 1e-12
+
+
+def test_lagrangian_bound_covers_diagonal_walks_with_eight_moves():
+    rng = np.random.default_rng(7)
+    grid = Grid(rng.random((8, 8)) ** 3)
+    lag = lagrangian_bound(grid, [(4, 4), (4, 4)], 10, 0.95, moves="eight")
+    kings = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+    for _ in range(40):
+        team = []
+        for _b in range(2):
+            p = [(4, 4)]
+            for _t in range(10):
+                opts = [(p[-1][0] + a, p[-1][1] + b) for a, b in kings if grid.in_bounds((p[-1][0] + a, p[-1][1] + b))]
+                p.append(opts[int(rng.integers(len(opts)))])
+            team.append(np.array(p))
+        assert first_visit_curve(grid, team, 0.95)[-1] <= lag.bound + 1e-12
+    assert np.isinf(lag.relaxation)  # the assignment bound counts four-connected moves: not used here
+
+
+def test_lagrangian_and_optimum_refuse_bad_input():
+    grid = _tiny(0)
+    with pytest.raises(BaselineError, match="moves"):
+        lagrangian_bound(grid, [(0, 0)], 3, moves="knight")
+    with pytest.raises(BaselineError, match="gamma"):
+        lagrangian_bound(grid, [(0, 0)], 3, gamma=1.5)
+    with pytest.raises(BaselineError, match="max_variables"):
+        exact_optimum(grid, [(0, 0)], 30, max_variables=100)
+    with pytest.raises(BaselineError, match="not a navigable"):
+        exact_optimum(grid, [(1, 2)], 3)

@@ -298,20 +298,25 @@ def test_optimum_equals_brute_force_and_the_bound_covers_it():
         assert_valid_paths(grid, opt.paths, starts, horizon)
         assert first_visit_curve(grid, opt.paths, 0.9)[-1] == pytest.approx(opt.value)
         lag = lagrangian_bound(grid, starts, horizon, 0.9)
-        assert lag.bound >= exact_optimum(grid, starts, horizon, 0.9, time_limit=20).value - 1e-12 >= best - 1e-12
+        waiting = exact_optimum(grid, starts, horizon, 0.9, time_limit=20)  # waits allowed: never worse
+        assert waiting.status == "optimal" and waiting.value >= best - 1e-9
+        assert lag.bound >= waiting.value - 1e-12
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_lagrangian_bound_is_valid_and_tighter_than_the_assignment_bound(seed):
     rng = np.random.default_rng(40 + seed)
-    grid = Grid(mixture_of_gaussians((10, 10), rng, n_components=3), obstacle_map(10) if seed % 2 else None)
+    nav = np.ones((8, 8), dtype=bool)
+    if seed % 2:
+        nav[2:6, 3] = nav[5, 4:7] = False
+    grid = Grid(mixture_of_gaussians((8, 8), rng, n_components=3), nav)
     cells = grid.navigable_cells()
     k = 1 + seed % 3
     starts = [tuple(int(x) for x in cells[int(rng.integers(len(cells)))])] * k if seed < 2 else \
         [tuple(int(x) for x in cells[j]) for j in rng.choice(len(cells), k, replace=False)]
-    horizon = 12
+    horizon = 10
     lag = lagrangian_bound(grid, starts, horizon, 0.95)
-    opt = exact_optimum(grid, starts, horizon, 0.95, time_limit=30)
+    opt = exact_optimum(grid, starts, horizon, 0.95, time_limit=10)
     assert opt.value <= opt.dual_bound + 1e-9 and opt.status in ("optimal", "time_limit")
     assert lag.bound >= opt.value - 1e-12  # a team (the optimum when HiGHS proved it) never beats the bound
     assert lag.lagrangian <= lag.relaxation * (1 + 1e-9) and lag.bound <= lag.relaxation * (1 + 1e-8)

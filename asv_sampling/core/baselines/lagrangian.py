@@ -86,8 +86,7 @@ class TimeGraph:
 
 
 # --- the programmes (numba) --------------------------------------------------------------------------------------
-@njit(cache=True, parallel=True)
-def _hard(nbr, deg, v, lam, w, horizon, waits):
+def _hard_py(nbr, deg, v, lam, w, horizon, waits):
     """A[c] = the best reduced value of a walk from c at t = 0 (collecting c there)."""
     m = len(v)
     a = np.empty(m)
@@ -122,8 +121,7 @@ def _softplus(r, tau):
     return tau * np.log1p(np.exp(r / tau)) if r <= 0.0 else r + tau * np.log1p(np.exp(-r / tau))
 
 
-@njit(cache=True, parallel=True)
-def _soft_backward(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb):
+def _soft_backward_py(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb):
     """Soft programme: sa[t, c] (arrived at c at t, collecting), sb[t, c] (there without collecting)."""
     m = len(v)
     for c in range(m):
@@ -151,8 +149,7 @@ def _soft_backward(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb):
             sa[t, c] = sb[t, c] + _softplus(wt * v[c] - lam[c], tau)
 
 
-@njit(cache=True, parallel=True)
-def _soft_forward(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb, start, weight, counts):
+def _soft_forward_py(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb, start, weight, counts):
     """Add ``weight`` x the soft walk's expected collections of each cell (from ``start``) to ``counts``.
 
     The move sets are symmetric, so the cells a cell is entered from are its own neighbours: a gather per cell."""
@@ -195,6 +192,18 @@ def _soft_forward(nbr, deg, v, lam, w, horizon, waits, tau, sa, sb, start, weigh
         mb, nb = nb, mb
 
 
+def _variants(fn):
+    """A serial and a threaded build of one kernel: threads only pay on big tables (and a loaded machine makes
+    small threaded loops crawl: a descheduled thread stalls every barrier)."""
+    return njit(cache=True)(fn), njit(cache=True, parallel=True)(fn)
+
+
+_HARD = _variants(_hard_py)
+_SOFT_BACKWARD = _variants(_soft_backward_py)
+_SOFT_FORWARD = _variants(_soft_forward_py)
+PARALLEL_MIN = 2_000_000  # (H + 1) x cells from which the threaded kernels are used
+
+
 # --- the bound ---------------------------------------------------------------------------------------------------
 @dataclass
 class LagrangianBound:
@@ -221,20 +230,21 @@ class _Problem:
         self.w = float(gamma) ** np.arange(horizon + 1, dtype=np.float64)
         self.horizon, self.waits = int(horizon), bool(waits)
         self.m = len(self.v)
+        self.par = int((self.horizon + 1) * self.m >= PARALLEL_MIN)
 
     def hard(self, lam: np.ndarray) -> float:
         g = self.graph
-        a = _hard(g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits)
+        a = _HARD[self.par](g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits)
         return self.const + float(lam.sum()) + sum(k * float(a[s]) for s, k in self.groups.items())
 
     def soft(self, lam: np.ndarray, tau: float, sa: np.ndarray, sb: np.ndarray) -> tuple[float, np.ndarray]:
         g = self.graph
-        _soft_backward(g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits, tau, sa, sb)
+        _SOFT_BACKWARD[self.par](g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits, tau, sa, sb)
         counts = np.zeros(self.m)
         val = self.const + float(lam.sum())
         for s, k in self.groups.items():
             val += k * float(sa[0, s])
-            _soft_forward(g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits, tau, sa, sb, s, float(k),
+            _SOFT_FORWARD[self.par](g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits, tau, sa, sb, s, float(k),
                           counts)
         return val, 1.0 - counts
 

@@ -195,6 +195,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--methods", type=_methods, default=None, help="comma list (policy,darp,maxima,lawnmower,"
                    "random,shaping); also coordinated, lookahead, maxima_paper, greedy, sequential, "
                    "sequential_maxima, sequential_lookahead")
+    s.add_argument("--bound", choices=("relaxation", "lagrangian"), default="relaxation",
+                   help="upper bound the fractions are of: the assignment relaxation (fast) or the Lagrangian "
+                        "LP bound (tighter, seconds to minutes per start set)")
+    s.add_argument("--optimum", action="store_true",
+                   help="also the exact optimum (HiGHS MILP) of each start set, for small instances")
+    s.add_argument("--optimum-time-limit", type=float, default=60.0, metavar="S",
+                   help="seconds per instance; HiGHS stops there and the MIP gap is reported (60)")
+    s.add_argument("--optimum-max-variables", type=_positive_int("--optimum-max-variables"), default=200_000,
+                   metavar="N", help="skip instances whose MILP would be larger (200000)")
     _loss_and_failure(s)
     s = sub.add_parser("failure", parents=[common], help="one boat fails after 75 steps (Fig. 10b)")
     s.add_argument("--fail-step", type=_nonneg_int, default=None, help="failure step (75; 20 with --quick)")
@@ -232,6 +241,9 @@ def _options(args: argparse.Namespace, argv: list[str]) -> Options:
         fail_step=getattr(args, "fail_step", None), ranges=getattr(args, "ranges", None),
         team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress,
         loss=getattr(args, "loss", 0.0), fail_at=getattr(args, "fail_at", None), periods=getattr(args, "periods", None),
+        bound=getattr(args, "bound", "relaxation"), optimum=getattr(args, "optimum", False),
+        optimum_time_limit=getattr(args, "optimum_time_limit", 60.0),
+        optimum_max_variables=getattr(args, "optimum_max_variables", 200_000),
         argv={k: v for k, v in vars(args).items()} | {"argv": argv},
     )
 

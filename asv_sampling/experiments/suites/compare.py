@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from ...core.baselines import BaselineError
 from ...core.brains import NEEDS_THETA
 from ...core.grid import Grid
 from ...core.scoremaps import load_scoremap
@@ -35,8 +37,9 @@ def _method_entry(rows: list[dict]) -> dict[str, Any]:
     first = min(rows, key=lambda r: r["trial"])
     e: dict[str, Any] = {"n": len(rows)}
     for m in ("discounted_reward", "total_reward", "overlap", "repeat_visits", "messages", "messages_received",
-              "bytes", "fraction_of_bound"):
-        e[f"{m}_mean"], e[f"{m}_sem"] = mean_sem(r[m] for r in rows)
+              "bytes", "fraction_of_bound", "fraction_of_optimum"):
+        if all(m in r for r in rows):
+            e[f"{m}_mean"], e[f"{m}_sem"] = mean_sem(r[m] for r in rows)
     e["first_trial_discounted_reward"] = first["discounted_reward"]
     e["first_trial_paths"] = first.get("_paths")
     e["first_trial_starts"] = first["starts"]
@@ -58,6 +61,7 @@ def compare(opts: Options) -> dict[str, Any]:
     for g in grids.values():
         check_start(g, start, opts.robots)
     check_methods(methods)
+    check_bound_options(opts)
     if any(m in NEEDS_THETA for m in methods):
         check_policy(opts.theta)
     fail = fail_spec(opts)
@@ -72,6 +76,7 @@ def compare(opts: Options) -> dict[str, Any]:
                     options=loss_options(opts, m),
                 ))
     rows = run(opts, trials, grids, "compare")
+    instances = tighten(opts, grids, rows)
     write_csv(out / "trials.csv", rows)
     curves = []
     per = {}
@@ -93,6 +98,7 @@ def compare(opts: Options) -> dict[str, Any]:
             "methods": entries,
             "bound": float(np.mean(bounds)),
             "bound_first_trial": float(bounds[0]),
+            **instance_summary(opts, [i for i in instances if i["distribution"] == key], entries),
             "grid_shape": list(grid.shape),
             "ranking_by_discounted_reward": sorted(methods, key=lambda m: -entries[m]["discounted_reward_mean"]),
         }
@@ -115,9 +121,7 @@ def compare(opts: Options) -> dict[str, Any]:
     summary.update({"start": start, "methods": list(methods), "scoremap": opts.scoremap, "figures": figs})
     if opts.scoremap is not None:
         block = per["scoremap"]
-        summary.update({"bound": block["bound"], "bound_first_trial": block["bound_first_trial"],
-                        "grid_shape": block["grid_shape"], "ranking_by_discounted_reward":
-                        block["ranking_by_discounted_reward"]})
+        summary.update({k: v for k, v in block.items() if k != "methods"})
         summary["method_results"] = block["methods"]
         for m, e in block["methods"].items():
             summary[m] = e  # each method block also at the top level of summary.json
@@ -127,6 +131,105 @@ def compare(opts: Options) -> dict[str, Any]:
         summary["claims"] = compare_claims(per, methods)
     write_json(out / "summary.json", summary)
     return summary
+
+
+# --- the bound and the optimum of each instance --------------------------------------------------------------
+def instance_bounds(task: tuple) -> dict[str, Any]:
+    """The bounds (and optimum) of one (field, starts) instance: what every method of its trials is measured by."""
+    from ...core.baselines.lagrangian import lagrangian_bound
+    from ...core.baselines.optimum import exact_optimum
+
+    grid, starts, horizon, gamma, kind, optimum, limit, max_vars = task
+    out: dict[str, Any] = {}
+    if kind == "lagrangian":
+        lag = lagrangian_bound(grid, starts, horizon, gamma)
+        out.update(bound_lagrangian=lag.lagrangian, bound_lagrangian_s=lag.wall_s, bound=lag.bound)
+    if optimum:
+        try:
+            opt = exact_optimum(grid, starts, horizon, gamma, time_limit=limit, max_variables=max_vars)
+        except BaselineError as exc:
+            out.update(optimum_status="skipped", optimum_reason=str(exc))
+        else:
+            out.update(optimum=opt.value, optimum_dual_bound=opt.dual_bound, optimum_gap=opt.mip_gap,
+                       optimum_status=opt.status, optimum_s=opt.wall_s)
+    return out
+
+
+def check_bound_options(opts: Options) -> None:
+    if opts.bound not in ("relaxation", "lagrangian"):
+        raise ExperimentError(f"--bound must be relaxation or lagrangian, got {opts.bound!r}")
+    if opts.optimum and not opts.optimum_time_limit > 0:
+        raise ExperimentError(f"--optimum-time-limit must be > 0, got {opts.optimum_time_limit!r}")
+
+
+def tighten(opts: Options, grids: dict[str, Grid], rows: list[dict]) -> list[dict[str, Any]]:
+    """``--bound lagrangian`` / ``--optimum``: compute them once per (field, starts) and put them in every row.
+
+    Each row keeps the assignment bound as ``bound_relaxation``; ``bound`` becomes the tightest bound computed
+    (never above the relaxation) and ``fraction_of_bound`` is taken of it; with the optimum, a row also gets
+    ``optimum`` (the best team HiGHS found), its ``optimum_dual_bound``, ``optimum_gap`` and
+    ``fraction_of_optimum``. A bound below a team found would be a bug: it raises, it is never reported.
+    """
+    for r in rows:
+        r["bound_relaxation"] = r["bound"]
+    if opts.bound == "relaxation" and not opts.optimum:
+        return []
+    keys = list(dict.fromkeys((r["distribution"], r["starts"]) for r in rows))
+    tasks = [(grids[d], [tuple(int(x) for x in c.split(",")) for c in s.split(";")], opts.n_horizon, opts.gamma,
+              opts.bound, opts.optimum, float(opts.optimum_time_limit), int(opts.optimum_max_variables))
+             for d, s in keys]
+    workers = max(1, min(int(opts.workers or 1), len(tasks)))
+    if workers == 1:
+        found = [instance_bounds(t) for t in tasks]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            found = list(pool.map(instance_bounds, tasks))
+    instances = []
+    for (d, s), res in zip(keys, found, strict=True):
+        mine = [r for r in rows if r["distribution"] == d and r["starts"] == s]
+        res["bound"] = min(res.get("bound", math.inf), mine[0]["bound_relaxation"])
+        best = max(r["discounted_reward"] for r in mine)
+        if "optimum" in res and math.isfinite(res["optimum"]):
+            best = max(best, res["optimum"])
+        if best > res["bound"] * (1 + 1e-9) + 1e-9:
+            raise ExperimentError(f"{d}, starts {s}: a team collects {best} above the bound {res['bound']} (a bug)")
+        for r in mine:
+            r.update({k: v for k, v in res.items() if k not in ("optimum_reason",)})
+            r["fraction_of_bound"] = r["discounted_reward"] / res["bound"] if res["bound"] > 0 else 0.0
+            if isinstance(res.get("optimum"), float) and res["optimum"] > 0:
+                r["fraction_of_optimum"] = r["discounted_reward"] / res["optimum"]
+        instances.append({"distribution": d, "starts": s, "best_team": best, **res})
+    return instances
+
+
+def instance_summary(opts: Options, instances: list[dict], entries: dict[str, dict]) -> dict[str, Any]:
+    """A field's bound and optimum block of summary.json: which bound, its mean, and the teams against it."""
+    out: dict[str, Any] = {"bound_kind": opts.bound}
+    best = max((e["discounted_reward_mean"] for e in entries.values()), default=math.nan)
+    out["best_method_reward_mean"] = best
+    if not instances:
+        return out
+    bounds = [i["bound"] for i in instances]
+    out["bound_over_best_method"] = float(np.mean(bounds)) / best if best > 0 else None
+    if opts.bound == "lagrangian":
+        out["bound_lagrangian"] = float(np.mean([i["bound_lagrangian"] for i in instances]))
+        out["bound_lagrangian_s_mean"] = float(np.mean([i["bound_lagrangian_s"] for i in instances]))
+    if opts.optimum:
+        solved = [i for i in instances if i.get("optimum_status") in ("optimal", "time_limit")]
+        out["optimum"] = {
+            "instances": len(instances),
+            "solved": sum(i["optimum_status"] == "optimal" for i in solved),
+            "stopped_early": sum(i["optimum_status"] == "time_limit" for i in solved),
+            "skipped": [i.get("optimum_reason") for i in instances if i.get("optimum_status") == "skipped"],
+            "value_mean": float(np.mean([i["optimum"] for i in solved])) if solved else None,
+            "dual_bound_mean": float(np.mean([i["optimum_dual_bound"] for i in solved])) if solved else None,
+            "mip_gap_max": float(max(i["optimum_gap"] for i in solved)) if solved else None,
+            "wall_s_mean": float(np.mean([i["optimum_s"] for i in solved])) if solved else None,
+        }
+    return out
 
 
 def compare_claims(per: dict[str, dict], methods: Sequence[str]) -> dict[str, Any]:

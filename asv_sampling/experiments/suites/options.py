@@ -48,6 +48,10 @@ class Options:
     periods: Sequence[int] | None = None
     team_sizes: Sequence[int] | None = None
     progress: bool = True
+    bound: str = "relaxation"  # compare: "relaxation" (the assignment bound) or "lagrangian" (the tighter LP bound)
+    optimum: bool = False  # compare: also the exact optimum (HiGHS MILP) where the instance is small enough
+    optimum_time_limit: float = 60.0  # s per instance; HiGHS stops there with its gap
+    optimum_max_variables: int = 200_000  # larger instances are skipped (reported as such)
     argv: dict[str, Any] = field(default_factory=dict)
 
     # resolved defaults

@@ -43,6 +43,13 @@ def validate_starts(grid: Grid, starts: Sequence[Cell], horizon: int, who: str) 
     return cells
 
 
+def check_gamma(gamma: float, who: str) -> float:
+    """The discount of a bound or optimum, in (0, 1]; a BaselineError naming ``who`` otherwise."""
+    if isinstance(gamma, bool) or not (isinstance(gamma, int | float | np.floating) and 0.0 < float(gamma) <= 1.0):
+        raise BaselineError(f"{who}: gamma must be in (0, 1], got {gamma!r}")
+    return float(gamma)
+
+
 def neighbour_pairs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Flat indices (r * W + c) of every 4-adjacent pair of cells both in ``mask``: east pairs, then north pairs."""
     h, w = mask.shape

@@ -38,7 +38,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..grid import Cell, Grid
-from . import BaselineError, geodesic_distances, validate_starts
+from . import check_gamma, geodesic_distances, validate_starts
 
 
 def _nested_greedy(dist: np.ndarray, values: np.ndarray, slots: int, horizon: int, gamma: float) -> np.ndarray:
@@ -71,9 +71,7 @@ def _nested_greedy(dist: np.ndarray, values: np.ndarray, slots: int, horizon: in
 def bound_curves(grid: Grid, starts: Sequence[Cell], horizon: int, gamma: float = 0.99) -> dict[str, np.ndarray]:
     """The two exact relaxation curves (``pooled``, ``per_boat``) and their pointwise minimum (``bound``)."""
     starts = validate_starts(grid, starts, horizon, "upper_bound")
-    if not (isinstance(gamma, int | float | np.floating) and 0.0 < float(gamma) <= 1.0):
-        raise BaselineError(f"upper_bound: gamma must be in (0, 1], got {gamma!r}")
-    gamma = float(gamma)
+    gamma = check_gamma(gamma, "upper_bound")
     dist = geodesic_distances(grid.navigable, starts)
     values = grid.scores
     pooled = _nested_greedy(dist.min(axis=0), values, len(starts), horizon, gamma)

@@ -44,7 +44,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ..grid import Cell, Grid
-from . import BaselineError, validate_starts
+from . import BaselineError, check_gamma, validate_starts
 from .bound import upper_bound
 
 STAY = -1  # a wait in the choice table
@@ -298,8 +298,7 @@ def lagrangian_bound(
     """
     t0 = time.perf_counter()
     cells = validate_starts(grid, starts, horizon, "lagrangian_bound")
-    if not (isinstance(gamma, int | float | np.floating) and 0.0 < float(gamma) <= 1.0):
-        raise BaselineError(f"lagrangian_bound: gamma must be in (0, 1], got {gamma!r}")
+    gamma = check_gamma(gamma, "lagrangian_bound")
     # the assignment bound measures reach in four-connected moves: valid for "four" only
     relaxation = upper_bound(grid, cells, int(horizon), float(gamma)) if moves == "four" else float("inf")
     prob = _Problem(grid, cells, int(horizon), float(gamma), moves, waits)

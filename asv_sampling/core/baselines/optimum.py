@@ -30,7 +30,7 @@ from scipy.sparse import csr_matrix
 
 from ..grid import Cell, Grid
 from ..metrics import evaluate_paths
-from . import BaselineError, validate_starts
+from . import BaselineError, check_gamma, validate_starts
 from .lagrangian import TimeGraph, _reach
 
 DEFAULT_MAX_VARIABLES = 200_000
@@ -77,8 +77,7 @@ def exact_optimum(
     """The best team reward from ``starts`` over ``horizon`` steps (module docstring), and its walks."""
     t0 = time.perf_counter()
     cells = validate_starts(grid, starts, horizon, "exact_optimum")
-    if not (isinstance(gamma, int | float | np.floating) and 0.0 < float(gamma) <= 1.0):
-        raise BaselineError(f"exact_optimum: gamma must be in (0, 1], got {gamma!r}")
+    gamma = check_gamma(gamma, "exact_optimum")
     n_vars = model_size(grid, cells, horizon, moves, waits)
     if n_vars > max_variables:
         raise BaselineError(f"exact_optimum: the model would have {n_vars} variables, above max_variables="

@@ -13,7 +13,7 @@ Three parts, each printing figures and ratios:
   time and peak memory, against both bounds (which must be >= it).
 
     .venv/bin/python benchmarks/bench_bound.py [--parts tight,scale,exact] [--fields 5,6] [--boats 2]
-        [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 60] [--json FILE]
+        [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 120] [--exact-sizes 4] [--exact-seeds 2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from asv_sampling.core.team import resolve_starts, simulate_team  # noqa: E402
 
 HORIZON = 400
 TEAMS = ("lookahead", "sequential", "coordinated", "maxima")
+EXACT_SIZES = ((6, 10, 2), (8, 16, 2), (8, 24, 3), (10, 30, 2))  # (side, H, boats)
 
 
 def measured(fn, *args, **kw):
@@ -97,8 +98,8 @@ def scale(args, record: dict) -> None:
 def exact(args, record: dict) -> None:
     print(f"\n== exact: the MILP (HiGHS, {args.exact_limit:.0f} s limit) on small mixtures of Gaussians ==",
           flush=True)
-    for n, horizon, k in ((6, 10, 2), (8, 16, 2), (8, 24, 3), (10, 30, 2)):
-        for seed in range(2):
+    for n, horizon, k in EXACT_SIZES[: args.exact_sizes]:
+        for seed in range(args.exact_seeds):
             rng = np.random.default_rng([HELD_OUT_SEED, 21, n, seed])
             grid = Grid(mixture_of_gaussians((n, n), rng, n_components=3, width_range=(0.05, 0.3)))
             starts = resolve_starts(grid, "same", k)
@@ -125,7 +126,9 @@ def main() -> int:
     ap.add_argument("--boats", type=int, default=2)
     ap.add_argument("--sizes", default="64,128")
     ap.add_argument("--scale-boats", default="2,3")
-    ap.add_argument("--exact-limit", type=float, default=60.0)
+    ap.add_argument("--exact-limit", type=float, default=120.0, help="HiGHS wall-clock limit per instance (s)")
+    ap.add_argument("--exact-sizes", type=int, default=len(EXACT_SIZES), help="the first N sizes of EXACT_SIZES")
+    ap.add_argument("--exact-seeds", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     record: dict = {}

@@ -53,6 +53,12 @@ def measured(fn, *args, **kw):
     return out, wall, cpu, peak
 
 
+def team_rewards(grid: Grid, boats: int, horizon: int) -> dict[str, float]:
+    """The project's teams from the shared start (shipped θ, 20 % range, period 10, seed 0)."""
+    return {m: float(simulate_team(grid, m, boats, horizon, "same", seed=0, policy=theta(), comm_range=0.2,
+                                   comm_period=10).metrics["discounted_reward"]) for m in TEAMS}
+
+
 def tight(args, record: dict) -> None:
     print(f"\n== tight: held-out fields, {args.boats} boats from one shared start, H={HORIZON} ==", flush=True)
     ratios: dict[str, list[float]] = {}
@@ -60,9 +66,7 @@ def tight(args, record: dict) -> None:
         for f in (int(x) for x in args.fields.split(",")):
             grid = mog_field(f) if fam == "mog" else bathy_field(f)
             starts = resolve_starts(grid, "same", args.boats)
-            teams = {m: float(simulate_team(grid, m, args.boats, HORIZON, "same", seed=0, policy=theta(),
-                                            comm_range=0.2, comm_period=10).metrics["discounted_reward"])
-                     for m in TEAMS}
+            teams = team_rewards(grid, args.boats, HORIZON)
             best_m = max(teams, key=teams.get)
             relax = upper_bound(grid, starts, HORIZON)
             lag, wall, cpu, peak = measured(lagrangian_bound, grid, starts, HORIZON)
@@ -105,17 +109,20 @@ def exact(args, record: dict) -> None:
             starts = resolve_starts(grid, "same", k)
             relax = upper_bound(grid, starts, horizon)
             lag = lagrangian_bound(grid, starts, horizon)
+            teams = team_rewards(grid, k, horizon)
+            best_m = max(teams, key=teams.get)
             opt, wall, cpu, peak = measured(exact_optimum, grid, starts, horizon, time_limit=args.exact_limit)
             ok = lag.bound >= opt.value - 1e-9 and relax >= opt.value - 1e-9
             print(f"{n}x{n}, H={horizon}, {k} boats, seed {seed}: {model_size(grid, starts, horizon)} variables, "
                   f"{opt.status}, optimum {opt.value:.4f} (dual {opt.dual_bound:.4f}, gap {opt.mip_gap:.2%}), "
                   f"{wall:.1f} s wall, {peak:.0f} MiB | Lagrangian {lag.lagrangian:.4f} "
-                  f"({lag.lagrangian / opt.value:.3f} x), assignment {relax:.4f} ({relax / opt.value:.3f} x) "
+                  f"({lag.lagrangian / opt.value:.3f} x), assignment {relax:.4f} ({relax / opt.value:.3f} x), "
+                  f"best team {best_m} {teams[best_m]:.4f} ({teams[best_m] / opt.value:.3f} x) "
                   f"[{'valid' if ok else 'BOUND BELOW A TEAM'}]", flush=True)
             record.setdefault("exact", []).append(dict(size=n, horizon=horizon, boats=k, seed=seed,
                                                        status=opt.status, value=opt.value, dual=opt.dual_bound,
                                                        gap=opt.mip_gap, wall_s=wall, peak_mib=peak,
-                                                       lagrangian=lag.lagrangian, relaxation=relax))
+                                                       lagrangian=lag.lagrangian, relaxation=relax, teams=teams))
 
 
 def main() -> int:

@@ -166,7 +166,7 @@ def tighten(opts: Options, grids: dict[str, Grid], rows: list[dict]) -> list[dic
     """``--bound lagrangian`` / ``--optimum``: compute them once per (field, starts) and put them in every row.
 
     Each row keeps the assignment bound as ``bound_relaxation``; ``bound`` becomes the tightest bound computed
-    (never above the relaxation) and ``fraction_of_bound`` is taken of it; with the optimum, a row also gets
+    (never above the relaxation; with the optimum, also HiGHS's dual bound) and ``fraction_of_bound`` is taken of it; with the optimum, a row also gets
     ``optimum`` (the best team HiGHS found), its ``optimum_dual_bound``, ``optimum_gap`` and
     ``fraction_of_optimum``. A bound below a team found would be a bug: it raises, it is never reported.
     """
@@ -191,6 +191,8 @@ def tighten(opts: Options, grids: dict[str, Grid], rows: list[dict]) -> list[dic
     for (d, s), res in zip(keys, found, strict=True):
         mine = [r for r in rows if r["distribution"] == d and r["starts"] == s]
         res["bound"] = min(res.get("bound", math.inf), mine[0]["bound_relaxation"])
+        if np.isfinite(res.get("optimum_dual_bound", math.nan)):  # HiGHS's proven bound (its tolerances: 1e-6)
+            res["bound"] = min(res["bound"], res["optimum_dual_bound"] * (1 + 1e-6))
         best = max(r["discounted_reward"] for r in mine)
         if "optimum" in res and math.isfinite(res["optimum"]):
             best = max(best, res["optimum"])

@@ -76,16 +76,20 @@ VISIT_SEEDS: dict[int, dict] = {
     1: dict(sender=1, seq=7, cells=[(3, 4), (3, 5), (4, 5), (4, 6)], position=(4, 6), target=(9, 2)),
     2: dict(sender=2, seq=300, cells=[(1, 1), (2, 1), (2, 2)], position=(2, 2), target=(5, 5), step=129, heading=3,
             decisions=4000, intents=[(2, 3), (3, 3), (3, 4)], down=[0, 3, 4]),
+    3: dict(sender=1, seq=12, cells=[(0, 0), (0, 1), (1, 1), (7, 9)], position=(7, 9), target=(2, 8), step=40,
+            heading=1, decisions=40, intents=[(7, 10)], down=[2], values=[0.25, None, 0.7421875, 1.5]),
 }
 
 
 def _reencode(msg: comms.VisitMessage) -> bytes:
     return encode_visits(msg.sender, msg.seq, msg.cells, position=msg.position, target=msg.target, step=msg.step,
-                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down)
+                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down,
+                         values=msg.values, **({} if msg.value_exponent is None else {"value_exponent": msg.value_exponent}))
 
 
 def _same_content(a: comms.VisitMessage, b: comms.VisitMessage) -> bool:
-    keys = ("sender", "seq", "cells", "position", "target", "step", "heading", "decisions", "intents", "down")
+    keys = ("sender", "seq", "cells", "position", "target", "step", "heading", "decisions", "intents", "down",
+            "values")
     return all(getattr(a, k) == getattr(b, k) for k in keys)
 
 

@@ -123,3 +123,130 @@ def fleet_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
         "package": PKG, "executable": "mission_recorder", "name": "mission_recorder", "namespace": "/",
         "parameters": [recorder], "arguments": [], "output": "screen", **timeouts}})
     return out
+
+
+# --- one computer of a fleet on a real radio: boat.launch.py, shore.launch.py (docs/DEPLOY.md) -------------------
+BOAT_LAUNCH_ARGUMENTS = {
+    "fleet": ("", "the fleet YAML every boat carries (required)"),
+    "boat": ("", "this boat: its name or index in the fleet file (required)"),
+    "out_dir": ("", "the boat's records folder ('' = fleet_mission_out/<boat>); the same again to resume"),
+    "record": ("true", "write the boat's bag (true | false)"),
+    "storage": (DEFAULT_STORAGE, "bag storage: mcap | sqlite3"),
+    "clock_offset": ("0", "rehearsals: seconds this computer's clock runs ahead"),
+}
+SHORE_LAUNCH_ARGUMENTS = {
+    "fleet": ("", "the fleet YAML (required)"),
+    "out_dir": ("", "the shore's records folder ('' = fleet_mission_out/shore)"),
+    "record": ("true", "write the shore's bag (true | false)"),
+    "monitor_only": ("false", "watch only: no command key, no commands"),
+    "send_start": ("true", "send the start command at once"),
+}
+
+
+def _args(args: Mapping[str, str], known: Mapping[str, tuple[str, str]]) -> dict[str, str]:
+    unknown = sorted(set(args) - set(known))
+    if unknown:
+        raise LaunchArgumentError(f"unknown launch argument(s) {unknown}; known: {sorted(known)}")
+    a = {k: str(args.get(k, default)) for k, (default, _) in known.items()}
+    if not a["fleet"].strip():
+        raise LaunchArgumentError("launch argument fleet:=FLEET.yaml is required (the fleet file every computer "
+                                  "carries)")
+    return a
+
+
+def _computer_entries(fleet: Any, computer: str, specs: list, out: Path, main: str) -> list[dict[str, Any]]:
+    """A computer's entries: its environment first (every process on its own domain, LOCALHOST: ``set_env`` /
+    ``unset_env``), then each process (``env``: what it needs beyond that), the main node last-but-not-least with
+    ``on_exit`` shutdown. The fleet participant's radio profile is written to ``out/params`` here."""
+    from .network import UNSET, local_env, write_profile
+
+    write_profile(fleet, out / "params")
+    out_entries: list[dict[str, Any]] = [{"kind": "unset_env", "name": k} for k in UNSET]
+    out_entries += [{"kind": "set_env", "name": k, "value": v} for k, v in local_env(fleet, computer).items()]
+    timeouts = {"sigterm_timeout": SIGTERM_TIMEOUT, "sigkill_timeout": SIGKILL_TIMEOUT}
+    for s in specs:
+        if not s.ros:
+            cmd = list(s.argv) if s.argv else None
+            out_entries.append({"kind": "process", "executable": s.executable, "args": list(s.args), "cmd": cmd,
+                                "name": s.key, "env": dict(s.env), "on_exit": None, **timeouts})
+            continue
+        out_entries.append({"kind": "node", "on_exit": ON_EXIT_SHUTDOWN if s.name == main else None, "node": {
+            "package": PKG, "executable": s.executable, "name": s.name, "namespace": s.namespace or "/",
+            "parameters": [_plain(dict(s.parameters))], "arguments": list(s.args), "output": "screen",
+            "additional_env": dict(s.env), **timeouts}})
+    return out_entries
+
+
+def boat_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
+    """``boat.launch.py``: boat ``boat``'s processes of ``fleet_mission --boat`` (``build_boat_processes``), the
+    boat_recorder's exit ending the launch. Entries as :func:`fleet_launch_entries`, plus ``set_env`` /
+    ``unset_env`` and each node's ``additional_env``."""
+    from .processes import BOAT_RECORDER, build_boat_processes, find_boat
+
+    a = _args(args, BOAT_LAUNCH_ARGUMENTS)
+    if not a["boat"].strip():
+        raise LaunchArgumentError("launch argument boat:=N is required (this boat's name or index)")
+    if a["storage"] not in STORAGES:
+        raise LaunchArgumentError(f"launch argument storage:={a['storage']!r}: must be one of {', '.join(STORAGES)}")
+    try:
+        offset = float(a["clock_offset"])
+    except ValueError:
+        raise LaunchArgumentError(f"launch argument clock_offset:={a['clock_offset']!r}: must be seconds") from None
+    fleet = load_fleet(a["fleet"])
+    grid = load_field(fleet)
+    fleet = with_starts(fleet, grid)
+    name = find_boat(fleet, a["boat"].strip()).name
+    out = Path(a["out_dir"] or Path("fleet_mission_out") / name).resolve()
+    specs = build_boat_processes(fleet, name, out, grid, clock_offset=offset, record=_bool("record", a["record"]),
+                                 storage=a["storage"])
+    return _computer_entries(fleet, name, specs, out, BOAT_RECORDER)
+
+
+def shore_launch_entries(args: Mapping[str, str]) -> list[dict[str, Any]]:
+    """``shore.launch.py``: the shore station (and a discovery server it hosts), its exit ending the launch."""
+    from .processes import SHORE_STATION, build_shore_processes
+
+    a = _args(args, SHORE_LAUNCH_ARGUMENTS)
+    fleet = load_fleet(a["fleet"])
+    out = Path(a["out_dir"] or Path("fleet_mission_out") / "shore").resolve()
+    specs = build_shore_processes(fleet, out, monitor_only=_bool("monitor_only", a["monitor_only"]),
+                                  send_start=_bool("send_start", a["send_start"]), record=_bool("record", a["record"]))
+    return _computer_entries(fleet, "shore", specs, out, SHORE_STATION)
+
+
+def launch_actions(entries: list[dict[str, Any]], reason: str) -> list[Any]:
+    """The entries as ``launch`` actions (imported here, only under a ROS install: ``launch`` has no wheel).
+    Shared by boat.launch.py and shore.launch.py."""
+    from launch.actions import (
+        EmitEvent,
+        ExecuteProcess,
+        RegisterEventHandler,
+        SetEnvironmentVariable,
+        UnsetEnvironmentVariable,
+    )
+    from launch.event_handlers import OnProcessExit
+    from launch.events import Shutdown
+    from launch_ros.actions import Node
+    from launch_ros.substitutions import ExecutableInPackage
+
+    actions: list[Any] = []
+    for e in entries:
+        if e["kind"] == "set_env":
+            actions.append(SetEnvironmentVariable(e["name"], e["value"]))
+            continue
+        if e["kind"] == "unset_env":
+            actions.append(UnsetEnvironmentVariable(e["name"]))
+            continue
+        if e["kind"] == "node":
+            node = dict(e["node"])
+            env = node.pop("additional_env", {})
+            action = Node(**node, additional_env=env or None)
+        else:
+            cmd = e["cmd"] or [ExecutableInPackage(e["executable"], PKG), *e["args"]]
+            action = ExecuteProcess(cmd=cmd, name=e["name"], output="screen", additional_env=e["env"] or None,
+                                    sigterm_timeout=e["sigterm_timeout"], sigkill_timeout=e["sigkill_timeout"])
+        actions.append(action)
+        if e["on_exit"] == ON_EXIT_SHUTDOWN:
+            actions.append(RegisterEventHandler(OnProcessExit(
+                target_action=action, on_exit=[EmitEvent(event=Shutdown(reason=reason))])))
+    return actions

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -240,3 +241,133 @@ def test_the_shore_view_knows_who_is_silent_and_when_everyone_ended():
     view.hear({"name": "boat0", "phase": "aborted"}, 102.0)
     assert view.finished and view.health("boat0", 102.0)[0] == "error"
     assert "boat1 done" in view.line(103.0)
+
+
+# --- a fleet on one machine, each boat a computer of its own (no namespaces: every link is loopback) --------------
+def deploy_fleet(folder, n_boats: int, fleet_domain: int, local_domains: dict, hosts: dict, **extra):
+    """A fleet file for a rehearsal of a deployment, and its key store (fleet_keys init): the returned path."""
+    from asv_sampling.core.auth import KeyStore
+    from asv_sampling.paths import share_path
+
+    doc = {"field": str(share_path("config", "fields", "demo_bay.npz")), "n_boats": n_boats, "horizon": 20,
+           "seed": 3, "start": "dock", "dock": [20, 35], "time_limit": 240, "planner": {"method": "coordinated"},
+           "comms": {"comm_period": 5, "comm_range": 0.2}, "sim": {"time_scale": 10.0},
+           "network": {"fleet_domain_id": fleet_domain, "local_domain_id": local_domains, "hosts": hosts,
+                       "digest_period": 10.0, "status_period": 1.0, "command_period": 1.0, "linger": 2.0}}
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(doc.get(k), dict):
+            doc[k] = {**doc[k], **v}
+        else:
+            doc[k] = v
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "fleet.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    KeyStore(folder / "fleet.keys").init([f"boat{i}" for i in range(n_boats)])
+    return path
+
+
+def mission_argv(fleet_file, *args) -> list[str]:
+    return [sys.executable, "-m", "asv_sampling.cli.fleet_mission", "--config", str(fleet_file), *map(str, args)]
+
+
+def journal_samples(folder, boat: str) -> list:
+    from asv_sampling.core.journal import read_journal
+
+    path = folder / "journal" / f"{boat}.journal"
+    if not path.exists():
+        return []
+    state, _ = read_journal(path)
+    return state.samples if state is not None else []
+
+
+def simulated(fleet_file, loss: float = 0.0):
+    """simulate_team of the fleet file, with the broadcasts the boats send (cumulative)."""
+    from asv_sampling.core.policy import load_theta
+    from asv_sampling.core.scoremaps import load_scoremap
+    from asv_sampling.core.team import simulate_team
+
+    doc = yaml.safe_load(fleet_file.read_text())
+    return simulate_team(load_scoremap(doc["field"]), doc["planner"]["method"], doc["n_boats"], doc["horizon"],
+                         [tuple(doc["dock"])], seed=doc["seed"], policy=load_theta(None),
+                         comm_range=doc["comms"]["comm_range"], comm_period=doc["comms"]["comm_period"],
+                         cumulative=True, loss=loss)
+
+
+def domains_beside(fleet_domain: int, n: int) -> list[int]:
+    """``n`` ids of this suite's block other than ``fleet_domain`` (each computer's local domain)."""
+    from rosharness import DOMAIN_SPAN, domain_base
+
+    base = domain_base()
+    span = DOMAIN_SPAN - 1
+    return [base + (fleet_domain - base + 1 + i) % span for i in range(n)]
+
+
+@pytest.mark.timeout(240)
+def test_two_boats_and_a_shore_on_one_machine_reproduce_the_simulator_through_a_pause(ros_env, ros_domain_id,
+                                                                                       tmp_path):
+    """Each boat its own bring-up (fleet_mission --boat), the shore's signed start and a pause / resume of boat1
+    through its services: both boats finish on the simulator's paths (coordinated boats follow their team model;
+    a pause within the silence allowance changes no decision), every record is where DEPLOY.md says."""
+    import rclpy
+    from rclpy.context import Context
+    from std_srvs.srv import Trigger
+
+    from asv_sampling.fleet.bag import read_bag
+    from asv_sampling.procs import stop_process
+
+    local = dict(zip(("boat0", "boat1", "shore"), domains_beside(ros_domain_id, 3), strict=True))
+    fleet = deploy_fleet(tmp_path, 2, ros_domain_id, local, dict.fromkeys(local, "127.0.0.1"))
+    env = {**ros_env, "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    procs = {f"boat{i}": subprocess.Popen(mission_argv(fleet, "--boat", i, "--out", tmp_path / f"boat{i}",
+                                                       "--clock-offset", 2.0 * i), env=env, cwd=tmp_path,
+                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for i in range(2)}
+    procs["shore"] = subprocess.Popen(mission_argv(fleet, "--shore", "--out", tmp_path / "shore"), env=env,
+                                      cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=local["shore"])
+    try:
+        from rclpy.executors import SingleThreadedExecutor
+
+        node = rclpy.create_node("pause_probe", context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        end = time.monotonic() + 150
+        while len(journal_samples(tmp_path / "boat1", "boat1")) < 5:  # boat1 under way
+            assert time.monotonic() < end and procs["boat1"].poll() is None, "boat1 never got under way"
+            time.sleep(0.2)
+        for what in ("pause", "resume"):
+            client = node.create_client(Trigger, f"/boat1/{what}")
+            assert client.wait_for_service(timeout_sec=30.0), f"/boat1/{what} not offered by the shore"
+            fut = client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(fut, timeout_sec=30.0)
+            assert fut.result() is not None and fut.result().success, f"/boat1/{what}"
+            if what == "pause":
+                while not any(json.loads(ln)["status"]["state"] == "paused" and json.loads(ln)["status"]["samples"]
+                              for ln in (tmp_path / "boat1" / "status.jsonl").read_text().splitlines()):
+                    assert time.monotonic() < end, "boat1 never held"
+                    time.sleep(0.1)
+        outs = {k: p.communicate(timeout=max(1.0, end - time.monotonic()))[0] for k, p in procs.items()}
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        for p in procs.values():
+            stop_process(p, timeout=10.0)
+    assert all(p.returncode == 0 for p in procs.values()), outs
+    core = simulated(fleet)
+    for i in range(2):
+        folder = tmp_path / f"boat{i}"
+        report = json.loads((folder / "report_boat.json").read_text())
+        assert report["complete"] and report["visited"] == core.paths[i].tolist(), f"boat{i} left the simulator"
+        samples = journal_samples(folder, f"boat{i}")
+        assert [list(s.cell) for s in samples] == report["visited"]
+        assert all(s.wall is not None for s in samples) and samples[0].mission_time == 0.0
+        assert (folder / "bag" / "0" / "metadata.yaml").exists() and (folder / "params" / "fleet_radio.xml").exists()
+        assert report["radio"]["passed"] > 0 and report["radio"]["acks"], report["radio"]
+    header = json.loads((tmp_path / "boat1" / "journal" / "boat1.journal").read_text().splitlines()[0])
+    assert header["fleet_id"] == load_fleet(fleet).fleet_id and header["time_scale"] == 10.0
+    starts = [json.loads((tmp_path / f"boat{i}" / "report_boat.json").read_text())["start_wall"] for i in range(2)]
+    assert abs(starts[1] - starts[0]) >= 1.0  # boat1's clock runs 2 s ahead: it started on its own clock
+    shore = json.loads((tmp_path / "shore" / "shore_report.json").read_text())
+    assert shore["finished"] and shore["unacknowledged"] == {}
+    heard = read_bag(tmp_path / "shore" / "bag" / "0")
+    assert "/fleet/status" in heard and "/fleet/command" in heard

@@ -76,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     one.add_argument("--monitor-only", action="store_true", help="--shore without a command key: watch only")
     one.add_argument("--no-start", action="store_true", help="--shore: do not send the start at once (the "
                      "boats start at start_at, or on `ros2 service call /fleet/start std_srvs/srv/Trigger`)")
+    one.add_argument("--start-in", type=float, default=0.0, metavar="S",
+                     help="--shore: the start it sends says: start S seconds from now (every boat by its own clock)")
     return p
 
 
@@ -107,7 +109,7 @@ def _one_computer(args: argparse.Namespace) -> int:
             computer = "shore"
             out = Path(args.out) if args.out else Path("fleet_mission_out") / f"shore-{time.strftime('%Y%m%d-%H%M%S')}"
             specs = build_shore_processes(fleet, out, monitor_only=args.monitor_only, send_start=not args.no_start,
-                                          record=not args.no_bag)
+                                          record=not args.no_bag, start_delay=max(0.0, args.start_in))
             main_node = SHORE_STATION
         else:
             computer = find_boat(fleet, args.boat).name

@@ -135,7 +135,7 @@ class BoatSequence:
 
     def to_dict(self) -> dict[str, Any]:
         """What the radio node tells the shore and the records keep (``boat_state``)."""
-        return {"phase": self.phase if self.phase != "lingering" else self.end_reason, "paused": self.paused,
+        return {"phase": self.end_reason if self.phase in ("lingering", "over") else self.phase, "paused": self.paused,
                 "aborted": self.aborted, "start_wall": self.started_wall, "end_wall": self.ended_wall,
                 "end_reason": self.end_reason, "start_at": self.start_at, "command_at": self.command_at}
 

@@ -196,7 +196,8 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
 
 
 def build_shore_processes(fleet: FleetConfig, out_dir: str | Path, *, monitor_only: bool = False,
-                          send_start: bool = True, record: bool = True) -> list[ProcessSpec]:
+                          send_start: bool = True, record: bool = True, start_delay: float = 0.0
+                          ) -> list[ProcessSpec]:
     """The shore station's processes: a discovery server if the shore hosts one, then the shore station node (the
     shore computer's one fleet participant; its services and displays on the shore's own domain)."""
     from .network import fleet_process_env, fleet_settings, key_store_path
@@ -205,7 +206,8 @@ def build_shore_processes(fleet: FleetConfig, out_dir: str | Path, *, monitor_on
     net = fleet.network
     params = {**fleet_settings(fleet), "fleet_file": str(Path(fleet.source).resolve()), "out_dir": str(out),
               "keys": str(key_store_path(fleet)), "command_period": float(net.command_period),
-              "monitor_only": bool(monitor_only), "send_start": bool(send_start), "record": bool(record)}
+              "monitor_only": bool(monitor_only), "send_start": bool(send_start), "record": bool(record),
+              "start_delay": float(start_delay)}
     return [*_discovery_servers(fleet, "shore"),
             ProcessSpec(SHORE_STATION, SHORE_STATION, f"{PKG}.nodes.shore_station", parameters=params,
                         env=fleet_process_env(out / "params" / "fleet_radio.xml"))]

@@ -56,6 +56,8 @@ SPECS = (
               read_only=True),
     ParamSpec("monitor_only", False, "watch only: no command key, no commands", read_only=True),
     ParamSpec("send_start", True, "send the start command at once", read_only=True),
+    ParamSpec("start_delay", 0.0, "the start it sends says: start this many seconds from now (0 = now)",
+              non_negative, read_only=True),
     ParamSpec("record", True, "record a bag of what reached the shore", read_only=True),
     ParamSpec("time_limit", 0.0, "wall seconds before the station gives up waiting (0 = none)", non_negative,
               read_only=True),
@@ -130,12 +132,12 @@ class ShoreStation(Node):
         self.get_logger().info(f"shore station for {', '.join(names)}: fleet domain {p['fleet_domain_id']}, "
                                + ("watching only (no commands)" if self.commands is None else "commands signed"))
         if self.commands is not None and p["send_start"]:
-            self._issue("start")
+            self._issue("start", at=time.time() + float(p["start_delay"]))
 
     # --- commands ------------------------------------------------------------------------------------------
-    def _issue(self, cmd: str, boat: str | None = None) -> str:
+    def _issue(self, cmd: str, boat: str | None = None, at: float | None = None) -> str:
         assert self.commands is not None
-        data = self.commands.issue(cmd, time.time(), boat=boat)
+        data = self.commands.issue(cmd, time.time(), boat=boat, at=at)
         publish_safely(self.fleet_side.node, self.command_pub, bytes_msg(data))
         what = f"{cmd} {boat}" if boat else cmd
         self.get_logger().info(f"command {what} sent; repeated until every boat acknowledges")

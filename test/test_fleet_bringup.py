@@ -114,8 +114,8 @@ def test_a_boat_computer_runs_only_that_boats_nodes(tmp_path):
     assert planner["fleet_id"] == fleet.fleet_id and planner["wall_clock_offset"] == 2.5
     assert by["sim_clock"].parameters["autostart"] is False and by["sim_clock"].parameters["time_scale"] == 5.0
     radio = by["boat_radio"]
-    assert radio.parameters["static_peers"] == "10.42.0.10;10.42.0.11;10.42.0.2" and radio.parameters["n_boats"] == 2
-    assert radio.env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    assert radio.env["ASV_FLEET_STATIC_PEERS"] == "10.42.0.10;10.42.0.11;10.42.0.2" and radio.parameters["n_boats"] == 2
+    assert radio.env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4" and radio.env["ASV_FLEET_DOMAIN_ID"] == "50"
     assert radio.env["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fleet_radio.xml")
     assert by[BOAT_RECORDER].parameters["boat"] == "boat1" and by[BOAT_RECORDER].parameters["clock_offset"] == 2.5
     assert all(s.parameters.get("use_sim_time") is True for s in specs if s.name not in ("sim_clock", BOAT_RECORDER))
@@ -131,7 +131,7 @@ def test_the_shore_runs_a_discovery_server_when_it_hosts_one(tmp_path):
     specs = build_shore_processes(fleet, tmp_path / "sh")
     assert [s.name for s in specs] == ["discovery_server0", "shore_station"]
     assert specs[0].argv[-4:] == ("-l", "10.42.0.2", "-p", "11900") and not specs[0].ros
-    assert specs[1].parameters["discovery_server"] == "10.42.0.2:11900"
+    assert specs[1].env["ASV_FLEET_DISCOVERY_SERVER"] == "10.42.0.2:11900" and specs[1].env["ASV_FLEET_STATIC_PEERS"] == ""
     assert [s.name for s in build_boat_processes(fleet, 0, tmp_path / "b0")][-1] == BOAT_RECORDER  # no server here
 
 
@@ -253,7 +253,7 @@ def deploy_fleet(folder, n_boats: int, fleet_domain: int, local_domains: dict, h
            "seed": 3, "start": "dock", "dock": [20, 35], "time_limit": 240, "planner": {"method": "coordinated"},
            "comms": {"comm_period": 5, "comm_range": 0.2}, "sim": {"time_scale": 10.0},
            "network": {"fleet_domain_id": fleet_domain, "local_domain_id": local_domains, "hosts": hosts,
-                       "digest_period": 10.0, "status_period": 1.0, "command_period": 1.0, "linger": 2.0}}
+                       "digest_period": 10.0, "status_period": 2.0, "command_period": 1.0, "linger": 2.0}}
     for k, v in extra.items():
         if isinstance(v, dict) and isinstance(doc.get(k), dict):
             doc[k] = {**doc[k], **v}

@@ -163,6 +163,10 @@ class BoatRecords:
         self._status.write(json.dumps({"wall": self.clock(), "status": status}, separators=(",", ":")) + "\n")
         self._status.flush()
 
+    def radio(self, stats: Mapping[str, Any]) -> None:
+        """The radio node's latest counters (``radio.json``, replaced each time)."""
+        _write_json(self.out / "radio.json", stats)
+
     def load_phase(self) -> dict[str, Any]:
         try:
             return json.loads((self.out / "phase.json").read_text())

@@ -210,10 +210,21 @@ def fleet_settings(fleet: FleetConfig) -> dict[str, Any]:
     return {"fleet_domain_id": net.fleet_domain_id, "static_peers": peers, "discovery_server": servers}
 
 
-def fleet_process_env(profile_path: str | Path) -> dict[str, str]:
-    """What the fleet participant's process needs from its start (Fast DDS reads it at its first participant):
-    the radio profile and UDPv4 only (shared memory would bypass the radio between processes of one computer)."""
-    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_path), "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+FLEET_ENV = ("ASV_FLEET_DOMAIN_ID", "ASV_FLEET_STATIC_PEERS", "ASV_FLEET_DISCOVERY_SERVER", "ASV_FLEET_NODE")
+
+
+def fleet_process_env(fleet: FleetConfig, profile_path: str | Path, node_name: str) -> dict[str, str]:
+    """What the fleet participant's process needs from its start: the radio profile and UDPv4 only (Fast DDS reads
+    them at the process's first participant; shared memory would bypass the radio between processes of one
+    computer), and the fleet side's domain and discovery (``nodes/fleet_context.FleetParticipant.from_env``).
+
+    Why the environment and not parameters: the fleet participant must be the process's first (Fast DDS numbers
+    participants per process, and the radio profile probes one participant id per peer), so it is made before the
+    node that reads parameters."""
+    s = fleet_settings(fleet)
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_path), "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",
+            "ASV_FLEET_DOMAIN_ID": str(s["fleet_domain_id"]), "ASV_FLEET_STATIC_PEERS": s["static_peers"],
+            "ASV_FLEET_DISCOVERY_SERVER": s["discovery_server"], "ASV_FLEET_NODE": node_name}
 
 
 def peers_range(net: NetworkConfig) -> int | None:

@@ -152,7 +152,7 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
     whose exit ends the boat's bring-up. Lifecycle nodes start unconfigured: the recorder configures them at once
     and activates them at the start. ``clock_offset``: a rehearsal's error of this computer's clock, in seconds.
     """
-    from .network import fleet_process_env, fleet_settings, key_store_path
+    from .network import fleet_process_env, key_store_path
 
     if grid is None:
         grid = load_field(fleet)
@@ -179,7 +179,7 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
     specs.append(ProcessSpec("planner", "planner", f"{PKG}.nodes.planner", f"/{b.name}", parameters=planner,
                              boat=b.name))
     net = fleet.network
-    radio = {"boat_index": b.index, "n_boats": fleet.n_boats, **fleet_settings(fleet),
+    radio = {"boat_index": b.index, "n_boats": fleet.n_boats,
              "digest_period": float(net.digest_period), "status_period": float(net.status_period),
              "range_gate": bool(net.range_gate),
              "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
@@ -187,7 +187,8 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
              "fleet_id": fleet.fleet_id, "keys": str(key_store_path(fleet)),
              "command_state": str(out / "commands.json"), **clock}
     specs.append(ProcessSpec("boat_radio", "boat_radio", f"{PKG}.nodes.boat_radio", f"/{b.name}", parameters=radio,
-                             boat=b.name, env=fleet_process_env(out / "params" / "fleet_radio.xml")))
+                             boat=b.name, env=fleet_process_env(fleet, out / "params" / "fleet_radio.xml",
+                                                                f"{b.name}_radio")))
     specs += _discovery_servers(fleet, b.name)
     specs.append(ProcessSpec(BOAT_RECORDER, BOAT_RECORDER, f"{PKG}.nodes.boat_recorder", f"/{b.name}", parameters={
         "fleet_file": str(Path(fleet.source).resolve()), "boat": b.name, "out_dir": str(out),
@@ -200,17 +201,17 @@ def build_shore_processes(fleet: FleetConfig, out_dir: str | Path, *, monitor_on
                           ) -> list[ProcessSpec]:
     """The shore station's processes: a discovery server if the shore hosts one, then the shore station node (the
     shore computer's one fleet participant; its services and displays on the shore's own domain)."""
-    from .network import fleet_process_env, fleet_settings, key_store_path
+    from .network import fleet_process_env, key_store_path
 
     out = Path(out_dir).resolve()
     net = fleet.network
-    params = {**fleet_settings(fleet), "fleet_file": str(Path(fleet.source).resolve()), "out_dir": str(out),
+    params = {"fleet_file": str(Path(fleet.source).resolve()), "out_dir": str(out),
               "keys": str(key_store_path(fleet)), "command_period": float(net.command_period),
               "monitor_only": bool(monitor_only), "send_start": bool(send_start), "record": bool(record),
               "start_delay": float(start_delay)}
     return [*_discovery_servers(fleet, "shore"),
             ProcessSpec(SHORE_STATION, SHORE_STATION, f"{PKG}.nodes.shore_station", parameters=params,
-                        env=fleet_process_env(out / "params" / "fleet_radio.xml"))]
+                        env=fleet_process_env(fleet, out / "params" / "fleet_radio.xml", "shore_station"))]
 
 
 def _discovery_servers(fleet: FleetConfig, computer: str) -> list[ProcessSpec]:

@@ -2,9 +2,9 @@
 
 Why it is built this way (docs/DEPLOY.md):
 - Two DDS domains. The boat's own nodes stay on its local domain (LOCALHOST, never on the radio); this node alone
-  joins the fleet domain (``nodes/fleet_context.FleetParticipant``), with the radio profile and unicast discovery
-  (static peers or a discovery server) from the fleet file's ``network:`` section, so discovery costs one
-  participant per computer on the link.
+  joins the fleet domain (``nodes/fleet_context.FleetParticipant``: its settings come from the environment the
+  bring-up makes from the fleet file's ``network:`` section: the radio profile, unicast discovery by static peers
+  or a discovery server), so discovery costs one participant per computer on the link.
 - What it relays is ``core.fleet_link.FleetLink``'s: the planner's ``visits_out`` (cumulative broadcasts) go to
   ``/fleet/visits`` (BEST_EFFORT, one slot per computer), the newest repeated every ``digest_period`` seconds of the
   node clock and at once when a new reader matches (a boat that booted late, rebooted or came back from a partition;
@@ -56,12 +56,6 @@ SPECS = (
     ParamSpec("boat_index", 0, "this boat's index in the fleet", non_negative_int, read_only=True),
     ParamSpec("n_boats", 1, "fleet size: messages from boat indices at or above it are dropped", positive_int,
               read_only=True),
-    ParamSpec("fleet_domain_id", 42, "the fleet's DDS domain (one participant per computer)", non_negative_int,
-              read_only=True),
-    ParamSpec("static_peers", "", "the fleet's computers, 'addr;addr;...' (ROS_STATIC_PEERS of the fleet side)",
-              read_only=True),
-    ParamSpec("discovery_server", "", "'ip:port;...' of Fast DDS discovery servers instead of static peers",
-              read_only=True),
     ParamSpec("digest_period", 30.0, "seconds (node clock) between repeats of the newest broadcast (0 = none)",
               non_negative, read_only=True),
     ParamSpec("status_period", 10.0, "wall seconds between status messages to the shore", positive, read_only=True),
@@ -80,6 +74,7 @@ class BoatRadio(Node):
     """See the module docstring."""
 
     def __init__(self) -> None:
+        self.fleet = FleetParticipant.from_env()  # first: the computer's fleet participant is participant 0
         super().__init__(NAME)
         p = self.p = declare_specs(self, SPECS)
         self.boat = self.get_namespace().strip("/") or f"boat{p['boat_index']}"
@@ -100,8 +95,6 @@ class BoatRadio(Node):
         self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, latched)
         self.create_subscription(String, topics.STATUS, self._on_status, latched)
         self.create_subscription(String, topics.BOAT_STATE, self._on_phase, latched)
-        self.fleet = FleetParticipant(f"{self.boat}_radio", int(p["fleet_domain_id"]), str(p["static_peers"]),
-                                      str(p["discovery_server"]))
         f = self.fleet.node
         self.visits_pub = f.create_publisher(UInt8MultiArray, topics.FLEET_VISITS, topics.fleet_visits_qos(n + 1))
         self.status_pub = f.create_publisher(String, topics.FLEET_STATUS, topics.fleet_status_qos(n + 1))
@@ -113,10 +106,7 @@ class BoatRadio(Node):
         self.create_timer(float(p["status_period"]), self._send_status, clock=steady)
         self.diagnostics = Diagnostics(self, self._health)
         self.get_logger().info(
-            f"{self.boat}: fleet domain {p['fleet_domain_id']} ("
-            + (f"discovery server {p['discovery_server']}" if p["discovery_server"] else
-               f"static peers {p['static_peers'] or 'none: multicast'}")
-            + f"), repeats every {p['digest_period']:g} s, shore commands "
+            f"{self.boat}: {self.fleet.description}, repeats every {p['digest_period']:g} s, shore commands "
             + ("verified" if self.commands.verifiers else "REFUSED (no command key in the key store)"))
 
     def _public_keys(self) -> dict[int, bytes]:
@@ -203,7 +193,8 @@ class BoatRadio(Node):
         self._readers = readers
         if data is not None:
             publish_safely(self.fleet.node, self.visits_pub, bytes_msg(data))
-        stats = {k: v for k, v in self.link.stats(now).items() if k not in ("time", "sent_bytes_per_s")}
+        stats = {**{k: v for k, v in self.link.stats(now).items() if k not in ("time", "sent_bytes_per_s")},
+                 "readers": readers, "acks": list(self.commands.acks)}
         if stats != self._stats_sent:
             self._stats_sent = stats
             full = {**self.link.stats(now), "readers": readers, "wall": time.time(),

@@ -5,8 +5,9 @@ Why a node: on a boat nothing else decides when the mission starts and ends. It 
 nodes at once, starts them at the fleet file's ``start_at`` or at a shore start command (the radio node hands it
 verified commands on ``fleet_command``), holds and releases them on pause and resume, stops them on abort, the end
 of the mission or the time limit, and exits when the boat's radio has lingered (exit 0: the mission is done). It
-records the boat's own topics in ``bag/<k>/``, every planner status in ``status.jsonl`` and ``report_boat.json``
-at the end (docs/DEPLOY.md, "Boat records"); Ctrl-C still writes the report (``end_reason: interrupted``). It
+records the boat's own topics in ``bag/<k>/``, every planner status in ``status.jsonl``, the radio node's counters in
+``radio.json`` (at most every second: messages and bytes sent and heard, fleet readers matched) and
+``report_boat.json`` at the end (docs/DEPLOY.md, "Boat records"); Ctrl-C still writes the report (``end_reason: interrupted``). It
 runs on the wall clock (never ``use_sim_time``); ``clock_offset`` shifts it (rehearsals of clock errors).
 """
 
@@ -81,6 +82,7 @@ class BoatRecorder(Node):
         self.seq.restore(saved)
         self.applied: set[int] = set(saved.get("applied", []))
         self.radio: dict = {}
+        self._radio_saved = 0.0
         self.managed = [_Managed(self, n) for n in self.seq.lifecycle]
         rel = {**BOAT_TOPICS, **(BRIDGE_TOPICS if b.autopilot != "sim" else {}),
                topics.RADIO_STATS: ("std_msgs/msg/String", True), topics.BOAT_STATE: ("std_msgs/msg/String", True),
@@ -132,7 +134,10 @@ class BoatRecorder(Node):
         try:
             self.radio = json.loads(msg.data)
         except ValueError:
-            pass
+            return
+        if time.monotonic() - self._radio_saved >= 1.0:  # radio.json: the radio node's counters now
+            self._radio_saved = time.monotonic()
+            self.records.radio(self.radio)
 
     def _on_command(self, msg: String) -> None:
         try:

@@ -7,7 +7,12 @@ shore station relay between the two. rcl reads the discovery range and static pe
 reads ``ROS_DISCOVERY_SERVER`` when the context's first node makes the participant, so they are set in this
 process's environment just for that moment and put back afterwards. The radio profile
 (``FASTRTPS_DEFAULT_PROFILES_FILE``, ``FASTDDS_BUILTIN_TRANSPORTS``) is the process's from its start (Fast DDS loads
-profiles once per process), as ``fleet/network.fleet_process_env`` sets it.
+profiles once per process), as ``fleet/network.fleet_process_env`` sets it, with the fleet side's domain and
+discovery (:meth:`FleetParticipant.from_env`). It must be the process's first participant: Fast DDS numbers the
+participants of a process 0, 1, ... whatever their domain, and the radio profile probes only participant 0 of each
+peer (one fleet participant per computer: the cheapest discovery measured), so a node made first would take id 0.
+The fleet node offers no parameter services, no type description service and no rosout: fewer endpoints to
+announce over the radio (each costs a reliable discovery message to every other computer at start-up).
 
 The fleet node is spun from a timer of the local node (:meth:`FleetParticipant.spin_some`), so every callback of
 both runs on one thread.
@@ -31,6 +36,7 @@ class FleetParticipant:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
+        from rclpy.parameter import Parameter
         from rclpy.signals import SignalHandlerOptions
 
         saved = {k: os.environ.get(k) for k in _DISCOVERY_VARS}
@@ -45,7 +51,9 @@ class FleetParticipant:
             self.context = Context()
             rclpy.init(args=[], context=self.context, domain_id=int(domain_id),
                        signal_handler_options=SignalHandlerOptions.NO)
-            self.node: Any = Node(name, context=self.context)  # the participant is made here, with the env above
+            self.node: Any = Node(name, context=self.context, start_parameter_services=False, enable_rosout=False,
+                                  parameter_overrides=[Parameter("start_type_description_service", value=False)])
+            # (the participant is made here, with the environment above)
         finally:
             for k, v in saved.items():
                 if v is None:
@@ -54,6 +62,26 @@ class FleetParticipant:
                     os.environ[k] = v
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._description = f"fleet domain {domain_id} (" + (
+            f"discovery server {discovery_server}" if discovery_server else
+            f"static peers {static_peers}" if static_peers else "multicast discovery") + ")"
+
+    @classmethod
+    def from_env(cls) -> FleetParticipant:
+        """The fleet participant of this process's environment (``ASV_FLEET_DOMAIN_ID``, ``ASV_FLEET_STATIC_PEERS``,
+        ``ASV_FLEET_DISCOVERY_SERVER``, ``ASV_FLEET_NODE``: ``fleet/network.fleet_process_env``)."""
+        from .params import NodeStartError
+
+        domain = os.environ.get("ASV_FLEET_DOMAIN_ID", "")
+        if not domain.isdigit():
+            raise NodeStartError("no fleet domain: ASV_FLEET_DOMAIN_ID is not set (start it with fleet_mission --boat "
+                                 "/ --shore or boat.launch.py / shore.launch.py, which set it from the fleet file)")
+        return cls(os.environ.get("ASV_FLEET_NODE", "fleet_link"), int(domain),
+                   os.environ.get("ASV_FLEET_STATIC_PEERS", ""), os.environ.get("ASV_FLEET_DISCOVERY_SERVER", ""))
+
+    @property
+    def description(self) -> str:
+        return self._description
 
     def spin_some(self) -> None:
         """Handle what is ready on the fleet side (at most SPIN_BATCH callbacks), without waiting."""

@@ -38,7 +38,6 @@ from .params import (
     declare_specs,
     node_main,
     non_negative,
-    non_negative_int,
     positive,
     publish_safely,
 )
@@ -56,14 +55,11 @@ SPECS = (
               read_only=True),
     ParamSpec("monitor_only", False, "watch only: no command key, no commands", read_only=True),
     ParamSpec("send_start", True, "send the start command at once", read_only=True),
-    ParamSpec("start_delay", 0.0, "the start it sends says: start this many seconds from now (0 = now)",
+    ParamSpec("start_delay", 0.0, "a start it sends says: start this many seconds from now (0 = now)",
               non_negative, read_only=True),
     ParamSpec("record", True, "record a bag of what reached the shore", read_only=True),
     ParamSpec("time_limit", 0.0, "wall seconds before the station gives up waiting (0 = none)", non_negative,
               read_only=True),
-    ParamSpec("fleet_domain_id", 42, "the fleet's DDS domain", non_negative_int, read_only=True),
-    ParamSpec("static_peers", "", "the fleet's computers 'addr;addr;...'", read_only=True),
-    ParamSpec("discovery_server", "", "'ip:port;...' of Fast DDS discovery servers", read_only=True),
 )
 
 
@@ -71,6 +67,7 @@ class ShoreStation(Node):
     """See the module docstring."""
 
     def __init__(self) -> None:
+        self.fleet_side = FleetParticipant.from_env()  # first: the computer's fleet participant is participant 0
         super().__init__(NAME)
         from ..core.auth import KeyStore, KeyStoreError, SenderCounter
         from ..fleet.bag import BagWriter
@@ -95,8 +92,6 @@ class ShoreStation(Node):
             counter = SenderCounter(self.out / "command_counter")
             self.commands = ShoreCommands(fleet.fleet_id, names, key, counter.next, float(p["command_period"]))
         n = fleet.n_boats
-        self.fleet_side = FleetParticipant("shore_station", int(p["fleet_domain_id"]), str(p["static_peers"]),
-                                           str(p["discovery_server"]))
         f = self.fleet_side.node
         self.command_pub = f.create_publisher(UInt8MultiArray, topics.FLEET_COMMAND, topics.fleet_command_qos(n))
         raw = {topics.FLEET_STATUS: ("std_msgs/msg/String", topics.fleet_status_qos(n + 1)),
@@ -129,7 +124,7 @@ class ShoreStation(Node):
         self.t0 = time.monotonic()
         self._progress = self.t0
         self._ended_at: float | None = None
-        self.get_logger().info(f"shore station for {', '.join(names)}: fleet domain {p['fleet_domain_id']}, "
+        self.get_logger().info(f"shore station for {', '.join(names)}: {self.fleet_side.description}, "
                                + ("watching only (no commands)" if self.commands is None else "commands signed"))
         if self.commands is not None and p["send_start"]:
             self._issue("start", at=time.time() + float(p["start_delay"]))
@@ -148,7 +143,8 @@ class ShoreStation(Node):
             response.success, response.message = False, "watching only: no shore command key"
             return response
         try:
-            what = self._issue(cmd, boat)
+            at = time.time() + float(self.p["start_delay"]) if cmd == "start" else None
+            what = self._issue(cmd, boat, at=at)
         except CommandError as exc:
             response.success, response.message = False, str(exc)
             return response

@@ -4,8 +4,10 @@ plans of boat.launch.py / shore.launch.py, the boat's bring-up sequence and the 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
+import textwrap
 import time
 import xml.etree.ElementTree as ET
 
@@ -293,6 +295,42 @@ def simulated(fleet_file, loss: float = 0.0):
                          cumulative=True, loss=loss)
 
 
+ROGUE = textwrap.dedent("""
+    # someone else on the fleet's network: captures a boat's broadcast and replays it once superseded, and sends
+    # well-formed visits claiming the best cells, unsigned and under a key of its own
+    import sys, time
+    from std_msgs.msg import UInt8MultiArray
+    from asv_sampling.core.auth import seal
+    from asv_sampling.core.comms import encode_visits
+    from asv_sampling.nodes import topics
+    from asv_sampling.nodes.conversions import bytes_msg, msg_bytes
+    from asv_sampling.nodes.fleet_context import FleetParticipant
+
+    fleet = FleetParticipant.from_env()
+    qos = topics.fleet_visits_qos(4)
+    pub = fleet.node.create_publisher(UInt8MultiArray, topics.FLEET_VISITS, qos)
+    heard = []
+    fleet.node.create_subscription(UInt8MultiArray, topics.FLEET_VISITS, lambda m: heard.append(msg_bytes(m)), qos)
+    end = time.monotonic() + float(sys.argv[1])
+    old = None
+    while old is None and time.monotonic() < end:  # a message superseded by a newer one of the same boat
+        fleet.spin_some()
+        time.sleep(0.02)
+        old = next((m for i, m in enumerate(heard) if any(n[2] == m[2] for n in heard[i + 1:])), None)
+    if old is None:
+        sys.exit("heard no two broadcasts of one boat")
+    best = [(r, c) for r in range(15, 26) for c in range(30, 41)]
+    forged = seal(encode_visits(old[2], 900, best), key=bytes(32), key_id=0, sender=old[2], counter=2**62)
+    plain = encode_visits(old[2], 901, best)
+    for _ in range(12):
+        for m in (old, forged, plain):
+            pub.publish(bytes_msg(m))
+        fleet.spin_some()
+        time.sleep(0.25)
+    print(f"replayed and forged as boat{old[2]}", flush=True)
+""")
+
+
 def domains_beside(fleet_domain: int, n: int) -> list[int]:
     """``n`` ids of this suite's block other than ``fleet_domain`` (each computer's local domain)."""
     from rosharness import DOMAIN_SPAN, domain_base
@@ -324,6 +362,10 @@ def test_two_boats_and_a_shore_on_one_machine_reproduce_the_simulator_through_a_
              for i in range(2)}
     procs["shore"] = subprocess.Popen(mission_argv(fleet, "--shore", "--out", tmp_path / "shore"), env=env,
                                       cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    procs["rogue"] = subprocess.Popen([sys.executable, "-c", ROGUE, "150"], cwd=tmp_path, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True, env={
+                                          **env, "ASV_FLEET_DOMAIN_ID": str(ros_domain_id), "ASV_FLEET_NODE": "rogue",
+                                          "ASV_FLEET_STATIC_PEERS": "127.0.0.1"})
     ctx = Context()
     rclpy.init(context=ctx, domain_id=local["shore"])
     try:
@@ -363,6 +405,11 @@ def test_two_boats_and_a_shore_on_one_machine_reproduce_the_simulator_through_a_
         assert all(s.wall is not None for s in samples) and samples[0].mission_time == 0.0
         assert (folder / "bag" / "0" / "metadata.yaml").exists() and (folder / "params" / "fleet_radio.xml").exists()
         assert report["radio"]["passed"] > 0 and report["radio"]["acks"], report["radio"]
+        radio = report["radio"]  # the rogue's messages were refused by reason, and the paths above are unchanged
+        assert radio["auth_bad_tag"] >= 1 and radio["auth_malformed"] >= 1 and radio["auth_bytes"] > 0, radio
+        assert json.loads((folder / "visits_auth.json").read_text())  # the receiver's counters, for a reboot
+    replayed = int(re.search(r"as boat(\d)", outs["rogue"]).group(1))  # its teammate refused the replay (it had the newer one)
+    assert json.loads((tmp_path / f"boat{1 - replayed}" / "report_boat.json").read_text())["radio"]["auth_replay"] >= 1
     header = json.loads((tmp_path / "boat1" / "journal" / "boat1.journal").read_text().splitlines()[0])
     assert header["fleet_id"] == load_fleet(fleet).fleet_id and header["time_scale"] == 10.0
     starts = [json.loads((tmp_path / f"boat{i}" / "report_boat.json").read_text())["start_wall"] for i in range(2)]

@@ -6,7 +6,15 @@ import json
 
 import pytest
 
-from asv_sampling.core.auth import command_keypair, sign_command
+from asv_sampling.core.auth import (
+    Receiver,
+    Sealer,
+    SenderCounter,
+    command_keypair,
+    overhead,
+    seal,
+    sign_command,
+)
 from asv_sampling.core.comms import encode_visits
 from asv_sampling.core.fleet_commands import (
     BoatCommands,
@@ -57,6 +65,43 @@ def test_the_rehearsal_range_gate_uses_the_positions_in_the_messages():
     assert link.hear(encode_visits(1, 1, [(3, 4)], position=(3, 4))).passed  # distance 5: inclusive, as the simulator
     assert link.hear(encode_visits(1, 2, [(9, 9)])).passed  # no position: cannot be gated
     assert FleetLink(boat=0, n_boats=2, own_cell=(0, 0)).in_range((99, 99))  # no gate
+
+
+def _sealed_link(boat: int, n: int, key: bytes, counter_file=None, clock=lambda: 1.7e9) -> FleetLink:
+    return FleetLink(boat, n, digest_period=10.0, sealer=Sealer(key, 0, boat, SenderCounter(counter_file, clock)),
+                     receiver=Receiver({0: key}, range(n)))
+
+
+def test_sealed_visits_pass_and_forged_replayed_or_unsealed_ones_are_refused_by_reason(tmp_path):
+    key, other = bytes(range(32)), bytes(32)
+    a, b = _sealed_link(0, 2, key), _sealed_link(1, 2, key)
+    m = encode_visits(0, 0, [(1, 1)], position=(1, 1))
+    wire = a.send(m, 0.0)
+    assert len(wire) - len(m) == overhead(0, a.sealer.counter.last) == a.counts["auth_bytes"]
+    got = b.hear(wire)
+    assert got.passed and got.payload == m and got.message.cells == [(1, 1)]  # the planner gets the plain message
+    again = a.repeat_due(10.0)
+    assert again != wire and b.hear(again).reason == "duplicate"  # a repeat: a fresh counter, not a "replay"
+    assert b.hear(wire).reason == "auth_replay"  # the old one again: its counter is not above the last
+    assert b.hear(seal(encode_visits(0, 9, [(5, 5)]), key=other, key_id=0, sender=0, counter=10**15)).reason == \
+        "auth_bad_tag"  # a forger without the key; its huge counter moved nothing:
+    assert b.hear(a.send(encode_visits(0, 1, [(1, 1), (1, 2)]), 11.0)).passed
+    assert b.hear(encode_visits(0, 2, [(7, 7)])).reason == "auth_malformed"  # no envelope at all
+    assert b.hear(seal(m, key=key, key_id=3, sender=0, counter=10**15)).reason == "auth_unknown_key"
+    assert b.hear(seal(m, key=key, key_id=0, sender=7, counter=10**15)).reason == "auth_unknown_sender"
+    # a key holder (a captured boat) speaking for another boat inside the message
+    assert b.hear(seal(encode_visits(0, 3, [(8, 8)]), key=key, key_id=0, sender=1, counter=10**15)).reason == \
+        "auth_sender_mismatch"
+    assert b.refused_auth == 6 and b.counts["passed"] == 2
+    # a restarted receiver keeps refusing the replay (its state file), a restarted sender never reuses a counter
+    state = b.auth_state()
+    b2 = _sealed_link(1, 2, key)
+    b2.restore_auth_state({**state, "junk": 1, "0:x": 2})
+    assert b2.hear(wire).reason == "auth_replay"
+    path = tmp_path / "visits_counter"
+    first = _sealed_link(0, 2, key, path, clock=lambda: 1.8e9).send(m, 0.0)
+    rebooted = _sealed_link(0, 2, key, path, clock=lambda: 1.6e9)  # and its clock went back
+    assert b2.hear(first).passed and b2.hear(rebooted.send(m, 0.0)).reason == "duplicate"  # accepted, seen before
 
 
 def test_the_status_summary_is_small_whatever_the_mission():

@@ -36,6 +36,29 @@ FLEET_WIDE = ("start", "abort")
 REFUSALS = ("malformed", "unknown_key", "bad_signature", "other_fleet", "no_keys")
 
 
+def save_state(path: Path, state: dict) -> None:
+    """A small state file written so that a power cut leaves the old one or the new one whole (write, fsync,
+    rename, fsync the folder): the accepted command counters here, the envelope counters of core.fleet_link."""
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w") as fh:
+        json.dump(state, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+def load_state(path: Path | None) -> dict:
+    """A state file of :func:`save_state`; {} when missing or damaged (the counters restart from what is heard)."""
+    if path is None or not path.exists():
+        return {}
+    try:
+        got = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return got if isinstance(got, dict) else {}
+
+
 class CommandError(ValueError):
     """A command cannot be made as asked (unknown command, boat, missing key); the message says which."""
 
@@ -186,10 +209,8 @@ class BoatCommands:
         } if public_keys else {}
 
     def _load(self) -> dict[str, dict[int, int]]:
-        if self.state_path is None or not self.state_path.exists():
-            return {}
         try:
-            raw = json.loads(self.state_path.read_text())["last_accepted"]
+            raw = load_state(self.state_path)["last_accepted"]
             return {g: {int(k): int(v) for k, v in raw[g].items()} for g in GROUPS if g in raw}
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             return {}  # a damaged state file: the counters restart from the commands heard
@@ -197,13 +218,7 @@ class BoatCommands:
     def _save(self) -> None:
         if self.state_path is None or not self.verifiers:
             return
-        tmp = self.state_path.with_suffix(".tmp")
-        with open(tmp, "w") as fh:
-            json.dump({"last_accepted": {g: v.last_accepted for g, v in self.verifiers.items()}}, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.state_path)
-        fsync_dir(self.state_path.parent)
+        save_state(self.state_path, {"last_accepted": {g: v.last_accepted for g, v in self.verifiers.items()}})
 
     def receive(self, data: bytes) -> Reception:
         """One message from the command topic (never raises on junk)."""

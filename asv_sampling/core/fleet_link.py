@@ -13,6 +13,13 @@ pass on, the rehearsal's range gate, the counters) is this module's, so a test d
 - **In**: every teammate message is passed to the planner once per ``(sender, seq)`` (a repeat heard again is
   dropped here, not logged by the planner); own messages, senders outside the fleet and junk are dropped and
   counted. The planner's own rules (``BoatMission.hear``) still apply: set union, duplicates harmless.
+- **Authentication** (issue 18; ``core.auth``): with a ``sealer`` every message that leaves is wrapped in the
+  HMAC envelope under the fleet key, each send and each repeat with a fresh per-sender counter (so a repeat is
+  never mistaken for a replay); with a ``receiver`` every message heard is checked first: a bad tag, an unknown
+  key or sender, a counter not above the last accepted one from that sender (a replay), an envelope whose sender
+  is not the visits message's sender, or no envelope at all is refused and counted by reason (``auth_*``), and only
+  the inner visits message goes on. The receiver's last accepted counters are :meth:`FleetLink.auth_state`, which
+  the radio node keeps in a state file so that a rebooted boat refuses what it had already accepted.
 - **Range gate** (rehearsals only: physically the radio is the gate): a message whose sender ``position`` is
   farther than ``range_cells`` from this boat's own cell is dropped, by the same disk rule as the simulator
   (``core.radio.within_range``). A message without a position, or before this boat knows its cell, passes.
@@ -26,6 +33,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .auth import REASONS as AUTH_REASONS
+from .auth import Receiver, Sealer
 from .comms import CommsError, VisitMessage, decode_visits
 from .grid import Cell
 from .radio import within_range
@@ -42,6 +51,9 @@ LINK_COUNTERS = (
     "out_of_range",  # dropped by the rehearsal's range gate
     "unknown_sender",  # sender index outside the fleet
     "junk",  # not a visits message
+    "auth_bytes",  # bytes the envelopes added to what was sent
+    *(f"auth_{r}" for r in AUTH_REASONS if r != "accepted"),  # refused by the receiver, by core.auth's reason
+    "auth_sender_mismatch",  # a good envelope around a visits message of another sender
 )
 
 
@@ -52,6 +64,7 @@ class Verdict:
     reason: str  # "passed" or a LINK_COUNTERS drop reason
     message: VisitMessage | None = None
     error: str = ""  # the codec's error for junk
+    payload: bytes = b""  # the visits message's bytes (inside the envelope): what goes on to the planner
 
     @property
     def passed(self) -> bool:
@@ -64,7 +77,8 @@ class FleetLink:
 
     ``boat``: this boat's index; ``n_boats``: the fleet size (senders at or above it are refused);
     ``digest_period``: seconds between repeats of the newest broadcast (<= 0: never repeat);
-    ``range_cells``: the rehearsal's range gate in cells (None: no gate).
+    ``range_cells``: the rehearsal's range gate in cells (None: no gate); ``sealer`` / ``receiver``: the
+    envelope's sending and checking sides (None: plain visits messages, as the one-computer rehearsals use).
     """
 
     boat: int
@@ -75,6 +89,8 @@ class FleetLink:
     latest: bytes | None = None  # the newest own broadcast
     last_sent: float = -math.inf  # when anything was last sent
     own_cell: Cell | None = None  # this boat's cell now (the gate's centre)
+    sealer: Sealer | None = None
+    receiver: Receiver | None = None
     _passed: set[tuple[int, int]] = field(default_factory=set)
     _first_sent: float | None = None
 
@@ -95,6 +111,10 @@ class FleetLink:
         return None if self.latest is None else self._sent(self.latest, now, repeat=True)
 
     def _sent(self, data: bytes, now: float, repeat: bool) -> bytes:
+        if self.sealer is not None:
+            sealed = self.sealer.seal(data)
+            self.counts["auth_bytes"] += len(sealed) - len(data)
+            data = sealed
         self.counts["sent_messages"] += 1
         self.counts["sent_bytes"] += len(data)
         self.counts["repeats"] += int(repeat)
@@ -108,10 +128,18 @@ class FleetLink:
         """One message from the fleet topic: pass it on to the planner, or the reason it is dropped (counted)."""
         self.counts["heard_messages"] += 1
         self.counts["heard_bytes"] += len(data)
+        envelope = None
+        if self.receiver is not None:
+            envelope = self.receiver.accept(data)
+            if not envelope.ok:
+                return self._drop(f"auth_{envelope.reason}")
+            data = envelope.payload
         try:
             msg = decode_visits(data)
         except CommsError as exc:
             return self._drop("junk", error=str(exc))
+        if envelope is not None and envelope.sender != msg.sender:
+            return self._drop("auth_sender_mismatch")  # a key holder speaking for another boat in the message
         if msg.sender == self.boat:
             return self._drop("own")
         if msg.sender >= self.n_boats:
@@ -123,7 +151,7 @@ class FleetLink:
             return self._drop("out_of_range")  # not remembered: heard again in range, it passes
         self._passed.add(key)
         self.counts["passed"] += 1
-        return Verdict("passed", msg)
+        return Verdict("passed", msg, payload=data)
 
     def in_range(self, position: Cell | None) -> bool:
         """The gate: within ``range_cells`` of this boat's cell (True without a gate, a position or a cell)."""
@@ -131,6 +159,29 @@ class FleetLink:
             return True
         d = math.hypot(position[0] - self.own_cell[0], position[1] - self.own_cell[1])
         return bool(within_range(d, self.range_cells))
+
+    @property
+    def refused_auth(self) -> int:
+        """Messages the envelope check refused (every reason)."""
+        return sum(v for k, v in self.counts.items() if k.startswith("auth_") and k != "auth_bytes")
+
+    def auth_state(self) -> dict[str, int]:
+        """The receiver's last accepted counter per ``"<key id>:<sender>"`` (what survives a restart)."""
+        if self.receiver is None:
+            return {}
+        return {f"{k}:{s}": int(c) for (k, s), c in sorted(self.receiver.last_accepted.items())}
+
+    def restore_auth_state(self, state: dict[str, Any]) -> None:
+        """Take back :meth:`auth_state` after a restart (entries that do not parse are skipped)."""
+        if self.receiver is None:
+            return
+        for name, counter in state.items():
+            try:
+                kid, sender = (int(x) for x in str(name).split(":"))
+                self.receiver.last_accepted[(kid, sender)] = max(int(counter),
+                                                                 self.receiver.last_accepted.get((kid, sender), -1))
+            except (TypeError, ValueError):
+                continue
 
     def _drop(self, reason: str, error: str = "") -> Verdict:
         self.counts[reason] += 1

@@ -185,7 +185,8 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
              "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
              "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
              "fleet_id": fleet.fleet_id, "keys": str(key_store_path(fleet)),
-             "command_state": str(out / "commands.json"), **clock}
+             "command_state": str(out / "commands.json"), "sender_counter": str(out / "visits_counter"),
+             "auth_state": str(out / "visits_auth.json"), **clock}
     specs.append(ProcessSpec("boat_radio", "boat_radio", f"{PKG}.nodes.boat_radio", f"/{b.name}", parameters=radio,
                              boat=b.name, env=fleet_process_env(fleet, out / "params" / "fleet_radio.xml",
                                                                 f"{b.name}_radio")))

@@ -14,6 +14,13 @@ Why it is built this way (docs/DEPLOY.md):
   Ed25519-signed by the shore, for this boat and fleet, newest wins; counters kept in ``command_state``),
   acknowledged in the boat's status to the shore, and handed to the boat recorder on the local ``fleet_command``
   topic, which applies them to the boat's lifecycle nodes.
+- Visits are authenticated (issue 18, docs/SECURITY.md): every message the radio sends is sealed in
+  ``core.auth``'s HMAC envelope under the fleet key of the key store (``fleet_keys init``), with this boat's
+  ``SenderCounter`` (``sender_counter`` file: never reused across a reboot), and every message heard is checked
+  (``core.fleet_link.FleetLink`` with a ``core.auth.Receiver``) before the planner sees it; refusals are counted
+  per reason on /diagnostics and in ``radio/stats``, and the receiver's last accepted counters are kept in
+  ``auth_state`` so a rebooted boat refuses a replay of what it already took. Here, at the radio boundary, and not
+  in the planner: the boat's local domain never carries envelopes, and the planner's wire format is unchanged.
 - ``/fleet/status`` (BEST_EFFORT): a small summary of the planner's status every ``status_period`` wall seconds and
   at once after a command. ``radio/stats`` (latched): the counters, for the boat's records.
 """
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
@@ -30,13 +38,14 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 
 from ..core.comms import comm_range_cells
-from ..core.fleet_commands import BoatCommands
+from ..core.fleet_commands import BoatCommands, load_state, save_state
 from ..core.fleet_link import FleetLink, status_summary
 from . import topics
 from .conversions import ScoremapMessageError, bytes_msg, msg_bytes, msg_to_grid, pose_xy
 from .diagnostics import Diagnostics, Health
 from .fleet_context import FleetParticipant
 from .params import (
+    NodeStartError,
     ParamSpec,
     declare_specs,
     node_main,
@@ -67,6 +76,10 @@ SPECS = (
               read_only=True),
     ParamSpec("command_state", "", "file keeping the accepted command counters across restarts ('' = none)",
               read_only=True),
+    ParamSpec("sender_counter", "", "file keeping this boat's last envelope counter ('' = memory only)",
+              read_only=True),
+    ParamSpec("auth_state", "", "file keeping the envelope counters accepted from each teammate ('' = none)",
+              read_only=True),
 )
 
 
@@ -80,6 +93,8 @@ class BoatRadio(Node):
         self.boat = self.get_namespace().strip("/") or f"boat{p['boat_index']}"
         n = int(p["n_boats"])
         self.link = FleetLink(int(p["boat_index"]), n, float(p["digest_period"]))
+        self._auth_path = Path(p["auth_state"]) if p["auth_state"] else None
+        self._authenticate(n)
         self.commands = BoatCommands(self.boat, str(p["fleet_id"]), self._public_keys(), p["command_state"] or None)
         self.grid: Any = None
         self.planner_status: dict = {}
@@ -107,7 +122,28 @@ class BoatRadio(Node):
         self.diagnostics = Diagnostics(self, self._health)
         self.get_logger().info(
             f"{self.boat}: {self.fleet.description}, repeats every {p['digest_period']:g} s, shore commands "
-            + ("verified" if self.commands.verifiers else "REFUSED (no command key in the key store)"))
+            + ("verified" if self.commands.verifiers else "REFUSED (no command key in the key store)")
+            + f", visits sealed and checked with {self._fingerprint}")
+
+    def _authenticate(self, n_boats: int) -> None:
+        """The envelope's two sides from the key store's fleet keys (the highest id seals, every id is accepted
+        during a rotation); the receiver's counters from the state file."""
+        from ..core.auth import AuthError, KeyStore, Receiver, Sealer, SenderCounter, key_fingerprint
+
+        path = str(self.p["keys"])
+        try:
+            store = KeyStore(path)
+            kid, key = store.current_fleet_key()
+            keys = store.fleet_keys()
+            counter = SenderCounter(self.p["sender_counter"] or None)
+        except (AuthError, OSError) as exc:
+            raise NodeStartError(f"key store {path!r}: {exc}; the fleet's visits are authenticated: make the keys "
+                                 "with `fleet_keys init FLEET.yaml` and copy the store to every boat") from None
+        self.link.sealer = Sealer(key, kid, int(self.p["boat_index"]), counter)
+        self.link.receiver = Receiver(keys, range(n_boats))
+        self.link.restore_auth_state(load_state(self._auth_path))
+        self._auth_saved = self.link.auth_state()
+        self._fingerprint = f"fleet key {kid} {key_fingerprint(key)}"
 
     def _public_keys(self) -> dict[int, bytes]:
         from ..core.auth import KeyStore, KeyStoreError
@@ -162,10 +198,17 @@ class BoatRadio(Node):
     # --- fleet side ----------------------------------------------------------------------------------------
     def _on_fleet(self, msg: UInt8MultiArray) -> None:
         verdict = self.link.hear(msg_bytes(msg))
+        state = self.link.auth_state()
+        if state != self._auth_saved and self._auth_path is not None:
+            save_state(self._auth_path, state)  # before the planner acts on it: a reboot refuses its replay
+        self._auth_saved = state
         if verdict.passed:
-            publish_safely(self, self.visits_in, msg)
+            publish_safely(self, self.visits_in, bytes_msg(verdict.payload))
         elif verdict.reason == "junk":
             self.get_logger().warning(f"/fleet/visits: junk message refused: {verdict.error}",
+                                      throttle_duration_sec=10.0)
+        elif verdict.reason.startswith("auth_"):
+            self.get_logger().warning(f"/fleet/visits: message refused ({verdict.reason[5:]})",
                                       throttle_duration_sec=10.0)
 
     def _on_command(self, msg: UInt8MultiArray) -> None:
@@ -207,6 +250,9 @@ class BoatRadio(Node):
                                                      self.commands.refused.items()}}
         if not self.commands.verifiers:
             return Health("warn", "no shore command key: commands refused (the boat starts at start_at)", values)
+        if self.link.refused_auth:
+            return Health("warn", f"{self.link.refused_auth} visits messages refused by the envelope check "
+                          f"(forged, replayed or unsigned); passed {c['passed']}", values)
         return Health("ok", f"sent {c['sent_messages']}, heard {c['heard_messages']}, passed {c['passed']}", values)
 
     def close(self) -> None:

@@ -4,7 +4,10 @@ Broadcast sizes are measured from simulate_team runs (the same BoatMission broad
 the built-in demo bay and on a seeded mixture-of-Gaussians field not used to tune anything. The envelope adds
 version + key id + varint sender + varint counter (milliseconds since 2020: 6 bytes until 2027, then 7) + the
 8-byte tag. The radio budget assumes a 20 kbit/s (2500 B/s) telemetry link shared by the whole fleet and one
-sample per cell transit (cell size / 2 m/s), one broadcast every ``comm_period`` samples.
+sample per cell transit (cell size / 2 m/s), one broadcast every ``comm_period`` samples. ``cum`` rows: the
+cumulative broadcasts a fleet on a real radio sends (``simulate_team(cumulative=True)``, docs/DEPLOY.md), and what
+they cost on the air with DDS's framing (``FRAMING`` bytes per message, measured in docs/DEPLOY.md section 5) and
+one unicast copy per reader on another computer (the other boats and the shore).
 
     .venv/bin/python benchmarks/bench_auth.py [--boats 3,6] [--horizon 200] [--seed 0]
 """
@@ -26,6 +29,7 @@ from asv_sampling.paths import share_path
 
 RADIO_BPS = 20_000 / 8  # bytes per second of a 20 kbit/s telemetry radio
 SPEED = 2.0  # m/s
+FRAMING = 170  # bytes of RTPS + UDP + IP framing per visits message (docs/DEPLOY.md, "wire")
 
 
 def fields(seed: int) -> list[tuple[str, Grid]]:
@@ -44,19 +48,24 @@ def main() -> None:
     args = ap.parse_args()
     added = overhead(5, clock_counter())
     print(f"envelope overhead today: {added} bytes (sender < 128; counter {clock_counter()} ms since 2020)")
-    print(f"{'field':<18} {'method':<12} {'K':>3} {'msgs':>6} {'mean B':>7} {'+auth B':>8} {'ratio':>6} "
+    print(f"{'field':<18} {'method':<16} {'K':>3} {'msgs':>6} {'mean B':>7} {'+auth B':>8} {'ratio':>6} "
           f"{'fleet B/s':>10} {'% of 20kbit/s':>14}")
     for name, grid in fields(args.seed):
-        for method in ("policy", "coordinated"):
+        for method, cumulative in (("policy", False), ("coordinated", False), ("coordinated", True)):
             for k in (int(x) for x in args.boats.split(",")):
                 r = simulate_team(grid, method, k, args.horizon, "corners", seed=args.seed, comm_range=0.3,
-                                  comm_period=args.period)
+                                  comm_period=args.period, cumulative=cumulative)
                 msgs, size = r.total_messages, r.total_bytes / max(r.total_messages, 1)
                 per_s = 1.0 / (args.period * grid.resolution / SPEED)  # broadcasts per second per boat
                 plain, authed = k * per_s * size, k * per_s * (size + added)
-                print(f"{name:<18} {method:<12} {k:>3} {msgs:>6} {size:>7.1f} {size + added:>8.1f} "
-                      f"{(size + added) / size:>6.2f} {authed:>10.2f} {100 * plain / RADIO_BPS:>6.3f}->"
-                      f"{100 * authed / RADIO_BPS:<6.3f}")
+                label = method + (" cum" if cumulative else "")
+                line = (f"{name:<18} {label:<16} {k:>3} {msgs:>6} {size:>7.1f} {size + added:>8.1f} "
+                        f"{(size + added) / size:>6.2f} {authed:>10.2f} {100 * plain / RADIO_BPS:>6.3f}->"
+                        f"{100 * authed / RADIO_BPS:<6.3f}")
+                if cumulative:  # on the air: framing, one copy per reader on another computer (k - 1 boats + shore)
+                    air, air_auth = (k * per_s * (size + x + FRAMING) * k for x in (0, added))
+                    line += f"  on air {air:.1f}->{air_auth:.1f} B/s ({100 * (air_auth / air - 1):+.1f} %)"
+                print(line)
     # the same traffic through the radio model of the comms emulator: a bandwidth-limited sender (its share of the
     # radio) queues every message for its air time; the envelope lengthens each one by `added` bytes
     for share in (2500.0 / 6, 50.0):

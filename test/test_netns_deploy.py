@@ -8,8 +8,10 @@ UDPv4 only; each computer's local nodes on a domain of their own, since the name
   shore's signed start for a time 30 s ahead, the shore killed mid-mission): every boat completes; the coordinated
   boats follow their team models, which messages only confirm, so the paths are ``simulate_team``'s exactly unless
   a boat declared a teammate down or corrected one (then the team reward must lie within -16 % .. +3 % of the
-  simulator's: the spread ``simulate_team`` itself shows at this loss, 36 % per delivery, over 40 seeds: -15.8 % ..
-  +2.1 %); the boats' own journals hold the whole mission without the shore.
+  simulator's: ``simulate_team`` itself at this loss, 36 % per delivery, against no loss, seed by seed over 40
+  seeds: -15.8 % .. +0.0 %, mean -0.9 %; the +3 % is for the radio's timing, which a step-synchronous simulator
+  does not have); the boats' own journals hold the whole mission without the shore. boat2 flies a MAVLink autopilot
+  (``mavlink-sim``: the project's boat simulator over MAVLink on its computer's loopback, the bridge in front).
 - **disruptions** (3 boats, no shore: they start at ``start_at``): boat1 partitioned for 30 s continues alone and
   its samples of the cut reach a teammate after it; boat0's processes killed (SIGKILL, all of its namespace) and
   restarted with the same folder resume its journal; boat2 started 20 s late joins. No sample is lost or
@@ -180,7 +182,7 @@ def test_three_boats_on_a_lossy_slow_radio_complete_as_simulated_and_the_shore_m
     dep.start("shore", "--no-start", "--start-in", 8)  # a start it sends says: 8 s from now, each boat by its clock
     dep.wait("every boat's radio matched with its teammates and the shore",  # own reader + 2 boats + the shore
              lambda: all(_radio(dep, b).get("readers", 0) >= 4 for b in BOATS), 200)
-    matched = time.monotonic() - t0
+    matched, at_match = time.monotonic() - t0, _link_bytes(bed)
     local = yaml.safe_load(dep.fleet.read_text())["network"]["local_domain_id"]["shore"]
     operator = dep.bed.popen("shore", [sys.executable, "-c", TRIGGER, "/fleet/start"],
                              {**dep.env, "ROS_DOMAIN_ID": str(local)}, stdout=subprocess.PIPE, text=True)
@@ -209,6 +211,11 @@ def test_three_boats_on_a_lossy_slow_radio_complete_as_simulated_and_the_shore_m
           f"{100 * (ros / at_loss['discounted_reward'] - 1):+.2f} %), paths exact: {exact}, corrections + downs {disturbed}; "
           f"starts on the boats' clocks {[f'{s - starts[0]:+.2f}' for s in starts]} s")
     print("\n".join(_figures(dep, before, bed, span)))
+    end = _link_bytes(bed)
+    print("link tx after every radio matched (the mission; the shore gone midway): " + ", ".join(
+        f"{b} {(end[h] - at_match[h]) / (span - matched):.0f} B/s" for b, h in zip(BOATS, HOSTS, strict=False))
+        + f"; before (discovery, {matched:.0f} s): " + ", ".join(
+        f"{b} {(at_match[h] - before[h]) / matched:.0f} B/s" for b, h in zip(BOATS, HOSTS, strict=False)))
     if disturbed == 0:
         assert exact and ros == pytest.approx(sim, rel=1e-12)
     else:
@@ -228,6 +235,7 @@ def test_a_partition_a_reboot_and_a_late_boat_lose_nothing(bed, ros_env, ros_dom
     bed.partition("b1")  # boat1 out of range of everybody for 30 s
     cut = (time.time(), time.time() + 30.0)
     time.sleep(max(0.0, start_at + 20.0 - time.time()))
+    late = time.time() - start_at
     dep.start("boat2")  # boots 20 s after the start time
     time.sleep(max(0.0, cut[1] - time.time()))
     bed.heal("b1")
@@ -268,7 +276,8 @@ def test_a_partition_a_reboot_and_a_late_boat_lose_nothing(bed, ros_env, ros_dom
     credited = sum(int(np.count_nonzero(np.asarray(x) > 0)) for x in merged["per_sample_discounted"])
     assert credited == len({tuple(c) for b in BOATS for c in reports[b]["visited"] if grid.scores[tuple(c)] > 0})
     print(f"\ndisruptions run: boat0 killed at {at_kill} samples and resumed; boat1 sampled {len(alone)} cells alone "
-          f"in the 30 s cut; boat2 started {reports['boat2']['start_wall'] - start_at:.1f} s after start_at; team "
+          f"in the 30 s cut; boat2 booted {late:.1f} s after start_at, its first sample "
+          f"{reports['boat2']['start_wall'] - start_at:.1f} s after it; team "
           f"discounted reward {merged['discounted_reward']:.3f} (simulate_team without disruptions "
           f"{simulated(dep.fleet).metrics['discounted_reward']:.3f})")
     print("\n".join(_figures(dep, before, bed, span)))

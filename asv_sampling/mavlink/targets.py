@@ -29,15 +29,12 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from asv_sampling.core.geodesy import geodetic_to_enu
 
+from .config import ClientConfig
 from .protocol import MODE_GUIDED, POSITION_TYPE_MASK, mavlink
 from .vehicle import VehicleState
-
-if TYPE_CHECKING:
-    from .client import ClientConfig
 
 LOG = logging.getLogger("asv_sampling.mavlink")
 

@@ -28,8 +28,9 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from .config import ClientConfig
 from .protocol import (
     EKF_CONST_POS_MODE,
     EKF_POS_HORIZ_ABS,
@@ -38,9 +39,6 @@ from .protocol import (
     MODE_NAMES,
     mavlink,
 )
-
-if TYPE_CHECKING:
-    from .client import ClientConfig
 
 LOG = logging.getLogger("asv_sampling.mavlink")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import pytest
@@ -138,5 +139,103 @@ def test_upload_mission_cli_flies_a_plan_file(tmp_path, capsys) -> None:
         assert "reached waypoint 3 of 3" in capsys.readouterr().out
         assert main([str(tmp_path / "none.plan"), "--connection", srv.connection_string]) == 2
         assert "plan file does not exist" in capsys.readouterr().err
+    finally:
+        srv.stop()
+
+
+def _boot_on(srv: BoatSimServer, pred, until: float | None = None, seen: list | None = None) -> None:
+    """Once ``pred()`` holds (an event, not a wall-clock window), let the held boot go on to ``until`` (None: to
+    the end); ``seen`` gets the NO_SPACE count at that moment."""
+    def run() -> None:
+        deadline = time.monotonic() + 30.0
+        while not pred() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if seen is not None:
+            seen.append(srv.sim.mission.refused_no_space)
+        srv.sim.boot_until = until
+
+    threading.Thread(target=run, daemon=True).start()
+
+
+def _heard_for(srv: BoatSimServer, autopilot_s: float):
+    """A predicate: the vehicle has heard our ground station for ``autopilot_s`` of its time."""
+    first: list[float] = []
+
+    def pred() -> bool:
+        if srv.sim.last_gcs_heartbeat is not None and not first:
+            first.append(srv.sim_time())
+        return bool(first) and srv.sim_time() > first[0] + autopilot_s
+
+    return pred
+
+
+@pytest.mark.timeout(60)
+def test_upload_to_a_vehicle_still_initialising_waits_and_retries_no_space() -> None:
+    """ArduPilot answers MISSION_COUNT with NO_SPACE ("Only 0 items are supported") until AP_Mission::init() at the
+    end of its boot. Held INITIALISING the upload waits for the boot; with the mode believed but the storage not yet
+    up (mission_init_s after init_s) the NO_SPACE answers are asked again until the vehicle takes the mission."""
+    srv = BoatSimServer(fast_cfg(mission_init_s=3.0), tcp_port=0)
+    srv.sim.boot_until = 0.5  # INITIALISING (init_s 1.0)
+    srv.start()
+    c = MavlinkClient(srv.connection_string)
+    try:
+        c.connect(10.0)
+        items = waypoint_items([(LAT0 + 1e-4 * k, LON0) for k in range(1, 4)])
+        # held INITIALISING for 2 autopilot s of the upload: it waits and sends nothing; then the boot goes on to
+        # MANUAL (the mode believed) with the storage still not initialised (3.0), until it refused twice
+        seen: list[int] = []
+        _boot_on(srv, _heard_for(srv, 2.0), until=2.0, seen=seen)
+        _boot_on(srv, lambda: srv.sim.boot_until == 2.0 and srv.sim.mission.refused_no_space >= 2)
+        c.mission().upload(items, boot_timeout_s=40.0)
+        assert seen == [0]  # nothing asked of an INITIALISING vehicle
+        assert srv.sim.mission.refused_no_space >= 2 and srv.sim.mission.uploads == 1
+        assert len(srv.sim.mission.items) == 4
+        assert "Only 0 items are supported" in c.statustexts()
+    finally:
+        c.close()
+        srv.stop()
+
+
+@pytest.mark.timeout(60)
+def test_a_vehicle_that_never_boots_and_a_mission_too_long_are_clear_errors(boat) -> None:
+    srv = BoatSimServer(fast_cfg(mission_init_s=3.0), tcp_port=0)
+    srv.sim.boot_until = 2.0  # booted (MANUAL), mission storage never initialised
+    srv.start()
+    c = MavlinkClient(srv.connection_string)
+    try:
+        c.connect(10.0)
+        with pytest.raises(MissionUploadError, match=r"before any item: MISSION_ACK MAV_MISSION_NO_SPACE \d+ times "
+                           r"in .* while it was still initialising \(boot_timeout_s 3\); vehicle said: .*Only 0 items "
+                           r"are supported"):
+            c.mission().upload(waypoint_items([(LAT0, LON0)]), boot_timeout_s=3.0)
+    finally:
+        c.close()
+        srv.stop()
+    srv, c = boat  # booted, storage up: a mission longer than the storage fails at once, not retried
+    t0 = time.monotonic()
+    with pytest.raises(MissionUploadError, match="before any item: MISSION_ACK MAV_MISSION_NO_SPACE; vehicle said: "
+                       ".*Only 700 items are supported"):
+        c.mission().upload(waypoint_items([(LAT0, LON0)] * 701))
+    assert srv.sim.mission.refused_no_space == 1 and time.monotonic() - t0 < 5.0
+
+
+@pytest.mark.timeout(90)
+def test_upload_mission_cli_right_after_the_vehicle_starts(tmp_path, capsys) -> None:
+    """The issue: upload_mission --start --wait at a freshly booted vehicle failed at once with NO_SPACE; now it
+    waits for the boot, uploads, arms in AUTO and reaches every waypoint."""
+    from asv_sampling.cli.upload_mission import main
+    from asv_sampling.core.missionfiles import write_wpl
+
+    srv = BoatSimServer(fast_cfg(speedup=5.0), tcp_port=0)
+    srv.sim.boot_until = 0.5  # INITIALISING until the CLI's ground station has been heard for 2 autopilot s
+    srv.start()
+    try:
+        _boot_on(srv, _heard_for(srv, 2.0))
+        wps = [enu_to_geodetic(x, y, LAT0, LON0) for x, y in [(15.0, 0.0), (15.0, 15.0)]]
+        write_wpl(tmp_path / "boat0.waypoints", wps, (LAT0, LON0))
+        assert main([str(tmp_path / "boat0.waypoints"), "--connection", srv.connection_string, "--start",
+                     "--wait"]) == 0
+        assert srv.sim.mission.reached == [1, 2] and srv.sim.mode == MODE_AUTO
+        assert "reached waypoint 2 of 2" in capsys.readouterr().out
     finally:
         srv.stop()

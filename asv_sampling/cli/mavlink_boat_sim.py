@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gps-fix-time", type=float, default=None, help="autopilot s until 3D fix (default 0.6*ready)")
     p.add_argument("--mode-change-time", type=float, default=None, help="mode changes refused before (default 3)")
     p.add_argument("--init-time", type=float, default=None, help="INITIALISING phase, autopilot s (default 2)")
+    p.add_argument("--mission-init-time", type=float, default=None,
+                   help="mission uploads refused (MISSION_ACK NO_SPACE, 'Only 0 items are supported') before this "
+                   "autopilot s, as ArduPilot before AP_Mission::init() (default: the end of INITIALISING)")
     p.add_argument("--no-junk", action="store_true", help="no plain-text junk on the port while initialising")
     p.add_argument("--no-flicker", action="store_true", help="no spurious early heartbeat")
     p.add_argument("--fs-gcs-enable", type=int, default=1, choices=(0, 1, 2), help="FS_GCS_ENABLE (default 1)")
@@ -95,6 +98,7 @@ def _configs(args: argparse.Namespace) -> list[tuple[BoatSimConfig, int]]:
             cruise_speed=args.cruise_speed, turn_rate_dps=args.turn_rate, accel_max=args.accel,
             wp_radius=args.wp_radius, loit_radius=args.loit_radius, guid_options=args.guid_options,
             drift_speed=args.drift_speed, drift_dir_deg=args.drift_dir, init_s=init, mode_change_s=mode_change, gps_fix_s=gps, ready_s=ready,
+            mission_init_s=args.mission_init_time,
             junk=not args.no_junk, flicker=not args.no_flicker, fs_gcs_enable=args.fs_gcs_enable,
             fs_gcs_timeout=fs_gcs_timeout, fs_action=args.fs_action, sysid_mygcs=args.sysid_mygcs,
             default_stream_hz=args.stream_hz, tick_hz=args.tick_hz, signing_key=key,

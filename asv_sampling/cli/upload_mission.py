@@ -2,7 +2,8 @@
 
     upload_mission boat0.waypoints --connection udp:0.0.0.0:14550 [--fence AREA] [--start] [--wait]
 
-Over the MAVLink mission protocol (``mavlink.mission``), no ROS. ``--start`` then switches the boat to AUTO and
+Over the MAVLink mission protocol (``mavlink.mission``), no ROS; a vehicle still initialising (a SITL just
+started) is waited for, up to ``--boot-timeout`` s. ``--start`` then switches the boat to AUTO and
 arms it (after waiting for GPS/EKF readiness); ``--fence`` first uploads the autopilot's geofence
 (mission type FENCE) from a GeoJSON/KML/``.plan`` area, e.g. the ``.plan`` itself; ``--wait`` follows MISSION_ITEM_REACHED to the last waypoint.
 """
@@ -26,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", action="store_true", help="after the upload: wait until ready, AUTO, arm")
     p.add_argument("--wait", action="store_true", help="with --start: block until the last waypoint is reached")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds to wait for the mission (%(default)s)")
+    p.add_argument("--boot-timeout", type=float, default=60.0,  # mavlink.mission.BOOT_TIMEOUT_S
+                   help="seconds to wait for a vehicle that is still initialising: ArduPilot refuses uploads "
+                   "(MISSION_ACK NO_SPACE) until its mission storage is up at the end of its boot (%(default)s)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file")
     return p
 
@@ -62,9 +66,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         client.connect(30.0)
-        link = upload_waypoints(client, waypoints, home)
+        link = upload_waypoints(client, waypoints, home, boot_timeout_s=args.boot_timeout)
         if fence is not None:
-            link.upload(fence, mission_type=MAV_MISSION_TYPE_FENCE)
+            link.upload(fence, mission_type=MAV_MISSION_TYPE_FENCE, boot_timeout_s=args.boot_timeout)
             print(f"{PROG}: uploaded the geofence ({len(fence)} items) from {args.fence}")
         print(f"{PROG}: uploaded {len(waypoints)} waypoints (+ home) to {args.connection}")
         if args.start:

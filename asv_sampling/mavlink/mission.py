@@ -10,7 +10,17 @@ in AUTO even if the planning computer's link drops. The protocol (mavlink.io/en/
 
 Retries: MISSION_COUNT is re-sent when no request comes within ``item_timeout_s``, the last item is re-sent
 when the final ACK does not come; after ``retries`` silent periods in a row the upload fails with the stage it
-stalled at. Item 0 is home (ArduPilot overwrites it with its own); the survey waypoints are items 1..n.
+stalled at.
+
+A vehicle that is still booting cannot take a mission: ArduPilot's AP_Mission sizes its storage in
+``AP_Mission::init()``, which Rover runs at the end of its boot (after the barometer and INS calibrations, just
+before leaving INITIALISING); until then ``max_items()`` is 0 and every MISSION_COUNT is answered MISSION_ACK
+NO_SPACE with "Only 0 items are supported" (GCS_MAVLink/MissionItemProtocol.cpp). Real SITL's first connection
+starts its boot, so an ``upload_mission`` right after starting SITL met exactly that. So an upload waits, within
+``boot_timeout_s`` of its start (default ``BOOT_TIMEOUT_S``), until the vehicle has booted (its mode is believed:
+``vehicle``'s boot rule), and retries a NO_SPACE answer before any item every ``BOOT_RETRY_S`` while the vehicle
+is still initialising or says it supports 0 items; when that time runs out the error names what the vehicle
+said. A NO_SPACE from a booted vehicle (a mission longer than its storage) fails at once. Item 0 is home (ArduPilot overwrites it with its own); the survey waypoints are items 1..n.
 The autopilot's geofence goes up the same way with ``mission_type`` FENCE (:func:`fence_items`: the survey
 area's polygons as MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION, circles as _CIRCLE_*), so the boat
 itself keeps to the area the grid was cut to even when the planner's link is down.
@@ -19,6 +29,7 @@ Progress in AUTO comes from MISSION_ITEM_REACHED and MISSION_CURRENT (:class:`Mi
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Sequence
@@ -28,11 +39,20 @@ from typing import Any
 from .errors import MavlinkError
 from .protocol import mavlink
 
+LOG = logging.getLogger("asv_sampling.mavlink")
+
 MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE = 0, 1
+BOOT_TIMEOUT_S = 60.0  # wall s an upload waits for a vehicle still initialising (SITL at speedup 1 needs a few)
+BOOT_RETRY_S = 1.0  # wall s between MISSION_COUNTs answered NO_SPACE while the vehicle initialises
+NO_STORAGE_YET = "Only 0 items are supported"  # ArduPilot's text with that NO_SPACE: AP_Mission not initialised
 
 
 class MissionUploadError(MavlinkError):
     """The vehicle refused or never finished a mission upload; the message says which item and why."""
+
+
+class _StillBooting(MissionUploadError):
+    """MISSION_ACK NO_SPACE before any item from a vehicle that is still initialising: worth asking again."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +116,7 @@ class MissionLink:
         self._requests: list[tuple[float, int]] = []  # (stamp, seq) of MISSION_REQUEST(_INT)
         self._ack: tuple[float, int] | None = None
         self._type = MAV_MISSION_TYPE_MISSION  # the mission type being uploaded
+        self._texts: list[tuple[float, str]] = []  # (stamp, text) of the vehicle's last STATUSTEXTs
         self.reached: list[int] = []
         self.current: int | None = None
         client.add_listener(self._on_message)
@@ -103,6 +124,13 @@ class MissionLink:
     # ----- from the client's I/O thread ----------------------------------------------------------------
     def _on_message(self, msg: Any) -> None:
         mtype = msg.get_type()
+        if mtype == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            with self._cond:
+                self._texts.append((time.monotonic(), text))
+                del self._texts[:-20]
+                self._cond.notify_all()
+            return
         if not mtype.startswith("MISSION_"):
             return
         with self._cond:
@@ -135,13 +163,79 @@ class MissionLink:
                    self._type)
 
     def upload(self, items: Sequence[MissionItem], *, item_timeout_s: float = 1.5, retries: int = 5,
-               timeout_s: float = 120.0, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+               timeout_s: float = 120.0, mission_type: int = MAV_MISSION_TYPE_MISSION,
+               boot_timeout_s: float = BOOT_TIMEOUT_S) -> None:
         """Upload ``items`` (seq = index); returns on MISSION_ACK ACCEPTED, raises MissionUploadError otherwise.
 
         ``mission_type`` FENCE uploads the autopilot's geofence (:func:`fence_items`) instead of the mission.
+        A vehicle still initialising is waited for, and its NO_SPACE answers retried, for up to
+        ``boot_timeout_s`` from the call (module docstring); ``timeout_s`` bounds each upload attempt.
         """
         if not items:
             raise MissionUploadError("nothing to upload (an empty mission)")
+        if not (boot_timeout_s >= 0):
+            raise ValueError(f"boot_timeout_s must be >= 0, got {boot_timeout_s!r}")
+        t_call = time.monotonic()
+        boot_deadline = t_call + boot_timeout_s
+        self._wait_booted(boot_deadline, boot_timeout_s)
+        refusals = 0
+        while True:
+            try:
+                self._upload_once(items, item_timeout_s, retries, timeout_s, mission_type)
+                if refusals:
+                    LOG.info("mission upload accepted after %d NO_SPACE answers while the vehicle initialised "
+                             "(%.1f s)", refusals, time.monotonic() - t_call)
+                return
+            except _StillBooting as exc:
+                refusals += 1
+                now = time.monotonic()
+                if now + BOOT_RETRY_S > boot_deadline:
+                    raise MissionUploadError(
+                        f"vehicle refused the mission upload before any item: MISSION_ACK MAV_MISSION_NO_SPACE "
+                        f"{refusals} times in {now - t_call:.1f} s while it was still initialising "
+                        f"(boot_timeout_s {boot_timeout_s:g})", exc.statustexts) from None
+                if refusals == 1:
+                    LOG.info("vehicle %d cannot take a mission yet (MISSION_ACK NO_SPACE while initialising): "
+                             "asking again every %g s for up to %g s", self.client.cfg.target_system, BOOT_RETRY_S,
+                             boot_deadline - t_call)
+                time.sleep(BOOT_RETRY_S)
+
+    def _booting(self, since: float) -> bool:
+        """After a NO_SPACE: the vehicle is still initialising (no believed mode yet), or it says it supports 0
+        items (ArduPilot sends that text just after the ACK: it is waited for, briefly)."""
+        if self.client.state().mode is None:
+            return True
+        deadline = time.monotonic() + 0.5
+        with self._cond:
+            while not any(NO_STORAGE_YET in t for stamp, t in self._texts if stamp >= since):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+            return True
+
+    def _wait_booted(self, deadline: float, boot_timeout_s: float) -> None:
+        """Block until the vehicle's link is up and its mode believed (booted), or raise at ``deadline``."""
+        said = False
+        while True:
+            st = self.client.state()
+            if st.link_up and st.mode is not None:
+                return
+            now = time.monotonic()
+            if now >= deadline:
+                why = "the link is down" if not st.link_up else "its heartbeat still says INITIALISING"
+                raise MissionUploadError(f"no mission upload to {self.client.cfg.connection}: the vehicle has not "
+                                         f"booted after {boot_timeout_s:g} s ({why})",
+                                         self.client.statustexts()[-3:])
+            if not said:
+                said = True
+                LOG.info("vehicle %d still initialising: the mission upload waits for its boot (up to %g s)",
+                         self.client.cfg.target_system, boot_timeout_s)
+            time.sleep(min(0.05, deadline - now))
+
+    def _upload_once(self, items: Sequence[MissionItem], item_timeout_s: float, retries: int, timeout_s: float,
+                     mission_type: int) -> None:
+        """One MISSION_COUNT .. MISSION_ACK exchange (see :meth:`upload`)."""
         n = len(items)
         ts, tc = self._target()
         with self._cond:
@@ -163,7 +257,9 @@ class MissionLink:
                         return
                     if result != mavlink.MAV_MISSION_ACCEPTED:
                         at = "before any item" if last_sent is None else f"after item {last_sent} of {n}"
-                        raise MissionUploadError(
+                        booting = (last_sent is None and result == mavlink.MAV_MISSION_NO_SPACE
+                                   and self._booting(t0))
+                        raise (_StillBooting if booting else MissionUploadError)(
                             f"vehicle refused the mission upload {at}: MISSION_ACK {result_name(result)}",
                             self.client.statustexts()[-3:],
                         )

@@ -25,6 +25,8 @@ EKF_POS_VERT_ABS, EKF_CONST_POS_MODE, EKF_PRED_POS_HORIZ_REL, EKF_PRED_POS_HORIZ
 EKF_UNINITIALIZED = 1024
 EKF_FLAGS_GOOD = 831  # what a healthy ArduPilot EKF3 reports on the ground
 
+MISSION_CAPACITY = 700  # mission items the storage holds once initialised (AP_Mission::num_commands_max)
+
 # ArduPilot parameters a ground station may read or set -> the BoatSimConfig field (others are ignored, as ArduPilot
 # ignores unknown names)
 SIM_PARAMS = {"WP_RADIUS": "wp_radius", "LOIT_RADIUS": "loit_radius", "LOIT_SPEED_GAIN": "loit_speed_gain",
@@ -59,6 +61,9 @@ class BoatSimConfig:
     mode_change_s: float = 3.0  # mode changes refused before this
     gps_fix_s: float = 6.0  # 3D fix from this time
     ready_s: float = 10.0  # EKF good, home/origin set, arming allowed (SITL: ~40 s)
+    # AP_Mission::init(): before it, mission uploads are refused (MISSION_ACK NO_SPACE, "Only 0 items are
+    # supported"); None = init_s, as Rover initialises its mission storage at the end of INITIALISING
+    mission_init_s: float | None = None
     junk: bool = True  # plain-text "Init Gyro" / "*" on the port while initialising
     flicker: bool = True  # one spurious MANUAL heartbeat during INITIALISING
     fs_gcs_enable: int = 1  # FS_GCS_ENABLE
@@ -71,6 +76,11 @@ class BoatSimConfig:
     early_streams_lost: bool = True  # stream requests while INITIALISING: ACKed ACCEPTED, not applied
     tick_hz: float = 50.0  # wall-clock loop rate (rates above it saturate)
     signing_key: bytes | None = None
+
+    @property
+    def mission_ready_s(self) -> float:
+        """Boot time from which the mission storage takes uploads."""
+        return self.init_s if self.mission_init_s is None else self.mission_init_s
 
     def validate(self) -> BoatSimConfig:
         def bad(name: str, why: str) -> SimConfigError:
@@ -90,6 +100,10 @@ class BoatSimConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise bad(name, "must be a number >= 0")
+        if self.mission_init_s is not None and not (isinstance(self.mission_init_s, int | float)
+                                                    and math.isfinite(self.mission_init_s)
+                                                    and self.mission_init_s >= 0):
+            raise bad("mission_init_s", "must be a number >= 0 (or None: init_s)")
         if not (self.init_s <= self.ready_s and self.gps_fix_s <= self.ready_s):
             raise bad("ready_s", f"must be >= init_s ({self.init_s}) and gps_fix_s ({self.gps_fix_s})")
         for name in ("sysid", "compid", "sysid_mygcs"):

@@ -8,7 +8,9 @@ hook lines. Behaviour taken from ArduPilot's MissionItemProtocol / AP_Mission:
   -> MISSION_ACK(ACCEPTED). A request is re-sent after ``request_timeout_s`` (autopilot time) without the item,
   and the upload is abandoned (MISSION_ACK OPERATION_CANCELLED) after ``upload_timeout_s``. An item out of
   sequence is answered by re-requesting the expected one (ArduPilot ignores it); a repeated item is re-acked.
-  Errors end the upload with MISSION_ACK: NO_SPACE (count > ``max_items``), UNSUPPORTED_FRAME,
+  Errors end the upload with MISSION_ACK: NO_SPACE (count > ``max_items``, with ArduPilot's STATUSTEXT "Only N
+  items are supported"; the vehicle keeps ``max_items`` at 0 until its storage is initialised, as AP_Mission's
+  ``_commands_max`` is 0 before ``AP_Mission::init()`` at the end of Rover's boot), UNSUPPORTED_FRAME,
   UNSUPPORTED (a command this model does not fly), INVALID_PARAM5_X / INVALID_PARAM6_Y (lat/lon out of range).
 * item 0 is home (ArduPilot overwrites it), the mission proper starts at seq 1; download
   (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT), MISSION_CLEAR_ALL and
@@ -77,6 +79,7 @@ class SimMission:
         self._rx_started_at = 0.0
         self.uploads = 0
         self.requests_sent = 0
+        self.refused_no_space = 0  # MISSION_COUNTs answered NO_SPACE
 
     # ----- protocol ----------------------------------------------------------------------------------
     def _ack(self, result: int, peer: tuple[int, int]) -> None:
@@ -95,7 +98,9 @@ class SimMission:
         peer = (msg.get_srcSystem(), msg.get_srcComponent())  # type: ignore[attr-defined]
         if mtype == "MISSION_COUNT":
             if msg.count > self.max_items:  # type: ignore[attr-defined]
-                self._ack(mavlink2.MAV_MISSION_NO_SPACE, peer)
+                self._ack(mavlink2.MAV_MISSION_NO_SPACE, peer)  # the ACK first, then the text, as ArduPilot
+                self._text(mavlink2.MAV_SEVERITY_WARNING, f"Only {self.max_items} items are supported")
+                self.refused_no_space += 1
                 return True
             self._rx, self._rx_count, self._rx_peer, self._rx_started_at = [], int(msg.count), peer, t  # type: ignore[attr-defined]
             if self._rx_count == 0:

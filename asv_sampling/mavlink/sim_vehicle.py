@@ -41,6 +41,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from .sim_config import (
     AUTOPILOT_MODES,
+    MISSION_CAPACITY,
     MODE_GUIDED,
     MODE_HOLD,
     MODE_INITIALISING,
@@ -114,7 +115,9 @@ class BoatSim(RoverModes, HullMotion):
         self.ready_announced = False
         self.received: list[tuple[float, object]] = []  # (wall monotonic, msg) of SET_POSITION_TARGETs
         self._text_id = 0
-        self.mission = SimMission(self.mav, self.send, self.statustext)
+        # the mission storage holds nothing until AP_Mission::init() (``mission_init_s``); the fence's is static
+        self.mission = SimMission(self.mav, self.send, self.statustext,
+                                  max_items=0 if cfg.mission_ready_s > 0 else MISSION_CAPACITY)
         self.fence = SimMission(self.mav, self.send, self.statustext, mission_type=MAV_MISSION_TYPE_FENCE,
                                 commands=FENCE_COMMANDS, home_item=False)
 
@@ -359,6 +362,8 @@ class BoatSim(RoverModes, HullMotion):
 
     def _housekeeping(self) -> None:
         c = self.cfg
+        if self.mission.max_items == 0 and self.boot_t >= c.mission_ready_s:
+            self.mission.max_items = MISSION_CAPACITY  # AP_Mission::init() sized the storage
         if self.mode == MODE_INITIALISING and self.boot_t >= c.init_s:
             self.mode = MODE_MANUAL
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "ArduRover V4.5.7 (sim)")

@@ -12,6 +12,7 @@
     auto_arm: true                     # wait ready -> GUIDED -> arm once per link session
     connect_timeout: 60.0              # s
     ready_timeout: 120.0               # s (SITL needs ~40 s of autopilot time after boot)
+    boot_timeout: 60.0                 # s the geofence upload (upload_fence) waits for a vehicle still initialising
     command_timeout: 5.0               # s per mode/arm attempt
     command_retries: 5
     link_timeout: 3.0                  # s without a vehicle heartbeat = link lost

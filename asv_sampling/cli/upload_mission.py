@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         client.connect(30.0)
+        if client.state().mode is None:
+            print(f"{PROG}: the vehicle is still initialising: the upload waits up to {args.boot_timeout:g} s for it")
         link = upload_waypoints(client, waypoints, home, boot_timeout_s=args.boot_timeout)
         if fence is not None:
             link.upload(fence, mission_type=MAV_MISSION_TYPE_FENCE, boot_timeout_s=args.boot_timeout)

@@ -10,7 +10,9 @@ hook lines. Behaviour taken from ArduPilot's MissionItemProtocol / AP_Mission:
   sequence is answered by re-requesting the expected one (ArduPilot ignores it); a repeated item is re-acked.
   Errors end the upload with MISSION_ACK: NO_SPACE (count > ``max_items``, with ArduPilot's STATUSTEXT "Only N
   items are supported"; the vehicle keeps ``max_items`` at 0 until its storage is initialised, as AP_Mission's
-  ``_commands_max`` is 0 before ``AP_Mission::init()`` at the end of Rover's boot), UNSUPPORTED_FRAME,
+  ``_commands_max`` is 0 before ``AP_Mission::init()`` at the end of Rover's boot; the fence store takes a count
+  while booting but its MISSION_REQUEST, a deferred message, goes out only after the boot: ``requests_held``),
+  UNSUPPORTED_FRAME,
   UNSUPPORTED (a command this model does not fly), INVALID_PARAM5_X / INVALID_PARAM6_Y (lat/lon out of range).
 * item 0 is home (ArduPilot overwrites it), the mission proper starts at seq 1; download
   (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> MISSION_ITEM_INT), MISSION_CLEAR_ALL and
@@ -80,6 +82,7 @@ class SimMission:
         self.uploads = 0
         self.requests_sent = 0
         self.refused_no_space = 0  # MISSION_COUNTs answered NO_SPACE
+        self.requests_held = False  # True: MISSION_REQUESTs wait (ArduPilot defers them until its boot ends)
 
     # ----- protocol ----------------------------------------------------------------------------------
     def _ack(self, result: int, peer: tuple[int, int]) -> None:
@@ -87,6 +90,8 @@ class SimMission:
 
     def _request(self, seq: int, t: float) -> None:
         self._rx_requested_at = t
+        if self.requests_held:
+            return  # a deferred message while the vehicle initialises: asked again (``tick``) once it is up
         self.requests_sent += 1
         self._send(self.mav.mission_request_int_encode(self._rx_peer[0], self._rx_peer[1], seq, self.mission_type))
 

@@ -9,6 +9,10 @@ Behaviour from Rover's GCS_MAVLink_Rover.cpp and GCS_Common.cpp; the modes are `
   base_mode CUSTOM_MODE_ENABLED | SAFETY_ARMED | GUIDED_ENABLED (autopilot modes) | MANUAL_INPUT_ENABLED,
   system_status CALIBRATING while initialising, STANDBY in HOLD, CRITICAL in failsafe, else ACTIVE; custom mode 16
   INITIALISING (optionally one flickering MANUAL heartbeat) until the boot ends.
+* Boot STATUSTEXTs as real SITL sends them ("Calibrating barometer", "Barometer 1 calibration complete", "Beginning
+  INS calibration. Do not move vehicle", then "ArduPilot Ready" as INITIALISING ends); until AP_Mission::init()
+  (``mission_init_s``, default the end of INITIALISING) MISSION_COUNT gets NO_SPACE and "Only 0 items are
+  supported"; a fence upload's MISSION_REQUEST waits for the end of the boot (real SITL, measured).
 * SET_MODE (acked with command = 11, as ArduPilot does) and MAV_CMD_DO_SET_MODE; MAV_CMD_COMPONENT_ARM_DISARM
   with COMMAND_ACK; MAV_CMD_NAV_RETURN_TO_LAUNCH.
 * Streams GLOBAL_POSITION_INT, GPS_RAW_INT, SYS_STATUS, HOME_POSITION, GPS_GLOBAL_ORIGIN, EKF_STATUS_REPORT,
@@ -70,6 +74,12 @@ DATA_STREAMS = {
 }
 
 
+# Rover's boot as real SITL reports it (Rover::init_ardupilot: barometer, then INS, then the mission storage and the
+# first mode), at fractions of init_s (SITL: INITIALISING ~2.3 autopilot s, the barometer done at ~1.7)
+BOOT_TEXTS = ((0.0, "Calibrating barometer"), (0.73, "Barometer 1 calibration complete"),
+              (0.73, "Barometer 2 calibration complete"), (0.74, "Beginning INS calibration. Do not move vehicle"))
+
+
 class BoatSim(RoverModes, HullMotion):
     """The vehicle: its state and clock, its MAVLink handling, and (mixins) its modes and its motion.
 
@@ -120,6 +130,8 @@ class BoatSim(RoverModes, HullMotion):
                                   max_items=0 if cfg.mission_ready_s > 0 else MISSION_CAPACITY)
         self.fence = SimMission(self.mav, self.send, self.statustext, mission_type=MAV_MISSION_TYPE_FENCE,
                                 commands=FENCE_COMMANDS, home_item=False)
+        self.fence.requests_held = True  # until the boot ends
+        self._boot_texts = list(BOOT_TEXTS)
 
     # ----- helpers ------------------------------------------------------------------------------------
     @property
@@ -364,8 +376,12 @@ class BoatSim(RoverModes, HullMotion):
         c = self.cfg
         if self.mission.max_items == 0 and self.boot_t >= c.mission_ready_s:
             self.mission.max_items = MISSION_CAPACITY  # AP_Mission::init() sized the storage
+        while self._boot_texts and self.boot_t >= self._boot_texts[0][0] * c.init_s and self.mode == MODE_INITIALISING:
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, self._boot_texts.pop(0)[1])
         if self.mode == MODE_INITIALISING and self.boot_t >= c.init_s:
             self.mode = MODE_MANUAL
+            self.fence.requests_held = False
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, "ArduPilot Ready")
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "ArduRover V4.5.7 (sim)")
             self.statustext(mavlink2.MAV_SEVERITY_INFO, "Frame: BOAT/motorboat")
         if not self.ready_announced and self.boot_t >= c.ready_s:

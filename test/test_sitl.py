@@ -70,7 +70,10 @@ STOP_S = float(os.environ.get("ARDUPILOT_SITL_STOP_S", "10"))
 
 
 def _port_free(port: int) -> bool:
+    """Nothing listens on ``port``. SO_REUSEADDR as SITL binds it: a killed instance's connections linger in
+    TIME_WAIT for a minute and must not fail the next scenario (they do not stop SITL binding)."""
     with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
             return True

@@ -53,8 +53,12 @@ class Driver:
                 to.append(item)
                 self.cond.notify_all()
 
-        return GuidedEvents(pose=lambda x, y, yaw: add(self.poses, (x, y, yaw)), fix=lambda f: add(self.fixes, f),
-                            state=lambda d: add(self.states, json.loads(json.dumps(d))),
+        def position(fix: Fix, pose) -> None:
+            add(self.fixes, fix)
+            if pose is not None:
+                add(self.poses, pose)
+
+        return GuidedEvents(position=position, state=lambda d: add(self.states, json.loads(json.dumps(d))),
                             reached=lambda x, y: add(self.reached, (x, y)))
 
     @property

@@ -5,8 +5,8 @@ and its telemetry must come back as a map-frame pose and arrivals, whoever drive
 ``mavlink_bridge`` (which only converts messages and parameters), a test over real sockets, or a boat's own
 computer bringing itself up. So everything the bridge *decides* lives in :class:`GuidedMission`, one per boat,
 free of ROS and of any fleet. In: map-frame waypoints (x, y), a :class:`Grid` for the fence, a geodetic origin,
-whether the mission clock has started, active / inactive, the planner's end. Out (:class:`GuidedEvents`): the
-pose, the fix, the vehicle state and each declared arrival. docs/MAVLINK.md gives the why of each rule:
+whether the mission clock has started, active / inactive, the planner's end. Out (:class:`GuidedEvents`): each
+position (fix and pose), the vehicle state and each declared arrival. docs/MAVLINK.md gives the why of each rule:
 
 - **Watch, then drive.** ``open`` connects (supervisor thread) and watches: telemetry flows, the client's heartbeat
   keeps the GCS failsafe quiet, nothing is commanded. ``activate`` drives: with ``auto_arm`` ready -> GUIDED ->
@@ -92,9 +92,9 @@ class GuidedOptions:
         return tuple(f.name for f in fields(cls))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Fix:
-    """A GNSS position the vehicle reported (GLOBAL_POSITION_INT with a real position)."""
+    """A real position the vehicle reported (GLOBAL_POSITION_INT once its EKF has one, with a 3D fix)."""
 
     lat: float
     lon: float
@@ -110,8 +110,8 @@ def _ignore(*_args: Any) -> None:
 class GuidedEvents:
     """What the mission tells its driver; each runs on the client's I/O thread or the supervisor thread."""
 
-    pose: Callable[[float, float, float], None] = _ignore  # map x, y (m), yaw (rad, ENU)
-    fix: Callable[[Fix], None] = _ignore
+    # each real position: the fix, and the map-frame pose (x, y m, yaw rad ENU) once the geodetic origin is known
+    position: Callable[[Fix, tuple[float, float, float] | None], None] = _ignore
     state: Callable[[dict[str, Any]], None] = _ignore  # on change, when it matters, and at 1 Hz
     reached: Callable[[float, float], None] = _ignore  # the map target the autopilot declared arrival at
 
@@ -513,12 +513,13 @@ class GuidedMission:
         if not st.position_valid:
             return  # the lat = lon = 0 ArduPilot sends before its EKF has a position, or no home/EKF yet
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
-        self.events.fix(Fix(lat, lon, msg.alt * 1e-3, st.fix_type))
+        fix = Fix(lat, lon, msg.alt * 1e-3, st.fix_type)
         if geo is None:
+            self.events.position(fix, None)
             return
         x, y = geodetic_to_enu(lat, lon, geo[0], geo[1])
         yaw = 0.0 if msg.hdg == 65535 else math.pi / 2.0 - math.radians(msg.hdg / 100.0)
-        self.events.pose(x, y, yaw)
+        self.events.position(fix, (x, y, yaw))
         self._drive_through(x, y, int(msg.time_boot_ms))
 
     def _drive_through(self, bx: float, by: float, t_ms: int) -> None:

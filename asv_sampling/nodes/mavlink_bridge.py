@@ -186,7 +186,7 @@ class MavlinkBridge(ManagedNode):
                                 clock_wait_reason="use_sim_time and /clock still at 0 (the mission has not started)")
         self.mission = GuidedMission(
             self.client, options, fence=self._fence, geo_origin=self._geo, clock_started=self._clock_started,
-            events=GuidedEvents(pose=self._on_pose, fix=self._on_fix, state=self._on_state, reached=self._on_reached))
+            events=GuidedEvents(position=self._on_position, state=self._on_state, reached=self._on_reached))
         self._subs = [
             self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, topics.latched_qos()),
             self.create_subscription(String, topics.STATUS, self._on_planner_status, topics.latched_qos()),
@@ -269,27 +269,25 @@ class MavlinkBridge(ManagedNode):
             if self.context.ok() and name != "state":
                 raise
 
-    def _now(self) -> Any:
-        return self.get_clock().now().to_msg()
-
-    def _on_pose(self, x: float, y: float, yaw: float) -> None:
-        self._publish("pose", conversions.pose_stamped(x, y, self._now(), yaw))
-
-    def _on_fix(self, f: Fix) -> None:
+    def _on_position(self, f: Fix, pose: tuple[float, float, float] | None) -> None:
+        """fix, and pose once the origin is known: one stamp for both, as they are one vehicle report."""
+        stamp = self.get_clock().now().to_msg()
         fix = NavSatFix()
-        fix.header.stamp = self._now()
+        fix.header.stamp = stamp
         fix.header.frame_id = "gps"
         fix.status.status = NavSatStatus.STATUS_FIX if f.fix_type >= 3 else NavSatStatus.STATUS_NO_FIX
         fix.status.service = NavSatStatus.SERVICE_GPS
         fix.latitude, fix.longitude, fix.altitude = f.lat, f.lon, f.alt
         fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
         self._publish("fix", fix)
+        if pose is not None:
+            self._publish("pose", conversions.pose_stamped(pose[0], pose[1], stamp, pose[2]))
 
     def _on_state(self, state: dict[str, Any]) -> None:
         self._publish("state", String(data=json.dumps(state, sort_keys=True)))
 
     def _on_reached(self, x: float, y: float) -> None:
-        self._publish("reached", conversions.pose_stamped(x, y, self._now()))
+        self._publish("reached", conversions.pose_stamped(x, y, self.get_clock().now().to_msg()))
 
 
 def main(argv: list[str] | None = None) -> int:

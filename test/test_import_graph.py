@@ -18,11 +18,9 @@ import pytest
 PACKAGE = "asv_sampling"
 ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 
-# Known cycles still allowed, each named with the issue that removes it. experiments/methods.py <-> runner.py is
-# broken on another branch of issue 16; the lead deletes this entry when that branch is merged.
-ALLOWED: set[frozenset[str]] = {
-    frozenset({"asv_sampling.experiments.methods", "asv_sampling.experiments.runner"}),
-}
+# Known cycles still allowed, each named with the issue that removes it (none today: issue 16 broke the last two,
+# mavlink client <-> targets <-> vehicle and experiments methods <-> runner).
+ALLOWED: set[frozenset[str]] = set()
 
 
 def module_names() -> dict[str, Path]:

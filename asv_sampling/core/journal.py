@@ -11,12 +11,18 @@ Format (JSON lines, append-only):
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected,
   "value": the boat's measurement current at the sample (null: none)}``
-- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...]}``  (only cells new to this boat)
+- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...]}``  (cells:
+  only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's posterior)
 - value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
   sample itself: the sensor's first reading at or after the pose that completed the sample)
 - broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
   the broadcast instant of path index ``i``, so a restart knows which visits its teammates may not have had yet;
   records without ``t``, from older journals, mean the instant ``(s + 1) * k``)
+- instant: ``{"kind": "instant", "t": i}``  (an adaptive boat synced its posterior after the messages of the
+  broadcast instant at path index ``i``; ``core.adaptive``)
+
+``JournalState.events`` keeps the order of samples, values, heard messages and instants: a resumed adaptive boat
+replays its posterior from them exactly as it was built.
 """
 
 from __future__ import annotations
@@ -59,6 +65,8 @@ class JournalState:
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
     broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
     broadcast_t: int | None = None  # path index of the last broadcast instant (None: not recorded)
+    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...]), ("instant", t)
+    events: list[tuple] = field(default_factory=list)
 
     def last_broadcast_t(self, comm_period: int) -> int:
         """Path index of the last broadcast instant used (0 when none)."""
@@ -141,10 +149,15 @@ class Journal:
     def record_value(self, index: int, value: float) -> None:
         self._write({"kind": "value", "index": int(index), "value": float(value)})
 
-    def record_heard(self, sender: int, seq: int, cells: list[Cell]) -> None:
-        self._write(
-            {"kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
-        )
+    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None) -> None:
+        rec: dict[str, Any] = {
+            "kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
+        if obs:
+            rec["obs"] = [[int(r), int(c), float(v)] for r, c, v in obs]
+        self._write(rec)
+
+    def record_instant(self, t: int) -> None:
+        self._write({"kind": "instant", "t": int(t)})
 
     def record_broadcast(self, seq: int, t: int) -> None:
         self._write({"kind": "broadcast", "seq": int(seq), "t": int(t)})
@@ -161,16 +174,21 @@ class Journal:
 
     def _sync_dir(self) -> None:
         """fsync the directory so a just-created journal survives a crash too."""
-        try:
-            fd = os.open(self.path.parent, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(fd)
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
+        fsync_dir(self.path.parent)
+
+
+def fsync_dir(path: Path) -> None:
+    """fsync a directory: a file just created or renamed in it survives a power cut (best effort)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
@@ -208,42 +226,84 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
             continue
         try:
             if kind == "sample":
-                r, c = rec["cell"]
+                heading = _whole(rec.get("heading", 0), "heading")
+                if not 0 <= heading < 8:
+                    raise ValueError(f"heading {heading} is not in 0..7")
+                if rec.get("rng") is not None and not isinstance(rec["rng"], dict):
+                    raise TypeError(f"rng must be a bit generator state (a mapping), got {str(rec['rng'])[:40]}")
                 state.samples.append(
                     SampleRecord(
-                        cell=(int(r), int(c)),
+                        cell=_cell(rec["cell"]),
                         t=float(rec["t"]),
                         mission_time=float(rec["mission_time"]),
-                        decisions=int(rec["decisions"]),
-                        heading=int(rec.get("heading", 0)),
+                        decisions=_whole(rec["decisions"], "decisions"),
+                        heading=heading,
                         rng=rec.get("rng"),
                         gained=None if rec.get("gained") is None else float(rec["gained"]),
                         value=None if rec.get("value") is None else float(rec["value"]),
                     )
                 )
+                state.events.append(("sample", len(state.samples) - 1, state.samples[-1].value))
             elif kind == "broadcast":
                 if int(rec["seq"]) + 1 >= state.broadcasts:
                     state.broadcasts = int(rec["seq"]) + 1
                     state.broadcast_t = int(rec["t"]) if rec.get("t") is not None else None
             elif kind == "value":
-                i = int(rec["index"])
+                i = _whole(rec["index"], "index")
+                if not 0 <= i < len(state.samples):
+                    raise ValueError(f"index {i} names no sample (the journal holds {len(state.samples)})")
                 state.samples[i] = replace(state.samples[i], value=float(rec["value"]))
+                state.events.append(("value", i, float(rec["value"])))
             elif kind == "heard":
                 state.heard_msgs.add((int(rec["sender"]), int(rec["seq"])))
-                for r, c in rec["cells"]:
-                    cell = (int(r), int(c))
+                for pair in rec["cells"]:
+                    cell = _cell(pair)
                     if cell not in heard_set:
                         heard_set.add(cell)
                         state.heard.append(cell)
+                if rec.get("obs"):
+                    state.events.append(("heard", [(int(r), int(c), float(v)) for r, c, v in rec["obs"]]))
+            elif kind == "instant":
+                state.events.append(("instant", int(rec["t"])))
             else:
                 raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
         except JournalError:
             raise
-        except (KeyError, TypeError, ValueError) as exc:
-            raise JournalError(f"{p}: line {n} ({kind}) is malformed: {exc!r}") from None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise JournalError(f"{p}: line {n} ({kind}) is malformed: {str(exc)[:160]!r}") from None
     if state is None and good_len > 0:
         raise JournalError(f"{p}: journal has no header line")
+    if state is not None and state.samples and state.samples[-1].rng is not None:
+        _check_rng_state(p, state.samples[-1].rng)  # the one a resume restores
     return state, good_len
+
+
+def _whole(value: Any, name: str) -> int:
+    """A JSON integer (bools and floats refused: a journal writes exact integers)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"{name} must be an integer, got {str(value)[:40]}")
+    return value
+
+
+def _cell(value: Any) -> Cell:
+    r, c = value
+    return (_whole(r, "cell row"), _whole(c, "cell col"))
+
+
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+
+
+def _check_rng_state(p: Path, state: Any) -> None:
+    """A numpy bit generator accepts ``state``: a resume must not fail half-way on a damaged RNG record."""
+    import numpy as np
+
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    if name not in _BIT_GENERATORS:
+        raise JournalError(f"{p}: the last sample's rng is not a numpy bit generator state ({str(name)[:40]!r})")
+    try:
+        getattr(np.random, name)().state = state
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise JournalError(f"{p}: the last sample's rng state is malformed ({str(exc)[:120]})") from None
 
 
 def _jsonable(obj: Any) -> Any:

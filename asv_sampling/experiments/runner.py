@@ -14,13 +14,13 @@ import os
 import zlib
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..core.grid import Grid
 from . import methods as _methods
+from .trial import Trial
 
 
 class ExperimentError(ValueError):
@@ -39,35 +39,6 @@ def derive_seed(base_seed: int, *config: Any) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-@dataclass(frozen=True)
-class Trial:
-    """One simulated survey. ``group`` labels the aggregate it belongs to (method, range, distribution...)."""
-
-    group: tuple[tuple[str, Any], ...]
-    grid_key: str
-    method: str
-    n_boats: int
-    horizon: int
-    start: str
-    trial: int
-    seed: int  # method randomness (per-boat RNGs are derived from it by the simulator)
-    start_seed: int  # random start cells; shared by all methods/ranges of one scenario trial
-    comm_range: float = 1.0
-    comm_period: int = 10
-    gamma: float = 0.99
-    theta: str | None = None
-    fail_boat: int | None = None
-    fail_step: int | None = None
-    inject_failure: bool = True  # False: measure a no-failure control run with the same survivor metrics
-    keep_paths: bool = False
-    keep_curve: bool = False
-    with_bound: bool = True
-    options: tuple[tuple[str, Any], ...] = field(default=())
-
-    def group_dict(self) -> dict[str, Any]:
-        return dict(self.group)
-
-
 # ---- worker side ------------------------------------------------------------------------------------------
 _GRIDS: dict[str, Grid] = {}
 
@@ -84,7 +55,8 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     grid = _GRIDS[trial.grid_key]
     start_rng = np.random.default_rng(trial.start_seed)
     starts = _methods.resolve(grid, trial.start, trial.n_boats, start_rng)
-    out = _methods.run_method(grid, trial, starts)
+    truth_key = dict(trial.options).get("truth")  # the field the boats measure (compare --truth, adaptive suite)
+    out = _methods.run_method(grid, trial, starts, _GRIDS[truth_key] if truth_key is not None else None)
     paths = out["paths"]
     metrics = _methods.evaluate(grid, paths, trial.gamma)
     row: dict[str, Any] = {
@@ -106,6 +78,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         "bytes": int(out.get("bytes", 0)),
         "messages_received": int(out.get("messages_received", 0)),
         "starts": ";".join(f"{int(r)},{int(c)}" for r, c in starts),
+        **out.get("row", {}),
     }
     if "loss" in dict(trial.options):
         row["loss"] = float(dict(trial.options)["loss"])

@@ -8,7 +8,7 @@ import pytest
 
 
 @pytest.fixture
-def ros_domain_id(request) -> int:
+def ros_domain_id(request):
     """This test's ROS_DOMAIN_ID: disjoint between xdist workers and between suites.
 
     Layout: a suite owns the 40 ids [base, base + 40), base = ASV_TEST_DOMAIN_BASE (default 40), so concurrent
@@ -21,11 +21,17 @@ def ros_domain_id(request) -> int:
       so they never share a domain; consecutive tests of one worker are spread over its block, away from
       a previous test's stragglers.
     - base + 39: in-process contexts that make no graph traffic (``rosharness.private_domain_id``).
-    """
-    from rosharness import worker_domain_id
 
-    return worker_domain_id(request.node.nodeid, os.environ.get("PYTEST_XDIST_WORKER", "gw0"),
-                            int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    The id is leased machine-wide for the test (``rosharness.DomainLease``): when another suite on this machine
+    (same base) holds it, the test takes the next free id of its block.
+    """
+    from rosharness import DomainLease, worker_block, worker_domain_id
+
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    n_workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    lease = DomainLease(worker_domain_id(request.node.nodeid, worker, n_workers), worker_block(worker, n_workers))
+    yield lease.domain_id
+    lease.release()
 
 
 @pytest.fixture

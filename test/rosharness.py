@@ -7,9 +7,11 @@ node, an executor, spin-until-condition with a bounded timeout, service calls) a
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import subprocess
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -41,13 +43,60 @@ def private_domain_id() -> int:
     return domain_base() + DOMAIN_SPAN - 1
 
 
-def worker_domain_id(test_id: str, worker: str, n_workers: int) -> int:
-    """The test's id in the block of xdist worker ``worker`` ('gwK') out of ``n_workers``."""
+def worker_block(worker: str, n_workers: int) -> range:
+    """The ids of xdist worker ``worker`` ('gwK')'s block out of ``n_workers`` (conftest's ros_domain_id)."""
     k = int(worker.lstrip("gw") or "0")
     block = (DOMAIN_SPAN - 1) // max(1, n_workers)
     if block < 1 or not 0 <= k < max(1, n_workers):
         raise ValueError(f"{n_workers} xdist workers do not fit {DOMAIN_SPAN - 1} domain ids (worker {worker})")
-    return domain_base() + k * block + hashlib.sha1(test_id.encode()).digest()[0] % block
+    return range(domain_base() + k * block, domain_base() + (k + 1) * block)
+
+
+def worker_domain_id(test_id: str, worker: str, n_workers: int) -> int:
+    """The test's preferred id in the block of xdist worker ``worker`` out of ``n_workers``."""
+    ids = worker_block(worker, n_workers)
+    return ids[hashlib.sha1(test_id.encode()).digest()[0] % len(ids)]
+
+
+LEASE_DIR = Path(tempfile.gettempdir()) / "asv_sampling_ros_domains"
+
+
+class DomainLease:
+    """A ROS domain id held for one test, machine-wide, by an exclusive lock on ``LEASE_DIR/<id>.lock``.
+
+    Why: the layout keeps one suite's tests apart, but two suites on one machine with the same
+    ASV_TEST_DOMAIN_BASE (two checkouts, a helper who did not set it) run the same test ids on the same domains.
+    test_mavlink_bridge's lifecycle test and test_mavlink_fleet's mission hash to the same id in every layout
+    (n = 1..4 workers), both run a /boat0/mavlink_bridge, and both failed in one loaded run: the lifecycle test
+    read 'active' (another bridge, autostart true) under autostart:=false, and a fleet bridge that takes the
+    other test's latched /scoremap and waypoint never finishes its mission. So a test
+    takes its preferred id only when no other process on this machine holds it, else the next free id of its
+    block (``ids``), waiting while every one is held. The lock dies with the holder, so a killed test frees its
+    id; children never inherit it (the descriptor is not inheritable)."""
+
+    def __init__(self, preferred: int, ids: Sequence[int], timeout: float = 300.0) -> None:
+        LEASE_DIR.mkdir(parents=True, exist_ok=True)
+        ids = list(ids)
+        at = ids.index(preferred) if preferred in ids else 0
+        order = [preferred] + [i for i in ids[at:] + ids[:at] if i != preferred]  # then the ids after it
+        end = time.monotonic() + timeout
+        while True:
+            for domain in order:
+                fd = os.open(LEASE_DIR / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    os.close(fd)
+                    continue
+                self.domain_id, self._fd = domain, fd
+                return
+            if time.monotonic() > end:
+                raise TimeoutError(f"every ROS domain id of {list(order)} held by other tests on this machine "
+                                   f"for {timeout:g} s (locks in {LEASE_DIR})")
+            time.sleep(0.2)  # a lock file cannot be waited on for 'any of these'; held ones free within a test
+
+    def release(self) -> None:
+        os.close(self._fd)  # closing drops the lock
 
 
 class Probe:

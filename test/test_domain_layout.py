@@ -33,3 +33,38 @@ def test_bad_layouts_are_refused_clearly(monkeypatch) -> None:
     monkeypatch.setenv("ASV_TEST_DOMAIN_BASE", "0")
     with pytest.raises(ValueError, match="40 xdist workers do not fit"):
         worker_domain_id(TESTS[0], "gw0", 40)
+
+
+def test_a_domain_held_by_another_process_is_not_taken(tmp_path) -> None:
+    """Two suites with one base on one machine: an id locked by another process (here a child holding the lease
+    of the preferred id) makes the test take the next free id of its block; released, it is free again."""
+    import subprocess
+    import sys
+
+    from rosharness import LEASE_DIR, DomainLease
+
+    ids = range(1000, 1003)  # beyond every valid domain id: the lease only names lock files, and no test holds these
+    LEASE_DIR.mkdir(parents=True, exist_ok=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys\n"
+         f"fd = os.open({str(LEASE_DIR / '1000.lock')!r}, os.O_RDWR | os.O_CREAT, 0o666)\n"
+         "fcntl.flock(fd, fcntl.LOCK_EX)\nprint('held', flush=True)\nsys.stdin.read()\n"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        a = DomainLease(1000, ids, timeout=10.0)
+        b = DomainLease(1000, ids, timeout=10.0)
+        assert (a.domain_id, b.domain_id) == (1001, 1002)  # the ids after the preferred one, in order
+        with pytest.raises(TimeoutError, match="held by other tests"):
+            DomainLease(1000, ids, timeout=0.5)  # all three held
+        a.release()
+        c = DomainLease(1000, ids, timeout=10.0)
+        assert c.domain_id == a.domain_id  # freed by the release
+        c.release()
+        b.release()
+    finally:
+        holder.stdin.close()
+        holder.wait(10)
+    d = DomainLease(1000, ids, timeout=10.0)  # the holder is gone: its lock with it
+    assert d.domain_id == 1000
+    d.release()

@@ -12,7 +12,8 @@ AP_Mission behaviour). One concept a module:
 * ``sim_mission``: ArduPilot's side of the mission protocol (mission and fence stores, AUTO's current item);
 * here, :class:`BoatSimServer`: the vehicle served over TCP (as SITL's port 5760) and optionally UDP, one parser
   per connected ground station, plain-text junk on the port while initialising ("Init Gyro", "*", as SITL
-  prints), and optional MAVLink 2 signing (outgoing messages signed; unsigned or wrongly signed input ignored).
+  prints), and MAVLink 2 signing as ArduPilot's (``sim_signing``: a key at start or by SETUP_SIGNING; then
+  outgoing messages signed, unsigned or wrongly signed or replayed input refused and counted).
 
 All times are autopilot (simulated) time; ``speedup`` runs it faster than the wall clock, like SITL.
 """
@@ -38,6 +39,7 @@ from .sim_config import (
     BoatSimConfig,
     SimConfigError,
 )
+from .sim_signing import SETUP_SIGNING_ID, SimSigning
 from .sim_vehicle import BoatSim
 
 __all__ = ["MODE_AUTO", "MODE_GUIDED", "MODE_HOLD", "MODE_INITIALISING", "MODE_MANUAL", "MODE_RTL", "BoatSim",
@@ -47,22 +49,13 @@ LOG = logging.getLogger("asv_sampling.boat_sim")
 
 
 class _Link:
-    """One connected ground station: its socket and its own parser (signing state is per link)."""
+    """One connected ground station: its socket and its own parser (the signing check is the vehicle's)."""
 
     def __init__(self, sock: socket.socket | None, addr, cfg: BoatSimConfig) -> None:
         self.sock = sock
         self.addr = addr
         self.parser = mavlink2.MAVLink(None, srcSystem=cfg.sysid, srcComponent=cfg.compid)
-        self.parser.robust_parsing = True
-        if cfg.signing_key is not None:
-            self.parser.signing.secret_key = cfg.signing_key
-            self.parser.signing.timestamp = _signing_timestamp()
-            self.parser.signing.allow_unsigned_callback = lambda _mav, msgid: msgid == 109  # RADIO_STATUS
-        self.bad_signatures = 0
-
-
-def _signing_timestamp() -> int:
-    return int(max(time.time() - 1420070400, 0) * 100_000)
+        self.parser.robust_parsing = True  # no key here: every message parses, SimSigning decides
 
 
 class BoatSimServer:
@@ -76,11 +69,8 @@ class BoatSimServer:
         self._links: list[_Link] = []
         self._lock = threading.Lock()
         self.encoder = mavlink2.MAVLink(None, srcSystem=cfg.sysid, srcComponent=cfg.compid)
-        if cfg.signing_key is not None:
-            self.encoder.signing.secret_key = cfg.signing_key
-            self.encoder.signing.sign_outgoing = True
-            self.encoder.signing.link_id = 0
-            self.encoder.signing.timestamp = _signing_timestamp()
+        self.signing = SimSigning.with_key(cfg.signing_key)
+        self._gps_time_given = False
         self.sim = BoatSim(cfg, self._broadcast)
         self._listen: socket.socket | None = None
         if tcp_port is not None:
@@ -113,7 +103,13 @@ class BoatSimServer:
         return 0.0 if self._t0_wall is None else (time.monotonic() - self._t0_wall) * self.cfg.speedup
 
     def _broadcast(self, msg) -> None:
+        sg, enc = self.signing, self.encoder.signing
+        enc.secret_key, enc.sign_outgoing, enc.link_id = sg.key, sg.enabled, 1  # the link id is the channel
+        if sg.enabled:
+            enc.timestamp = max(enc.timestamp, sg.timestamp)
         data = msg.pack(self.encoder)
+        if sg.enabled:
+            sg.timestamp = max(sg.timestamp, enc.timestamp)
         with self._lock:
             links = list(self._links)
         for link in links:
@@ -221,6 +217,9 @@ class BoatSimServer:
                     self._feed(link, data, now)
             t = self.sim_time()
             self.sim.advance(t)
+            if not self._gps_time_given and self.sim.boot_t >= self.cfg.gps_fix_s:
+                self._gps_time_given = True
+                self.signing.gps_time()
             if t >= next_junk:
                 next_junk = t + 0.25
                 self._junk()
@@ -228,11 +227,21 @@ class BoatSimServer:
     def _feed(self, link: _Link, data: bytes, wall: float) -> None:
         msgs = link.parser.parse_buffer(data) or []
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                if "signature" in str(getattr(msg, "reason", "")):
-                    link.bad_signatures += 1
+            if msg.get_type() == "BAD_DATA" or not self.signing.accept(msg.get_msgbuf(), msg.get_msgId()):
                 continue
             if self.on_receive is not None:
                 self.on_receive(wall, msg)
-            self.sim.handle(msg, wall)
+            if msg.get_msgId() == SETUP_SIGNING_ID:
+                self._setup_signing(msg)
+            else:
+                self.sim.handle(msg, wall)
+
+    def _setup_signing(self, msg) -> None:
+        """GCS_MAVLINK::handle_setup_signing: store the key, on every link at once (refused while armed)."""
+        if msg.target_system not in (0, self.cfg.sysid):
+            return
+        err = self.signing.setup(bytes(msg.secret_key), int(msg.initial_timestamp), self.sim.armed)
+        if err is not None:
+            self.sim.statustext(mavlink2.MAV_SEVERITY_WARNING, err)
+        LOG.info("boat %d: SETUP_SIGNING %s", self.cfg.sysid, err or ("key set" if self.signing.enabled else "off"))
 

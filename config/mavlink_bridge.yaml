@@ -21,4 +21,5 @@
     progress_timeout: 30.0             # autopilot s without progress to the target: re-issue once, then "stuck"
     end_action: loiter                 # when planner/status is done/failed: loiter (GUIDED at the last target) | rtl | hold
     signing_key_file: ""               # MAVLink 2 signing key ('' = none)
+    require_signing: true              # never arm over an unsigned link; false = the fleet file's signing: off (warned)
     hold_on_exit: true                 # HOLD when the node stops before the mission is over

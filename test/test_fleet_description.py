@@ -229,7 +229,7 @@ def test_build_processes_mavlink_sim_and_mavlink():
     bridge = next(s for s in specs if s.key == "boat1_mavlink_bridge")
     assert bridge.parameters["connection"] == "tcp:127.0.0.1:5770" and bridge.parameters["auto_arm"] is True
     assert sim1.ros_args() == list(sim1.args)  # no --ros-args for a plain executable
-    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink"},
+    f = fleet_from_dict({"n_boats": 2, "autopilot": "mavlink", "signing": False},  # signing: test_fleet_signing
                         overrides={"connections": ["tcp:10.0.0.5:5760", "/dev/ttyUSB0,57600"]})
     bridges = [s for s in build_processes(f, g) if s.name == "mavlink_bridge"]
     assert [b.parameters["connection"] for b in bridges] == ["tcp:10.0.0.5:5760", "/dev/ttyUSB0,57600"]

@@ -90,7 +90,7 @@ def harness(monkeypatch, ros_env):
 def start_bridge(env, tmp_path, port: int, *params: str) -> subprocess.Popen:
     return start_node(env, tmp_path / "mavlink_bridge.log", "asv_sampling.nodes.mavlink_bridge", "boat_index:=0",
                       f"connection:=tcp:127.0.0.1:{port}", "arrival_radius:=3.0", "auto_arm:=true",
-                      "fence_margin:=1.0", *params, ns="/boat0")
+                      "fence_margin:=1.0", "require_signing:=false", *params, ns="/boat0")
 
 
 def sim_at(x: float, y: float, wire: list, boot_until: float | None = None, **kw) -> BoatSimServer:

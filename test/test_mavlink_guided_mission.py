@@ -94,6 +94,7 @@ def boat():
         srv.start()
         driver = Driver()
         client = MavlinkClient(srv.connection_string, arrival_radius=3.0)
+        opts.setdefault("require_signing", False)  # the simulator boats here run unsigned
         mission = GuidedMission(client, GuidedOptions(fence_margin=1.0, **opts), fence=fence, clock_started=clock,
                                 events=driver.events())
         made.append((srv, mission))
@@ -243,3 +244,39 @@ def test_options_are_checked_and_close_before_the_end_holds(boat) -> None:
     d.wait(lambda: d.state.get("armed") and d.state.get("mode") == "GUIDED", 30.0, "GUIDED and armed")
     assert mission.close() == "boat in HOLD (confirmed by its heartbeat) (stopped before the mission was over)"
     assert srv.sim.mode == MODE_HOLD
+
+
+@pytest.mark.timeout(60)
+def test_an_unsigned_link_never_arms_unless_signing_is_off(boat, tmp_path) -> None:
+    """require_signing (the default): a link without a key watches the boat but never arms it, and says why; over
+    a signed link to a vehicle holding the key it arms, and the vehicle's refusals of a stranger are not ours."""
+    srv, mission, d, wire = boat(12.5, 12.5, require_signing=True)
+    mission.set_grid(field(), "test grid")
+    mission.open()
+    mission.activate()
+    d.wait(lambda: d.state.get("arming_refused") is True and d.state.get("ready") is True, 30.0,
+           "ready, arming refused")
+    assert mission.health()[0] == "error" and "not signed" in mission.health()[1]
+    mission.waypoint(42.5, 27.5)
+    d.wait(lambda: srv.sim.t > srv.cfg.ready_s + 10.0, 10.0, "10 autopilot s after ready")
+    assert not srv.sim.armed and not wire and d.state["signed"] is False
+
+    key = bytes(range(32))
+    key_file = tmp_path / "boat0.key"
+    key_file.write_bytes(key)
+    srv2 = BoatSimServer(BoatSimConfig(**{**srv.cfg.__dict__, "signing_key": key}), tcp_port=0).start()
+    d2 = Driver()
+    m2 = GuidedMission(MavlinkClient(srv2.connection_string, arrival_radius=3.0,
+                                     signing_key_file=str(key_file)), GuidedOptions(fence_margin=1.0),
+                       events=d2.events())
+    try:
+        m2.set_grid(field(), "test grid")
+        m2.open()
+        m2.activate()
+        m2.waypoint(42.5, 27.5)
+        d2.wait(lambda: d2.reached, 40.0, "the waypoint reached over the signed link")
+        assert d2.state["signed"] is True and d2.state["arming_refused"] is False and srv2.sim.armed
+        assert d2.state["signature_refused"] == 0 and srv2.signing.counts.unsigned == 0
+    finally:
+        m2.close()
+        srv2.stop()

@@ -102,6 +102,16 @@ def fleet_yaml(tmp_path: Path, n_boats: int, horizon: int, time_limit: float) ->
     return cfg
 
 
+def install_keys(cfg: Path, conns: list[str]) -> None:
+    """fleet_keys init, then install-signing on each SITL over its SERIAL0 (ArduPilot's channel 0, the trusted
+    USB-like port), as at the dock; the bridges then sign with the store's keys."""
+    from asv_sampling.cli import fleet_keys
+
+    assert fleet_keys.main(["init", str(cfg)]) == 0
+    for i, conn in enumerate(conns):
+        assert fleet_keys.main(["install-signing", str(cfg), "--boat", f"boat{i}", "--connection", conn]) == 0
+
+
 def start_homes(cfg: Path) -> list[tuple[float, float, float]]:
     """Each boat's start cell centre as latitude/longitude, and a heading away from the field centre: SITL homes."""
     from asv_sampling.core.geodesy import enu_to_geodetic
@@ -219,6 +229,7 @@ def run_mission(tmp_path: Path, env: dict, sitl: Sitl, n_boats: int, horizon: in
     """SITL for each boat, then fleet_mission --autopilot mavlink; ``fault`` = (boat, 'kill' | 'stop')."""
     cfg = fleet_yaml(tmp_path, n_boats, horizon, time_limit)
     conns = sitl.start(start_homes(cfg))
+    install_keys(cfg, conns)  # a signed fleet, as every real one (autopilot: mavlink) is by default
     out = tmp_path / "out"
     t0 = time.monotonic()
     proc = subprocess.Popen(

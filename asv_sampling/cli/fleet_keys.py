@@ -50,11 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def store_path(fleet: str, store: str | None) -> Path:
-    """``--store`` or ``<fleet stem>.keys`` next to the fleet file."""
-    if store:
-        return Path(store)
-    f = Path(fleet)
-    return f.with_name(f.stem + ".keys")
+    """``--store`` or ``<fleet stem>.keys`` next to the fleet file (the path fleet_mission's bridges read)."""
+    from ..fleet.model import key_store_path
+
+    return key_store_path(fleet, store)
 
 
 def fleet_boats(fleet: str) -> list[str]:

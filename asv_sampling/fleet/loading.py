@@ -71,7 +71,7 @@ if TYPE_CHECKING:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock", "signing",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -261,6 +261,9 @@ def fleet_from_dict(
     base_port, port_step, speedup = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
     sim = _tie_clock(src, sim, speedup, time_scale_given="time_scale" in ov or "time_scale" in (raw.get("sim") or {}))
     planner = _mapping(src, "planner", raw.get("planner"))
+    signing = raw.get("signing", True)  # YAML reads on / off as true / false
+    if not isinstance(signing, bool):
+        raise field_error(src, "signing", f"must be on or off, got {signing!r}")
     truth = _truth(src, src_dir, raw.get("truth"), ov)
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
@@ -272,7 +275,7 @@ def fleet_from_dict(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, truth=truth, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
+        planner=planner, truth=truth, signing=signing, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
         start_source=OVERRIDES if ("start" in ov or "dock" in ov) else src,
     )
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -120,6 +121,7 @@ class FleetConfig:
     lost_after: float = 10.0
     planner: Mapping[str, Any] = field(default_factory=dict)
     truth: TruthConfig = TruthConfig()
+    signing: bool = True  # real autopilots (autopilot: mavlink) only over signed links; `signing: off` to allow it
     source: str = "<defaults>"
     field_source: str = "<defaults>"
     start_source: str = "<defaults>"
@@ -177,6 +179,14 @@ def truth_seed(fleet: FleetConfig) -> int:
     """The truth field's and sensor noise's seed: ``truth.seed``, else the mission seed."""
     return int(fleet.seed if fleet.truth.seed is None else fleet.truth.seed)
 
+
+
+def key_store_path(fleet_file: str | Path, store: str | Path | None = None) -> Path:
+    """A fleet's key store (fleet_keys): ``store``, else ``<fleet file stem>.keys`` next to the fleet file."""
+    if store:
+        return Path(store)
+    f = Path(fleet_file)
+    return f.with_name(f.stem + ".keys")
 
 
 def autopilot_speedup(fleet: FleetConfig) -> float:

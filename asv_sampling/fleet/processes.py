@@ -21,6 +21,7 @@ from .model import (
     FleetConfig,
     autopilot_speedup,
     field_error,
+    key_store_path,
     mavlink_port,
     radios_off,
     truth_seed,
@@ -183,12 +184,32 @@ def _autopilot_chain(fleet: FleetConfig, b: BoatConfig, grid: Grid) -> list[Proc
     else:
         conn = str(b.connection)
     bridge: dict[str, Any] = {"boat_index": b.index, "connection": conn,
-                              "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME}
+                              "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME,
+                              **_signing(fleet, b)}
     if fleet.field_options.get("fence"):  # the survey polygon the grid was cut with also fences the autopilot
         bridge["fence"] = str(Path(str(fleet.field_options["fence"])).expanduser().resolve())
     specs.append(ProcessSpec("mavlink_bridge", "mavlink_bridge", f"{PKG}.nodes.mavlink_bridge", ns,
                              parameters=bridge, boat=b.name))
     return specs
+
+
+def _signing(fleet: FleetConfig, b: BoatConfig) -> dict[str, Any]:
+    """The bridge's signing parameters: a real autopilot's link is signed with the boat's key from the fleet's
+    key store (fleet_keys init / install-signing), unless the fleet file says ``signing: off`` (the bridge then
+    warns at every start); the project's simulator boats run unsigned."""
+    if b.autopilot != "mavlink":
+        return {"require_signing": False}
+    if not fleet.signing:
+        return {"require_signing": False}
+    from ..core.auth import KeyStore
+
+    key = KeyStore(key_store_path(fleet.source)).mavlink_key_path(b.name)
+    if not key.is_file():
+        raise field_error(fleet.source, "signing",
+                          f"boat {b.name} (autopilot: mavlink) has no MAVLink signing key at {key}: run fleet_keys "
+                          f"init {fleet.source} and fleet_keys install-signing for each boat, or set signing: off "
+                          "(anyone with a radio can then command the boats)")
+    return {"signing_key_file": str(key.resolve()), "require_signing": True}
 
 
 def _sensor_sim(fleet: FleetConfig, b: BoatConfig) -> ProcessSpec:

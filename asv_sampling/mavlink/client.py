@@ -145,6 +145,11 @@ class MavlinkClient:
         return self._send(fn_name, *args)
 
     @property
+    def signed(self) -> bool:
+        """True when this link signs (a key): a vehicle holding a key then hears only us, and we only it."""
+        return self._key is not None
+
+    @property
     def target_system(self) -> int:
         return self.cfg.target_system
 

@@ -13,6 +13,9 @@ position (fix and pose), the vehicle state and each declared arrival. docs/MAVLI
   armed once per link session, never fighting an operator (targets go out only while GUIDED and armed).
   ``deactivate`` stops forwarding and puts the boat in HOLD once, unless end_action placed it; ``activate`` sends
   the held target again. ``close`` ends the link (HOLD per ``hold_on_exit``) and says what was really done.
+- **Signed or nothing.** With ``require_signing`` (the default) a link without a signing key never arms the boat:
+  it watches and says why (vehicle_state ``arming_refused``, an error on /diagnostics); over a signed link the
+  client drops every unsigned or wrongly signed message, counted in ``signature_refused``.
 - **Targets** go out once; the client re-sends them only when the autopilot lost them (``targets``). A waypoint
   waits (pending) while the fence is unknown, the mission clock has not started (an autopilot moves in its own
   time: a boat sent off before the fleet's start could finish first) or the boat is inactive, not GUIDED/armed.
@@ -53,6 +56,9 @@ if TYPE_CHECKING:
 LOG = logging.getLogger("asv_sampling.mavlink")
 
 END_ACTIONS = ("loiter", "rtl", "hold")
+UNSIGNED_REFUSAL = ("refusing to arm: the autopilot link is not signed (no signing key); put the boat's key on it "
+                    "with fleet_keys install-signing and give the bridge signing_key_file, or say signing: off "
+                    "in the fleet file (require_signing false)")
 MapPoint = tuple[float, float]
 
 
@@ -64,6 +70,7 @@ class GuidedOptions:
     arrival_radius: float = 3.0  # metres counted as at the target (vehicle_state.at_target)
     fence_margin: float = 0.0  # metres the grid bounds are shrunk by for the waypoint fence
     auto_arm: bool = True  # wait for readiness, GUIDED, arm on every link session
+    require_signing: bool = True  # never arm over an unsigned link (a real boat: anyone with a radio could steer it)
     resume_after_failsafe: bool = True  # with auto_arm: engage again after "GCS Failsafe Cleared"
     connect_timeout: float = 60.0  # for the first vehicle heartbeat, before retrying
     ready_timeout: float = 120.0  # for fix / home / EKF, before retrying
@@ -142,6 +149,7 @@ class GuidedMission:
         self._end_done = False  # end_action carried out
         self._refused = 0
         self._engaged_session = False
+        self._unsigned_said = False
         self._driving = False  # active: engage, forward waypoints, end_action
         self._held_logged: MapPoint | None = None  # the waypoint last logged as held for the clock
         self._hold_due = False  # deactivated: the supervisor puts the boat in HOLD
@@ -312,7 +320,8 @@ class GuidedMission:
             "reached": ts.reached, "reached_by": ts.reached_by, "stuck": ts.stuck, "target_resends": ts.resends,
             "last_resend": ts.last_resend, "wp_radius": st.wp_radius, "loit_radius": st.loit_radius,
             "mission": over, "end_action": o.end_action, "end_action_done": end_done,
-            "active": self._driving,
+            "active": self._driving, "signed": self.client.signed, "signature_refused": st.bad_signatures,
+            "arming_refused": self.options.require_signing and not self.client.signed,
         }
 
     def health(self, d: dict[str, Any] | None = None) -> tuple[str, str]:
@@ -320,6 +329,8 @@ class GuidedMission:
         d = self.state_dict() if d is None else d
         if not d["link_up"]:
             return "error", f"link down: no heartbeat on {self.client.cfg.connection}"
+        if d["arming_refused"]:
+            return "error", UNSIGNED_REFUSAL
         if not d["position_valid"]:
             return "warn", f"no GPS position yet (fix type {d['fix_type']}, EKF ok {d['ekf_ok']})"
         if d["stuck"]:
@@ -396,6 +407,10 @@ class GuidedMission:
             elif st.link_up and not engaged and self._ended_away():
                 with self._lock:
                     self._engaged_session = True  # the mission is over and the boat was sent away: leave it
+            elif st.link_up and not engaged and o.auto_arm and o.require_signing and not client.signed:
+                if not self._unsigned_said:
+                    self._unsigned_said = True
+                    LOG.error(UNSIGNED_REFUSAL)
             elif st.link_up and not engaged and o.auto_arm:
                 try:
                     client.engage(ready_timeout_s=o.ready_timeout, mode_timeout_s=o.command_timeout,

@@ -108,12 +108,15 @@ SPECS = (
     ParamSpec("end_action", "loiter", "when planner/status says done/failed: loiter (GUIDED at the last target), "
               "rtl or hold (motors off, the boat drifts)", parsed_by(_end_action), read_only=True),
     ParamSpec("signing_key_file", "", "MAVLink 2 signing key file ('' = no signing)", None, read_only=True),
+    ParamSpec("require_signing", True, "never arm over an unsigned link (no signing_key_file); false only with "
+              "the fleet file's signing: off, warned at every start", None, read_only=True),
     ParamSpec("hold_on_exit", True, "put the boat in HOLD when the node stops before the mission is over"),
     ParamSpec("resume_after_failsafe", True,
               "with auto_arm: re-engage (GUIDED, arm) once the vehicle reports 'GCS Failsafe Cleared'"),
 )
 DIAG_KEYS = ("link_up", "mode", "armed", "fix_type", "position_valid", "ekf_ok", "ready", "target",
-             "distance_to_target", "reached", "stuck", "waypoints_refused", "reconnects", "mission", "end_action_done")
+             "distance_to_target", "reached", "stuck", "waypoints_refused", "reconnects", "mission", "end_action_done",
+             "signed", "signature_refused", "arming_refused")
 MAVLINK_LOG = logging.getLogger("asv_sampling.mavlink")
 
 
@@ -192,6 +195,9 @@ class MavlinkBridge(ManagedNode):
             self.create_subscription(String, topics.STATUS, self._on_planner_status, topics.latched_qos()),
             self.create_subscription(Float64MultiArray, topics.SCOREMAP, self._on_scoremap, topics.latched_qos()),
         ]
+        if not p["signing_key_file"] and not p["require_signing"]:
+            self.get_logger().warning("MAVLink link NOT signed (require_signing false: the fleet file's signing: "
+                                      "off): anyone with a radio on this link can command the boat")
         self.mission.open()
 
     def start(self) -> None:

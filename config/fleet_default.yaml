@@ -17,6 +17,7 @@ start: corners                    # same | random | corners (fits any field) | d
 dock: [20, 35]                    # the demo bay's ramp, for start: dock: [row, col] or {lat: L, lon: L}
 theta: null                       # null: config/theta_default.yaml
 autopilot: sim                    # sim | mavlink-sim | mavlink
+signing: on                       # mavlink boats: signed links, keys from <fleet>.keys (fleet_keys); off: warned
 time_limit: 300                   # wall seconds after the clock starts
 comms:
   comm_range: 0.2                 # fraction of D_max (null with comm_range_m null: unlimited)

@@ -197,7 +197,7 @@ class MavlinkBridge(ManagedNode):
         ]
         if not p["signing_key_file"] and not p["require_signing"]:
             self.get_logger().warning("MAVLink link NOT signed (require_signing false: the fleet file's signing: "
-                                      "off): anyone with a radio on this link can command the boat")
+                                      "off, or a simulator): anyone who can reach this link can command the boat")
         self.mission.open()
 
     def start(self) -> None:

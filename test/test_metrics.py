@@ -9,6 +9,7 @@ from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import (
     MetricsError,
     evaluate_paths,
+    evaluate_paths_by_time,
     exponential_discount,
     hyperbolic_discount,
 )
@@ -147,3 +148,83 @@ def test_bad_paths_are_refused_with_boat_and_index():
     with pytest.raises(MetricsError, match="no paths"):
         evaluate_paths(g, [])
     assert evaluate_paths(g, [P((0, 0), (1, 1))])["total_reward"] == 2.0  # diagonal (heading3) is a move
+
+
+# --- the mission-time rule (boats on separate computers, not in lock-step) ------------------------------------------
+
+
+def test_mission_time_rule_credits_who_was_really_first_discounted_by_its_own_index():
+    g = _grid()
+    s = g.scores
+    # boat 1 held at its start for 60 s, then reached (1,1) at index 2 (t = 70 s); boat 0 got there at index 3
+    # (t = 30 s): the index rule pays boat 1 (index 2 < 3), the mission-time rule boat 0, at its own index 3
+    b = P((3, 1), (2, 1), (1, 1))
+    ta, tb = [0, 10, 20, 25, 30, 40], [0, 65, 70]
+    a = P((0, 0), (0, 1), (0, 2), (1, 2), (1, 1), (1, 0))
+    by_index = evaluate_paths(g, [a, b], gamma=0.5)
+    by_time = evaluate_paths_by_time(g, [a, b], [ta, tb], gamma=0.5, tolerance=3.0)
+    assert by_index["per_sample_discounted"][1][2] == pytest.approx(0.25 * s[1, 1])
+    assert by_index["per_sample_discounted"][0][4] == 0.0
+    assert by_time["per_sample_discounted"][1][2] == 0.0
+    assert by_time["per_sample_discounted"][0][4] == pytest.approx(0.5**4 * s[1, 1])
+    assert by_time["discounted_reward"] == pytest.approx(by_index["discounted_reward"] - (0.25 - 0.5**4) * s[1, 1])
+    assert by_time["discounted_reward"] < by_index["discounted_reward"]  # the index rule is the optimistic one
+    for key in ("total_reward", "overlap", "repeat_visits", "n_distinct_cells"):
+        assert by_time[key] == pytest.approx(by_index[key]), key  # who is paid changes, not what is paid
+    assert by_time["reward_curve"][-1] == pytest.approx(by_time["discounted_reward"])
+    assert by_time["near_ties"] == 0
+
+
+def test_mission_time_near_ties_fall_back_to_the_index_rule():
+    g = _grid()
+    s = g.scores
+    a = P((0, 0), (0, 1), (1, 1))  # boat 0 enters (1,1) at index 2, t = 20.0
+    b = P((2, 1), (1, 1))  # boat 1 enters it at index 1, t = 21.5: later, but within a 2 s clock tolerance
+    ta, tb = [0, 10, 20.0], [0, 21.5]
+    exact = evaluate_paths_by_time(g, [a, b], [ta, tb], gamma=0.9, tolerance=0.0)
+    tied = evaluate_paths_by_time(g, [a, b], [ta, tb], gamma=0.9, tolerance=2.0)
+    assert exact["per_sample_discounted"][0][2] == pytest.approx(0.81 * s[1, 1])  # by time: boat 0
+    assert tied["per_sample_discounted"][1][1] == pytest.approx(0.9 * s[1, 1])  # near-tie: the lower index
+    assert (exact["near_ties"], tied["near_ties"]) == (0, 1)
+    assert tied["discounted_reward"] == evaluate_paths(g, [a, b], gamma=0.9)["discounted_reward"]
+    # same time, same index: the lower boat index, as in the simulator
+    c, d = P((3, 3), (2, 3)), P((3, 2), (2, 3))
+    m = evaluate_paths_by_time(g, [c, d], [[0, 5], [0, 5]], gamma=1.0)
+    assert m["per_boat_total"] == pytest.approx([s[3, 3] + s[2, 3], s[3, 2]])
+
+
+def test_mission_time_rule_in_lock_step_is_the_index_rule():
+    rng = np.random.default_rng(8)
+    g = Grid(rng.random((10, 10)))
+    paths = []
+    for _ in range(3):
+        cell = rng.integers(0, 10, 2)
+        p = [cell.copy()]
+        for _ in range(40):
+            cell = np.clip(cell + [(1, 0), (0, 1), (-1, 0), (0, -1)][rng.integers(4)], 0, 9)
+            p.append(cell.copy())
+        paths.append(np.array(p))
+    m = evaluate_paths(g, paths)
+    lock_step = evaluate_paths_by_time(g, paths, [2.5 * np.arange(41)] * 3, tolerance=0.5)
+    assert lock_step["discounted_reward"] == m["discounted_reward"]
+    assert lock_step["per_boat_discounted"] == m["per_boat_discounted"]
+    drift = [np.cumsum(rng.uniform(1.0, 4.0, 41)) for _ in range(3)]  # the same paths, boats at their own pace
+    free = evaluate_paths_by_time(g, paths, drift, tolerance=0.5)
+    assert free["discounted_reward"] <= m["discounted_reward"]
+    assert free["total_reward"] == pytest.approx(m["total_reward"])
+    assert evaluate_paths_by_time(g, paths, drift, tolerance=np.inf)["discounted_reward"] == m["discounted_reward"]
+
+
+def test_mission_time_rule_refuses_bad_times():
+    g = _grid()
+    a = P((0, 0), (0, 1))
+    with pytest.raises(MetricsError, match="boat 0 has 1 times for 2 path indices"):
+        evaluate_paths_by_time(g, [a], [[0.0]])
+    with pytest.raises(MetricsError, match=r"boat 1 time goes back at index 1 \(5 s -> 4 s\)"):
+        evaluate_paths_by_time(g, [a, a], [[0, 1], [5, 4]])
+    with pytest.raises(MetricsError, match="boat 0 index 1 time is not finite"):
+        evaluate_paths_by_time(g, [a], [[0, float("nan")]])
+    with pytest.raises(MetricsError, match="tolerance must be >= 0"):
+        evaluate_paths_by_time(g, [a], [[0, 1]], tolerance=-1)
+    with pytest.raises(MetricsError, match="1 time lists for 2 paths"):
+        evaluate_paths_by_time(g, [a, a], [[0, 1]])

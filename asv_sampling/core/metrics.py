@@ -9,6 +9,11 @@ Conventions (docs/ARCHITECTURE.md, issue 3):
 - ``repeat_visits`` = path entries that paid nothing because the cell had already been entered (by any boat,
   itself included, or at the same index by a lower-index boat). Staying in place (the same cell at t and t+1:
   a stuck or failed boat) is not an entry and is not counted.
+- Boats that are not in lock-step (separate computers, a boat that held or started late): by
+  :func:`evaluate_paths_by_time`, the cell pays to the entry that came first in mission time, still discounted
+  by that boat's own index ``t``; entries within a clock tolerance of the first one fall back to the index rule
+  above. ``total_reward``, ``overlap`` and ``repeat_visits`` are the same under both rules; only who is paid, and
+  so the discounted figures, differ.
 """
 
 from __future__ import annotations
@@ -74,42 +79,42 @@ def _check_paths(grid: Grid, paths: Sequence[np.ndarray], check_moves: bool) -> 
     return out
 
 
-def evaluate_paths(
-    grid: Grid,
-    paths: Sequence[np.ndarray],
-    gamma: float = 0.99,
-    *,
-    discount: np.ndarray | None = None,
-    check_moves: bool = True,
-) -> dict:
-    """First-visit team reward of K paths on ``grid.scores`` (the true field); conventions in the module doc.
-
-    ``discount`` (per-index weights, e.g. :func:`hyperbolic_discount`) overrides ``gamma``. Paths may have
-    different lengths. ``check_moves`` rejects jumps longer than one cell (8-neighbourhood; stays allowed).
-    Returns discounted_reward, total_reward, per_boat_discounted, per_boat_total, overlap, repeat_visits,
-    reward_curve (cumulative discounted team reward at each index), n_distinct_cells, and
-    per_sample_discounted: per boat, what each path index collected (discounted; 0 where the cell was taken).
-    """
-    arrs = _check_paths(grid, paths, check_moves)
-    k = len(arrs)
-    n_t = max(len(a) for a in arrs)
+def _weights(n_t: int, gamma: float, discount: np.ndarray | None, who: str) -> np.ndarray:
     if discount is None:
-        weights = exponential_discount(n_t, gamma)
-    else:
-        weights = np.asarray(discount, dtype=np.float64)
-        if weights.ndim != 1 or len(weights) < n_t:
-            raise MetricsError(f"evaluate_paths: discount needs at least {n_t} weights, got shape {weights.shape}")
-    w = grid.shape[1]
+        return exponential_discount(n_t, gamma)
+    weights = np.asarray(discount, dtype=np.float64)
+    if weights.ndim != 1 or len(weights) < n_t:
+        raise MetricsError(f"{who}: discount needs at least {n_t} weights, got shape {weights.shape}")
+    return weights
+
+
+def _entries(arrs: list[np.ndarray], w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every path point, boat-major: (index t, boat, flat cell, is an entry). An entry: t = 0, or the boat is on a
+    different cell than at t - 1 (staying in place is not an entry)."""
     t_all = np.concatenate([np.arange(len(a)) for a in arrs])
     b_all = np.concatenate([np.full(len(a), i) for i, a in enumerate(arrs)])
     idx_all = np.concatenate([a[:, 0] * w + a[:, 1] for a in arrs])
-    # entries: an index where the boat is on a different cell than at the previous index (t = 0 always)
     entry = np.concatenate([np.r_[True, np.any(a[1:] != a[:-1], axis=1)] for a in arrs])
-    order = np.lexsort((b_all, t_all))  # time-major, then boat index: the tie rule
-    t_o, b_o, idx_o, entry_o = t_all[order], b_all[order], idx_all[order], entry[order]
-    _, first = np.unique(idx_o, return_index=True)
+    return t_all, b_all, idx_all, entry
+
+
+def _first_per_cell(idx_o: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
+    """In (t, boat) order: True at the first point of each cell (``among``: only those points may be first)."""
     pays = np.zeros(len(idx_o), dtype=bool)
-    pays[first] = True
+    pos = np.arange(len(idx_o)) if among is None else np.flatnonzero(among)
+    _, first = np.unique(idx_o[pos], return_index=True)
+    pays[pos[first]] = True
+    return pays
+
+
+def _tally(
+    grid: Grid, arrs: list[np.ndarray], weights: np.ndarray, pts: tuple[np.ndarray, ...], order: np.ndarray,
+    pays: np.ndarray,
+) -> dict:
+    """The reward figures once it is decided which point pays (``pays``, in ``order``: time-major, then boat)."""
+    t_all, b_all, idx_all, entry = pts
+    k, n_t = len(arrs), max(len(a) for a in arrs)
+    t_o, b_o, idx_o, entry_o = t_all[order], b_all[order], idx_all[order], entry[order]
     flat_scores = grid.scores.ravel()
     gain = np.where(pays, flat_scores[idx_o], 0.0)
     disc_gain = gain * weights[t_o]
@@ -135,3 +140,88 @@ def evaluate_paths(
         "n_distinct_cells": int(len(cells)),
         "per_sample_discounted": per_sample_disc,
     }
+
+
+def evaluate_paths(
+    grid: Grid,
+    paths: Sequence[np.ndarray],
+    gamma: float = 0.99,
+    *,
+    discount: np.ndarray | None = None,
+    check_moves: bool = True,
+) -> dict:
+    """First-visit team reward of K paths on ``grid.scores`` (the true field); conventions in the module doc.
+
+    ``discount`` (per-index weights, e.g. :func:`hyperbolic_discount`) overrides ``gamma``. Paths may have
+    different lengths. ``check_moves`` rejects jumps longer than one cell (8-neighbourhood; stays allowed).
+    Returns discounted_reward, total_reward, per_boat_discounted, per_boat_total, overlap, repeat_visits,
+    reward_curve (cumulative discounted team reward at each index), n_distinct_cells, and
+    per_sample_discounted: per boat, what each path index collected (discounted; 0 where the cell was taken).
+    """
+    arrs = _check_paths(grid, paths, check_moves)
+    weights = _weights(max(len(a) for a in arrs), gamma, discount, "evaluate_paths")
+    pts = _entries(arrs, grid.shape[1])
+    t_all, b_all, idx_all, _ = pts
+    order = np.lexsort((b_all, t_all))  # time-major, then boat index: the tie rule
+    return _tally(grid, arrs, weights, pts, order, _first_per_cell(idx_all[order]))
+
+
+def evaluate_paths_by_time(
+    grid: Grid,
+    paths: Sequence[np.ndarray],
+    times: Sequence[Sequence[float]],
+    gamma: float = 0.99,
+    *,
+    tolerance: float = 0.0,
+    discount: np.ndarray | None = None,
+    check_moves: bool = True,
+) -> dict:
+    """First-visit team reward with each cell credited to the boat that entered it first in *mission time*.
+
+    Why: boats on separate computers are not in lock-step, so the sample index says little about who was really
+    there first (a boat that held for a minute samples a cell at a low index long after a teammate did).
+    ``times[b][t]``: when boat ``b`` took path index ``t``, on one clock for all boats (seconds since a common
+    start), non-decreasing along each path. A cell pays ``discount[t] x score`` (``t``: the credited boat's own
+    index, as :func:`evaluate_paths`) to its earliest entry; entries within ``tolerance`` seconds of that earliest
+    one are a near-tie (clock offsets cannot order them) and go by :func:`evaluate_paths`' rule among them: the
+    lowest index, then the lowest boat index. Same keys as :func:`evaluate_paths` (``reward_curve``: by the
+    credited index), plus ``near_ties``: cells whose near-tie held entries of two or more boats.
+
+    With every boat in lock-step (times increasing with the index alike) or ``tolerance`` = inf it equals
+    :func:`evaluate_paths`; otherwise its discounted reward is never above it (a decreasing discount: the index
+    rule pays each cell at the lowest index of any entry).
+    """
+    arrs = _check_paths(grid, paths, check_moves)
+    tol = float(tolerance)
+    if not tol >= 0.0:
+        raise MetricsError(f"evaluate_paths_by_time: tolerance must be >= 0 seconds, got {tolerance!r}")
+    if len(times) != len(arrs):
+        raise MetricsError(f"evaluate_paths_by_time: {len(times)} time lists for {len(arrs)} paths")
+    taus = []
+    for b, (a, ts) in enumerate(zip(arrs, times, strict=True)):
+        tau = np.asarray(ts, dtype=np.float64).reshape(-1)
+        if len(tau) != len(a):
+            raise MetricsError(f"evaluate_paths_by_time: boat {b} has {len(tau)} times for {len(a)} path indices")
+        bad = ~np.isfinite(tau)
+        if bad.any():
+            raise MetricsError(f"evaluate_paths_by_time: boat {b} index {int(np.argmax(bad))} time is not finite")
+        back = np.diff(tau) < 0
+        if back.any():
+            t = int(np.argmax(back)) + 1
+            raise MetricsError(
+                f"evaluate_paths_by_time: boat {b} time goes back at index {t} ({tau[t - 1]:g} s -> {tau[t]:g} s)"
+            )
+        taus.append(tau)
+    weights = _weights(max(len(a) for a in arrs), gamma, discount, "evaluate_paths_by_time")
+    pts = _entries(arrs, grid.shape[1])
+    t_all, b_all, idx_all, entry = pts
+    tau_all = np.concatenate(taus)
+    cells, cell_of = np.unique(idx_all, return_inverse=True)
+    earliest = np.full(len(cells), np.inf)
+    np.minimum.at(earliest, cell_of[entry], tau_all[entry])
+    near = entry & (tau_all <= earliest[cell_of] + tol)  # the earliest entry and its near-ties
+    order = np.lexsort((b_all, t_all))  # among the near-ties: the index rule
+    out = _tally(grid, arrs, weights, pts, order, _first_per_cell(idx_all[order], near[order]))
+    boats_near = np.unique(np.stack([cell_of[near], b_all[near]], axis=1), axis=0)[:, 0]
+    out["near_ties"] = int(np.sum(np.unique(boats_near, return_counts=True)[1] >= 2))
+    return out

@@ -11,6 +11,7 @@ EXECUTABLES = {
     "train_policy": "asv_sampling.cli.train_policy:main",
     "run_experiments": "asv_sampling.cli.run_experiments:main",
     "fleet_mission": "asv_sampling.cli.fleet_mission:main",
+    "fleet_report": "asv_sampling.cli.fleet_report:main",
     "mavlink_boat_sim": "asv_sampling.cli.mavlink_boat_sim:main",
     "plan_survey": "asv_sampling.cli.plan_survey:main",
     "upload_mission": "asv_sampling.cli.upload_mission:main",

@@ -189,7 +189,7 @@ def test_recorder_node_report_equals_fleet_missions_at_range_0(ros_env, tmp_path
     assert got["starts"] == ref["starts"] and got["configured_starts"] == ref["configured_starts"]
     for a, b in zip(got["boats"], ref["boats"], strict=True):
         assert a["visited"] == b["visited"] and a["state"] == b["state"] == "done"
-    for key in ("discounted_reward", "total_reward", "overlap", "messages"):
+    for key in ("discounted_reward_index_rule", "total_reward", "overlap", "messages"):
         assert got["team"][key] == ref["team"][key], key
     assert (out / "paths.png").stat().st_size > 1000 and (out / "rewards.png").stat().st_size > 1000
     assert (out / "bag" / "metadata.yaml").exists() and got["bag_messages"]["/boat1/pose"] > 15

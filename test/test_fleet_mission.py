@@ -89,7 +89,7 @@ def test_three_boats_no_comms_reproduce_the_core_exactly(ros_env, tmp_path, thet
     assert report["starts"] == [list(s) for s in core.starts]
     for i in range(3):
         assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
-    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["discounted_reward_index_rule"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
     assert report["team"]["total_reward"] == pytest.approx(core.metrics["total_reward"], rel=1e-12)
     assert report["team"]["overlap"] == pytest.approx(core.metrics["overlap"])
     assert report["team"]["messages"] == 0 == int(core.messages.sum())  # radios off: nothing sent, as the core
@@ -115,7 +115,7 @@ def test_coordinated_boats_from_one_dock_reproduce_the_core_exactly(ros_env, tmp
     paper = simulate_team(grid, "policy", 3, 20, "same", seed=4, comm_range=0.0, policy=load_theta(theta_file))
     for i in range(3):
         assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
-    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["discounted_reward_index_rule"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
     assert report["team"]["overlap"] <= paper.metrics["overlap"]  # from one dock the boats share the work
 
 
@@ -135,7 +135,7 @@ def test_lookahead_boats_with_the_full_rollout_count_reproduce_the_core(ros_env,
     for i in range(2):
         assert report["boats"][i]["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
         assert (report["boats"][i]["decisions"], report["boats"][i]["decisions_cut"]) == (15, 0)
-    assert report["team"]["discounted_reward"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
+    assert report["team"]["discounted_reward_index_rule"] == pytest.approx(core.metrics["discounted_reward"], rel=1e-12)
 
 
 @pytest.mark.timeout(150)
@@ -146,7 +146,7 @@ def test_three_boats_with_comms_within_tolerance_of_the_core(ros_env, tmp_path, 
     _check_report_shape(report, 3)
     grid = load_scoremap(FIELD)
     core = simulate_team(grid, "policy", 3, 40, "same", seed=3, comm_range=0.2, policy=load_theta(theta_file))
-    ros, sim = report["team"]["discounted_reward"], core.metrics["discounted_reward"]
+    ros, sim = report["team"]["discounted_reward_index_rule"], core.metrics["discounted_reward"]
     assert abs(ros - sim) <= 0.2 * sim, f"ROS {ros:.3f} vs core {sim:.3f}"
     assert report["team"]["messages"] == int(core.messages.sum()) == 12
     assert report["team"]["deliveries"] > 0 and report["team"]["bytes"] > 0
@@ -302,10 +302,11 @@ def test_truth_field_rehearsal_records_measured_values_in_report_bag_and_exports
         assert len(b["values"]) == len(b["visited"]) == 13 and None not in b["values"]
         assert b["values"] == pytest.approx(want, abs=1e-12), f"{b['name']}: values are not the truth at its cells"
     paths = [np.asarray(b["visited"]) for b in report["boats"]]
-    assert report["team"]["discounted_reward"] == pytest.approx(evaluate_paths(grid, paths, 0.99)["discounted_reward"])
+    assert report["team"]["discounted_reward_index_rule"] == pytest.approx(
+        evaluate_paths(grid, paths, 0.99)["discounted_reward"])
     t = report["truth"]
     assert t["field"] == spec and t["noise_std"] == noise and t["seed"] == 6
-    assert t["discounted_reward"] == pytest.approx(evaluate_paths(truth, paths, 0.99)["discounted_reward"])
+    assert t["discounted_reward_index_rule"] == pytest.approx(evaluate_paths(truth, paths, 0.99)["discounted_reward"])
     assert t["discounted_reward"] != pytest.approx(report["team"]["discounted_reward"])  # a wrong prior shows
     assert f"truth-score reward {t['discounted_reward']:.3f}" in r.stdout and "prior-score reward" in r.stdout
     out = tmp_path / "out"

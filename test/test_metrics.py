@@ -24,6 +24,19 @@ def P(*cells) -> np.ndarray:
     return np.array(cells, dtype=np.int64)
 
 
+def random_walks(rng: np.random.Generator, k: int, size: int, steps: int) -> list[np.ndarray]:
+    """``k`` 4-connected random walks of ``steps`` moves on a ``size`` x ``size`` map."""
+    paths = []
+    for _ in range(k):
+        cell = rng.integers(0, size, 2)
+        p = [cell.copy()]
+        for _ in range(steps):
+            cell = np.clip(cell + [(1, 0), (0, 1), (-1, 0), (0, -1)][rng.integers(4)], 0, size - 1)
+            p.append(cell.copy())
+        paths.append(np.array(p))
+    return paths
+
+
 def test_single_path_discounted_by_index_start_included():
     g = _grid()
     m = evaluate_paths(g, [P((0, 0), (0, 1), (1, 1))], gamma=0.5)
@@ -98,15 +111,7 @@ def test_staying_is_not_a_repeat_but_coming_back_is():
 def test_gamma_one_makes_discounted_equal_total_and_curve_monotone():
     rng = np.random.default_rng(3)
     g = Grid(rng.random((12, 12)))
-    paths = []
-    for _ in range(3):
-        cell = rng.integers(0, 12, 2)
-        p = [cell.copy()]
-        for _ in range(30):
-            d = [(1, 0), (0, 1), (-1, 0), (0, -1)][rng.integers(4)]
-            cell = np.clip(cell + d, 0, 11)
-            p.append(cell.copy())
-        paths.append(np.array(p))
+    paths = random_walks(rng, 3, 12, 30)
     m1 = evaluate_paths(g, paths, gamma=1.0)
     assert m1["discounted_reward"] == pytest.approx(m1["total_reward"])
     visited = {tuple(c) for p in paths for c in p}
@@ -196,14 +201,7 @@ def test_mission_time_near_ties_fall_back_to_the_index_rule():
 def test_mission_time_rule_in_lock_step_is_the_index_rule():
     rng = np.random.default_rng(8)
     g = Grid(rng.random((10, 10)))
-    paths = []
-    for _ in range(3):
-        cell = rng.integers(0, 10, 2)
-        p = [cell.copy()]
-        for _ in range(40):
-            cell = np.clip(cell + [(1, 0), (0, 1), (-1, 0), (0, -1)][rng.integers(4)], 0, 9)
-            p.append(cell.copy())
-        paths.append(np.array(p))
+    paths = random_walks(rng, 3, 10, 40)
     m = evaluate_paths(g, paths)
     lock_step = evaluate_paths_by_time(g, paths, [2.5 * np.arange(41)] * 3, tolerance=0.5)
     assert lock_step["discounted_reward"] == m["discounted_reward"]

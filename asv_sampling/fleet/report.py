@@ -1,31 +1,50 @@
-"""Mission report: rewards with the core's conventions, plus the two figures.
+"""Mission report: rewards with the core's conventions, plus the two figures and the GIS exports.
 
-Why through ``core.metrics.evaluate_paths``: a ROS mission must be scored exactly like ``run_experiments compare``
-and ``simulate_team`` (sample index t pays gamma**t x TRUE score; the first boat to sample a cell takes it, lower
-boat index first on a tie), so the visited lists are passed as paths, whatever the wall-clock order was.
+One builder for every way a mission is reported: ``fleet_mission`` (from what its recorder heard,
+``fleet/recorder.py``) and ``fleet_report`` (from the boats' own records, ``fleet/merge.py``) both call
+:func:`build_report` and :func:`write_outputs`.
+
+Why through ``core.metrics``: a ROS mission must be scored exactly like ``run_experiments compare`` and
+``simulate_team``. Two credit rules are reported (docs/REPORTS.md):
+- the headline, ``discounted_reward`` (team, boat, truth): a cell is credited to the boat that sampled it first in
+  *mission time* (``evaluate_paths_by_time``: each boat's ``fleet_time``, seconds since the fleet's common start;
+  near-ties within ``clock_tolerance`` seconds go by the index rule), discounted by that boat's own sample index;
+- ``discounted_reward_index_rule``: the simulator's rule (``evaluate_paths``: sample index t pays gamma**t x score,
+  the lowest index takes a cell, lower boat index first on a tie), whatever the wall-clock order was: the figure to
+  compare with ``simulate_team``.
+In lock-step (the simulator, a one-clock rehearsal of equal boats) the two agree; otherwise the headline is never
+above the index rule. ``total_reward``, ``overlap`` and ``repeat_visits`` do not depend on the rule.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..core.grid import Grid
-from ..core.metrics import evaluate_paths
+from ..core.metrics import evaluate_paths, evaluate_paths_by_time
+
+CLOCK_TOLERANCE = 3.0  # mission seconds: boats' clocks closer than this cannot say who sampled a cell first
+
+Times = Sequence[Sequence[float]]
 
 
-def _evaluate(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> tuple[dict[str, Any] | None, list[int]]:
-    """``evaluate_paths`` of the boats that sampled anything, and their indices (a boat may have no sample yet)."""
+def _evaluate(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float, times: Times | None = None,
+              tolerance: float = CLOCK_TOLERANCE) -> tuple[dict[str, Any] | None, list[int]]:
+    """The reward of the boats that sampled anything, and their indices (a boat may have no sample yet):
+    ``evaluate_paths`` (the index rule), or with ``times`` (per boat, per sample) ``evaluate_paths_by_time``."""
     nonempty = [i for i, v in enumerate(visited) if len(v)]
     if not nonempty:
         return None, nonempty
     paths = [np.asarray(visited[i], dtype=np.int64).reshape(-1, 2) for i in nonempty]
-    return evaluate_paths(grid, paths, gamma), nonempty
+    if times is None:
+        return evaluate_paths(grid, paths, gamma), nonempty
+    return evaluate_paths_by_time(grid, paths, [times[i] for i in nonempty], gamma, tolerance=tolerance), nonempty
 
 
 def _by_boat(m: dict[str, Any] | None, nonempty: list[int], n: int, key: str, empty: Any = 0.0) -> list[Any]:
@@ -37,13 +56,29 @@ def _by_boat(m: dict[str, Any] | None, nonempty: list[int], n: int, key: str, em
     return out
 
 
-def sample_credits(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float) -> list[np.ndarray]:
-    """Discounted score each sample earned (``evaluate_paths``' per-sample gains), per boat, per sample index.
-
-    Used only to draw reward against mission time.
-    """
-    m, nonempty = _evaluate(grid, visited, gamma)
+def sample_credits(grid: Grid, visited: Sequence[Sequence[Sequence[int]]], gamma: float, times: Times | None = None,
+                   tolerance: float = CLOCK_TOLERANCE) -> list[np.ndarray]:
+    """Discounted score each sample earned, per boat, per sample index: by the index rule, or with ``times``
+    (each boat's ``fleet_time``) by the mission-time rule. Used to draw reward against index and time."""
+    m, nonempty = _evaluate(grid, visited, gamma, times, tolerance)
     return _by_boat(m, nonempty, len(visited), "per_sample_discounted", np.zeros(0))
+
+
+def fleet_times(boats: Sequence[Mapping[str, Any]]) -> list[list[float]]:
+    """Each boat's credit clock, one entry per visited cell: its ``fleet_time`` (seconds since the fleet's common
+    start, from the boats' own clocks: ``fleet_report``) when given, else ``sampled_at`` shifted by its ``start_s``
+    (default 0: the boats started together, as under ``fleet_mission``'s one clock)."""
+    out = []
+    for i, b in enumerate(boats):
+        n = len(b.get("visited", []))
+        given = b.get("fleet_time")
+        if given is None:
+            start = float(b.get("start_s", 0.0) or 0.0)
+            given = [start + float(t) for t in b.get("sampled_at", [])]
+        if len(given) != n:
+            raise ValueError(f"report: boats[{i}] has {len(given)} sample times for {n} visited cells")
+        out.append([float(t) for t in given])
+    return out
 
 
 def build_report(
@@ -54,26 +89,41 @@ def build_report(
     extra: Mapping[str, Any] | None = None,
     truth: Grid | None = None,
     truth_info: Mapping[str, Any] | None = None,
+    *,
+    clock_tolerance: float = CLOCK_TOLERANCE,
+    clock: str = "sampled_at",
 ) -> dict[str, Any]:
     """report.json content. ``boats``: per boat (index order) name, visited, sampled_at, values (the sensor
-    reading of each sample, optional) and any status fields.
+    reading of each sample, optional), optionally ``fleet_time`` or ``start_s`` (:func:`fleet_times`), ``missing``
+    (no records of it) and any status fields.
 
     ``truth`` (a rehearsal's truth field, same geometry as ``grid``): the same visited cells are scored on it too,
     with the same conventions, so ``team.discounted_reward`` (the prior score, what the planners optimised) sits
     beside ``truth.discounted_reward`` (what the boats really found); ``truth_info`` (spec, noise) is kept with it.
+    ``clock``: where the credit times came from (``credit.clock``): ``sampled_at`` (each boat's own mission time,
+    the boats started together), ``wall`` or ``ros_time`` (the boats' journals, ``fleet/merge.py``).
     """
     visited = [[list(map(int, c)) for c in b.get("visited", [])] for b in boats]
-    team = {"discounted_reward": 0.0, "total_reward": 0.0, "overlap": 0.0, "repeat_visits": 0, "reward_curve": []}
-    m, nonempty = _evaluate(grid, visited, gamma)
-    per_disc = _by_boat(m, nonempty, len(boats), "per_boat_discounted")
-    per_total = _by_boat(m, nonempty, len(boats), "per_boat_total")
-    if m is not None:
+    times = fleet_times(boats)
+    n = len(boats)
+    team: dict[str, Any] = {"discounted_reward": 0.0, "discounted_reward_index_rule": 0.0, "total_reward": 0.0,
+                            "overlap": 0.0, "repeat_visits": 0, "near_ties": 0, "reward_curve": [],
+                            "reward_curve_index_rule": []}
+    m, nonempty = _evaluate(grid, visited, gamma, times, clock_tolerance)
+    mi, _ = _evaluate(grid, visited, gamma)
+    per_disc = _by_boat(m, nonempty, n, "per_boat_discounted")
+    per_disc_index = _by_boat(mi, nonempty, n, "per_boat_discounted")
+    per_total = _by_boat(m, nonempty, n, "per_boat_total")
+    if m is not None and mi is not None:
         team = {
             "discounted_reward": m["discounted_reward"],
-            "total_reward": m["total_reward"],
+            "discounted_reward_index_rule": mi["discounted_reward"],
+            "total_reward": mi["total_reward"],
             "overlap": m["overlap"],
             "repeat_visits": m["repeat_visits"],
+            "near_ties": m["near_ties"],
             "reward_curve": [float(v) for v in m["reward_curve"]],
+            "reward_curve_index_rule": [float(v) for v in mi["reward_curve"]],
         }
     comms = comms or {}
     totals = comms.get("totals", {})
@@ -82,31 +132,37 @@ def build_report(
     for i, b in enumerate(boats):
         name = str(b.get("name", f"boat{i}"))
         c = per_comms.get(name, {})
-        out_boats.append(
-            {
-                "name": name,
-                "index": i,
-                "state": b.get("state"),
-                "reason": b.get("reason"),
-                "failed": bool(b.get("failed", False)),
-                "visited": visited[i],
-                "sampled_at": [float(t) for t in b.get("sampled_at", [])],
-                # the boat's sensor reading recorded with each sample (null: none); exports read it
-                "values": [None if v is None else float(v) for v in b.get("values", [])],
-                "discounted_reward": per_disc[i],
-                "total_reward": per_total[i],
-                "messages": int(c.get("sent_messages", 0)),
-                "bytes": int(c.get("sent_bytes", 0)),
-                "received_messages": int(c.get("received_messages", 0)),
-                "decisions": int(b.get("decisions", 0)),
-                # lookahead decisions the planner's wall-clock budget cut short: why a mission can differ from the
-                # core's for its seed (0 for the other methods)
-                "decisions_cut": int(b.get("decisions_cut", 0)),
-            }
-        )
+        entry = {
+            "name": name,
+            "index": i,
+            "state": b.get("state"),
+            "reason": b.get("reason"),
+            "failed": bool(b.get("failed", False)),
+            "visited": visited[i],
+            "sampled_at": [float(t) for t in b.get("sampled_at", [])],
+            # the credit clock: seconds since the fleet's common start at each sample (docs/REPORTS.md)
+            "fleet_time": times[i],
+            # the boat's sensor reading recorded with each sample (null: none); exports read it
+            "values": [None if v is None else float(v) for v in b.get("values", [])],
+            "discounted_reward": per_disc[i],
+            "discounted_reward_index_rule": per_disc_index[i],
+            "total_reward": per_total[i],
+            "messages": int(c.get("sent_messages", 0)),
+            "bytes": int(c.get("sent_bytes", 0)),
+            "received_messages": int(c.get("received_messages", 0)),
+            "decisions": int(b.get("decisions", 0)),
+            # lookahead decisions the planner's wall-clock budget cut short: why a mission can differ from the
+            # core's for its seed (0 for the other methods)
+            "decisions_cut": int(b.get("decisions_cut", 0)),
+        }
+        if b.get("missing"):
+            entry["missing"] = True  # no records of this boat were given (fleet_report)
+        out_boats.append(entry)
     report: dict[str, Any] = {
         "gamma": float(gamma),
         "grid_shape": [int(grid.shape[0]), int(grid.shape[1])],
+        "credit": {"headline": "mission_time", "clock": clock, "clock_tolerance_s": float(clock_tolerance),
+                   "index_rule": "discounted_reward_index_rule"},
         "boats": out_boats,
         "team": {
             **team,
@@ -118,21 +174,44 @@ def build_report(
         },
     }
     if truth is not None:
-        mt, _ = _evaluate(truth, visited, gamma)
-        t_disc = _by_boat(mt, nonempty, len(boats), "per_boat_discounted")
+        mt, _ = _evaluate(truth, visited, gamma, times, clock_tolerance)
+        mti, _ = _evaluate(truth, visited, gamma)
+        t_disc = _by_boat(mt, nonempty, n, "per_boat_discounted")
+        t_disc_index = _by_boat(mti, nonempty, n, "per_boat_discounted")
         for i in nonempty:
             out_boats[i]["truth_discounted_reward"] = t_disc[i]
+            out_boats[i]["truth_discounted_reward_index_rule"] = t_disc_index[i]
         report["truth"] = {
             **dict(truth_info or {}),
             "discounted_reward": mt["discounted_reward"] if mt is not None else 0.0,
-            "total_reward": mt["total_reward"] if mt is not None else 0.0,
+            "discounted_reward_index_rule": mti["discounted_reward"] if mti is not None else 0.0,
+            "total_reward": mti["total_reward"] if mti is not None else 0.0,
             "prior_discounted_reward": report["team"]["discounted_reward"],
             "prior_total_reward": report["team"]["total_reward"],
             "per_boat_discounted": t_disc,
+            "per_boat_discounted_index_rule": t_disc_index,
         }
     if extra:
         report.update(extra)
     return report
+
+
+def write_outputs(report: Mapping[str, Any], grid: Grid, out_dir: str | Path,
+                  log: Callable[[str], None] = print) -> None:
+    """report.json, then the two plots and, on a georeferenced grid, the GIS exports (samples.geojson/.csv,
+    paths.geojson/.kml); a plotting or export failure must not lose the report (a warning line instead)."""
+    write_report(report, out_dir)
+    try:
+        plot_report(grid, report, out_dir)
+    except Exception as exc:  # noqa: BLE001 - the report is already on disk
+        log(f"warning: plots not written: {exc}")
+    if grid.geo_origin is not None:
+        from ..core.exports import ExportError, write_exports
+
+        try:
+            write_exports(report, grid, out_dir)
+        except (ExportError, OSError) as exc:
+            log(f"warning: GIS exports not written: {exc}")
 
 
 def write_report(report: Mapping[str, Any], out_dir: str | Path) -> Path:
@@ -156,7 +235,8 @@ def _json_default(o: Any) -> Any:
 
 def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
     """paths.png (the raster + each boat's path, scale bar, north arrow) and rewards.png (cumulative discounted
-    reward vs sample index and mission time)."""
+    reward, credited by mission time, vs sample index and vs the fleet's mission time; the index rule's team curve
+    dashed where it differs)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -176,13 +256,18 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     if report.get("truth"):
         title += f", truth-score {report['truth']['discounted_reward']:.2f}"
     p1 = save_map(map_figure(grid, lines, title), out_dir / "paths.png")
-    # --- rewards
+    # --- rewards: the headline (mission-time credit) per boat and team, the index rule's team curve beside it
     visited = [b["visited"] for b in boats]
-    credits = sample_credits(grid, visited, gamma)
+    times = [b.get("fleet_time", b["sampled_at"]) for b in boats]
+    tol = float(report.get("credit", {}).get("clock_tolerance_s", CLOCK_TOLERANCE))
+    credits = sample_credits(grid, visited, gamma, times, tol)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
     curve = report["team"].get("reward_curve") or []
     if curve:
         a1.plot(np.arange(len(curve)), curve, "k-", lw=2, label="team")
+    index_curve = report["team"].get("reward_curve_index_rule") or []
+    if index_curve and index_curve != curve:
+        a1.plot(np.arange(len(index_curve)), index_curve, "k--", lw=1, label="team, index rule")
     for i, (b, cr) in enumerate(zip(boats, credits, strict=True)):
         if len(cr):
             a1.plot(np.arange(len(cr)), np.cumsum(cr), "-", color=colours(i % 10), lw=1, label=b["name"])
@@ -191,17 +276,16 @@ def plot_report(grid: Grid, report: Mapping[str, Any], out_dir: str | Path) -> l
     if a1.get_legend_handles_labels()[0]:
         a1.legend(fontsize=8)
     a1.grid(alpha=0.3)
-    times = [(float(t), float(c)) for b, cr in zip(boats, credits, strict=True)
-             for t, c in zip(b["sampled_at"], cr, strict=False)]
-    if times:
-        times.sort()
-        tt = np.array([t for t, _ in times])
-        a2.step(tt, np.cumsum([c for _, c in times]), "k-", where="post", lw=2, label="team")
-    for i, (b, cr) in enumerate(zip(boats, credits, strict=True)):
-        ts = np.asarray(b["sampled_at"][: len(cr)], dtype=float)
+    events = sorted((float(t), float(c)) for ts, cr in zip(times, credits, strict=True)
+                    for t, c in zip(ts, cr, strict=False))
+    if events:
+        tt = np.array([t for t, _ in events])
+        a2.step(tt, np.cumsum([c for _, c in events]), "k-", where="post", lw=2, label="team")
+    for i, (b, ts, cr) in enumerate(zip(boats, times, credits, strict=True)):
+        ts = np.asarray(ts[: len(cr)], dtype=float)
         if len(ts):
             a2.step(ts, np.cumsum(cr[: len(ts)]), "-", where="post", color=colours(i % 10), lw=1, label=b["name"])
-    a2.set_xlabel("mission time (s)")
+    a2.set_xlabel("mission time since the fleet's start (s)")
     a2.set_ylabel("cumulative discounted reward")
     a2.grid(alpha=0.3)
     if a2.get_legend_handles_labels()[0]:
@@ -224,8 +308,12 @@ def summary_line(report: Mapping[str, Any], prog: str = "fleet_mission") -> str:
     truth_s = (f", truth-score reward {truth['discounted_reward']:.3f} (total {truth['total_reward']:.3f})"
                if truth else "")
     prior = "prior-score" if truth else "team discounted"
+    index = team.get("discounted_reward_index_rule")
+    index_s = (f", index rule {index:.3f}" if isinstance(index, float) and index != team["discounted_reward"]
+               else "")
     return (
         f"{prog} {state}: {len(steps)} boats, steps {steps}, {prior} reward "
-        f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}){truth_s}, overlap {team['overlap']:.3f}, "
+        f"{team['discounted_reward']:.3f} (total {team['total_reward']:.3f}{index_s}){truth_s}, "
+        f"overlap {team['overlap']:.3f}, "
         f"{team['messages']} messages / {team['bytes']} bytes{wall_s}"
     )

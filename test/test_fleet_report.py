@@ -50,9 +50,9 @@ def _merge(*dirs: Path, config: Path, tolerance: float = 3.0) -> dict:
     from asv_sampling.fleet.placement import load_field
 
     records = read_records(dirs)
-    fleet = fleet_description(dirs, config)
+    fleet, fleet_id = fleet_description(dirs, config)
     grid = load_field(fleet)
-    check_one_fleet(records, fleet, grid, config)
+    check_one_fleet(records, fleet, grid, fleet_id)
     return merge_report(fleet, grid, records, clock_tolerance=tolerance)
 
 
@@ -272,7 +272,7 @@ def test_mixed_fleets_and_bad_records_are_refused_naming_file_field_value(tmp_pa
     j0, j1 = tmp_path / "b0" / "journal" / "boat0.journal", tmp_path / "b1" / "journal" / "boat1.journal"
     assert f"{j1}: header field 'fleet_id' is 'bbbb' but 'aaaa' in {j0}: records of different fleets" \
         in refused("b0", "b1")
-    assert f"header field 'fleet_id' is 'aaaa' but the fleet file {cfg} is '{fleet_id_of(cfg)}'" \
+    assert f"header field 'fleet_id' is 'aaaa' but the fleet file ({cfg}) is '{fleet_id_of(cfg)}'" \
         in refused("b0")
     _journal(tmp_path / "c0", 0, a)
     assert "s1/journal/boat1.journal: header field 'seed' is 9 but 3 in" in refused("c0", "s1")
@@ -288,6 +288,42 @@ def test_mixed_fleets_and_bad_records_are_refused_naming_file_field_value(tmp_pa
     assert rep["boats"][1]["visited"] == [list(c) for c in b] and not rep["complete"]  # horizon 4 not reached
     assert rep["end_reason"] == "not finished: boat0, boat1"
     assert rep["failures"]["boat1"] == "stopped: the journal ends after 1 of 4 steps"
+
+
+def test_a_boats_status_history_and_summary_give_its_state_and_radio_counters(tmp_path):
+    """status.jsonl's last complete line (a torn one after it is skipped) gives state, reason and decisions;
+    report_boat.json's radio counters give messages, bytes and deliveries; fleet.json describes the fleet."""
+    from asv_sampling.fleet.loading import load_fleet
+
+    fleet = load_fleet(_fleet_file(tmp_path))
+    folders = [tmp_path / "b0", tmp_path / "b1"]
+    _journal(folders[0], 0, [(5, 0), (5, 1)])
+    _journal(folders[1], 1, [(7, 3), (6, 3), (5, 3), (4, 3), (3, 3)])
+    for f in folders:
+        (f / "fleet.json").write_text(json.dumps(fleet.to_dict()))
+    lines = [{"wall": T0, "status": {"state": "running", "decisions": 0}},
+             {"wall": T0 + 9, "status": {"state": "failed", "reason": "autopilot link lost", "decisions": 7,
+                                        "decisions_cut": 2}}]
+    (folders[0] / "status.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines) + '{"wall": 1, "sta')
+    (folders[1] / "report_boat.json").write_text(json.dumps({"state": "done", "reason": "horizon reached", "radio": {
+        "sent_messages": 5, "sent_bytes": 420, "heard_messages": 9, "heard_bytes": 700}}))
+    rep = _merge(*folders, config=None)
+    b0, b1 = rep["boats"]
+    assert (b0["state"], b0["reason"], b0["failed"], b0["decisions"], b0["decisions_cut"]) == (
+        "failed", "autopilot link lost", True, 7, 2)
+    assert rep["failures"] == {"boat0": "failed: autopilot link lost"} and not rep["complete"]
+    assert (b1["state"], b1["messages"], b1["bytes"], b1["received_messages"]) == ("done", 5, 420, 9)
+    assert (b0["messages"], b0["bytes"]) == (0, 0)  # no report_boat.json: its journaled broadcasts (none)
+    assert (rep["team"]["messages"], rep["team"]["bytes"], rep["team"]["deliveries"]) == (5, 420, 9)
+    assert rep["records"]["boat0"]["status"] and rep["records"]["boat1"]["report_boat"]
+    # fleet.json files that disagree: records of different fleets
+    doc = fleet.to_dict()
+    doc["seed"] = 4
+    (folders[1] / "fleet.json").write_text(json.dumps(doc))
+    from asv_sampling.fleet.merge import MergeError
+
+    with pytest.raises(MergeError, match=r"b1/fleet.json: field 'seed' is 4 but 3 in .*b0/fleet.json"):
+        _merge(*folders, config=None)
 
 
 def test_console_script_help_without_ros():

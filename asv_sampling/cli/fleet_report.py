@@ -59,9 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         if (out / "report.json").exists():
             raise MergeError(f"--out {out}: already holds a report.json; choose a new folder")
         records = read_records(args.dirs, log=warn)
-        fleet = fleet_description(args.dirs, args.config)
+        fleet, fleet_id = fleet_description(args.dirs, args.config)
         grid = load_field(fleet)
-        check_one_fleet(records, fleet, grid, args.config)
+        check_one_fleet(records, fleet, grid, fleet_id)
         report = merge_report(fleet, grid, records, clock_tolerance=args.clock_tolerance)
         out.mkdir(parents=True, exist_ok=True)
         write_outputs(report, grid, out, log=warn)

@@ -9,9 +9,10 @@ sample in its crash-safe journal (``core/journal.py``) before it acts on it. Eac
 What is read from where:
 - samples (cell, ``mission_time`` -> ``sampled_at``, value, ``wall``), decisions: the journal, the authority (a
   torn last line after a crash is dropped; a resumed journal is one continuous path);
-- state, reason, decisions cut short: the last line of ``status.jsonl`` when present (else from the journal: done
-  when it holds the horizon's samples);
-- radio counters: ``report_boat.json`` when present (else the journal's own broadcasts; bytes and deliveries 0);
+- state, reason, decisions cut short: the last line of ``status.jsonl`` when present, else ``report_boat.json``,
+  else the journal (done when it holds the horizon's samples);
+- radio counters: ``report_boat.json``'s ``radio`` (the boat's fleet link counters) when present, else the
+  journal's own broadcasts (bytes and deliveries unknown: 0);
 - the field, roster, seed, gamma, horizon, truth: the fleet description (``--config`` or the folders' fleet.json).
 
 Refused with a :class:`MergeError` naming file, field and value: a folder without a journal, a corrupt journal,
@@ -152,13 +153,14 @@ def _summary(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) else None
 
 
-def fleet_description(folders: Sequence[str | Path], config: str | Path | None) -> FleetConfig:
-    """The fleet the records belong to: ``config`` (the fleet file every boat carries) or the folders' fleet.json
-    (the fleet as resolved by the bring-up); fleet.json files that disagree are a mixed fleet."""
+def fleet_description(folders: Sequence[str | Path], config: str | Path | None) -> tuple[FleetConfig, str]:
+    """The fleet the records belong to and its identity ('' unknown): ``config`` (the fleet file every boat
+    carries) or the folders' fleet.json (the fleet as resolved by the bring-up, with the fleet file's
+    ``fleet_id``); fleet.json files that disagree are a mixed fleet."""
     from .loading import fleet_from_dict, load_fleet
 
     if config is not None:
-        return load_fleet(config)
+        return load_fleet(config), fleet_id_of(config)
     found = [(Path(f) / "fleet.json") for f in folders if (Path(f) / "fleet.json").exists()]
     if not found:
         raise MergeError("no fleet description: none of the folders holds fleet.json; pass --config FLEET.yaml "
@@ -173,7 +175,7 @@ def fleet_description(folders: Sequence[str | Path], config: str | Path | None) 
             raise MergeError(f"{p}: not a fleet description (a JSON object), got {type(doc).__name__}")
         docs.append(doc)
     for p, doc in zip(found[1:], docs[1:], strict=True):
-        for key in ("field", "seed", "gamma", "horizon", "geo_origin", "truth"):
+        for key in ("fleet_id", "field", "seed", "gamma", "horizon", "geo_origin", "truth"):
             if doc.get(key) != docs[0].get(key):
                 raise MergeError(f"{p}: field {key!r} is {doc.get(key)!r} but {docs[0].get(key)!r} in {found[0]}: "
                                  "records of different fleets")
@@ -181,9 +183,10 @@ def fleet_description(folders: Sequence[str | Path], config: str | Path | None) 
             raise MergeError(f"{p}: field 'boats' (the roster) is {_roster(doc)} but {_roster(docs[0])} in "
                              f"{found[0]}: records of different fleets")
     doc = dict(docs[0])
+    fleet_id = str(doc.pop("fleet_id", "") or "")  # the fleet file's identity, not a fleet file field
     doc["boats"] = [{k: v for k, v in b.items() if k != "index"} for b in doc.get("boats", []) if isinstance(b, dict)]
     try:
-        return fleet_from_dict(doc, src=str(found[0]), src_dir=found[0].parent)
+        return fleet_from_dict(doc, src=str(found[0]), src_dir=found[0].parent), fleet_id
     except FleetConfigError as exc:
         raise MergeError(f"{exc} (pass --config FLEET.yaml if the fleet was resolved on another computer)") from None
 
@@ -200,10 +203,9 @@ def fleet_id_of(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def check_one_fleet(records: Sequence[BoatRecords], fleet: FleetConfig, grid: Any,
-                    config: str | Path | None = None) -> None:
-    """Every journal is of this fleet and of one mission: fleet_id, seed, grid shape, time scale, roster, and
-    every journaled cell a navigable cell of the fleet's field."""
+def check_one_fleet(records: Sequence[BoatRecords], fleet: FleetConfig, grid: Any, fleet_id: str = "") -> None:
+    """Every journal is of this fleet (``fleet_id``: its identity, '' unknown) and of one mission: fleet_id, seed,
+    grid shape, time scale, roster, and every journaled cell a navigable cell of the fleet's field."""
     grid_shape = tuple(grid.shape)
     first: dict[str, tuple[Any, Path]] = {}
     for r in records:  # one mission: the journals agree with each other (older journals lack some fields)
@@ -215,13 +217,12 @@ def check_one_fleet(records: Sequence[BoatRecords], fleet: FleetConfig, grid: An
                 raise MergeError(f"{r.journal}: header field {key!r} is {value!r} but {first[key][0]!r} in "
                                  f"{first[key][1]}: records of different fleets")
             first.setdefault(key, (value, r.journal))
-    want_id = fleet_id_of(config) if config is not None else ""
     roster = [b.name for b in fleet.boats]
     for r in records:  # ... and with the fleet description
         h, path = r.state.header, r.journal
-        if want_id and h.get("fleet_id") and h["fleet_id"] != want_id:
+        if fleet_id and h.get("fleet_id") and h["fleet_id"] != fleet_id:
             raise MergeError(f"{path}: header field 'fleet_id' is {h['fleet_id']!r} but the fleet file "
-                             f"{config} is {want_id!r}: records of another fleet file (or an edited one)")
+                             f"({fleet.source}) is {fleet_id!r}: records of another fleet file (or an edited one)")
         if h.get("seed") != fleet.seed:
             raise MergeError(f"{path}: header field 'seed' is {h.get('seed')!r} but the fleet's seed is "
                              f"{fleet.seed} ({fleet.source}): records of another mission")
@@ -285,7 +286,7 @@ def _scale(r: BoatRecords) -> float:
 def boat_entry(r: BoatRecords, fleet: FleetConfig, times: list[float]) -> dict[str, Any]:
     """What :func:`~.report.build_report` takes for one boat, from its records."""
     samples = r.state.samples
-    st = r.status or {}
+    st = r.status or r.summary or {}
     done = len(samples) >= fleet.horizon + 1
     state = st.get("state") or ("done" if done else "stopped")
     reason = st.get("reason") or ("horizon reached" if done else
@@ -305,15 +306,16 @@ def boat_entry(r: BoatRecords, fleet: FleetConfig, times: list[float]) -> dict[s
 
 
 def radio_counters(records: Sequence[BoatRecords]) -> dict[str, Any]:
-    """The comms dict :func:`~.report.build_report` takes: ``report_boat.json``'s counters (``messages_sent``,
-    ``bytes_sent``, ``messages_heard``) where a boat wrote them, else its journaled broadcasts (own visit messages
-    published; bytes and deliveries unknown: 0)."""
+    """The comms dict :func:`~.report.build_report` takes: the boat's fleet link counters (``report_boat.json``
+    ``radio``: ``sent_messages``, ``sent_bytes``, ``heard_messages``, repeats included) where it wrote them, else
+    its journaled broadcasts (own visit messages published; bytes and deliveries unknown: 0)."""
     boats, totals = {}, {"sent_messages": 0, "sent_bytes": 0, "received_messages": 0}
     for r in records:
-        radio = (r.summary or {}).get("radio") or r.summary or {}
-        c = {"sent_messages": _count(radio.get("messages_sent"), r.state.broadcasts),
-             "sent_bytes": _count(radio.get("bytes_sent"), 0),
-             "received_messages": _count(radio.get("messages_heard"), 0)}
+        radio = (r.summary or {}).get("radio")
+        radio = radio if isinstance(radio, dict) else {}
+        c = {"sent_messages": _count(radio.get("sent_messages"), r.state.broadcasts),
+             "sent_bytes": _count(radio.get("sent_bytes"), 0),
+             "received_messages": _count(radio.get("heard_messages"), 0)}
         boats[r.name] = c
         for k in totals:
             totals[k] += c[k]

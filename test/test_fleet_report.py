@@ -89,15 +89,24 @@ def test_merging_a_fleet_missions_journals_gives_its_report(ros_env, tmp_path, g
         assert (tmp_path / "merged" / f).read_bytes() == (mission / f).read_bytes(), f
     assert (tmp_path / "merged" / "paths.png").stat().st_size > 1000
     assert (tmp_path / "merged" / "rewards.png").stat().st_size > 1000
-    # the headline: credit by the journals' clock (one /clock here), checked against the core
+    # the headline: credit by the journals' clock, checked against the core
     states = [read_journal(mission / "journal" / f"boat{i}.journal")[0] for i in range(3)]
-    t0 = min(s.samples[0].t for s in states)
     paths = [np.array([x.cell for x in s.samples]) for s in states]
-    by_time = evaluate_paths_by_time(grid, paths, [[x.t - t0 for x in s.samples] for s in states], 0.99,
-                                     tolerance=got["credit"]["clock_tolerance_s"])
-    assert got["credit"]["clock"] == "ros_time" and got["team"]["discounted_reward"] == by_time["discounted_reward"]
+    if got["credit"]["clock"] == "wall":  # journals with wall times: the boats' UTC clocks, scaled
+        start = min(s.header.get("start_wall", s.samples[0].wall) for s in states)
+        times = [[(x.wall - start) * s.header.get("time_scale", 1.0) for x in s.samples] for s in states]
+    else:  # journals without: the samples' ROS time, one /clock here
+        assert got["credit"]["clock"] == "ros_time"
+        t0 = min(s.samples[0].t for s in states)
+        times = [[x.t - t0 for x in s.samples] for s in states]
+    for b, ts in zip(got["boats"], times, strict=True):
+        assert b["fleet_time"] == pytest.approx(ts, abs=1e-9), b["name"]
+    by_time = evaluate_paths_by_time(grid, paths, times, 0.99, tolerance=got["credit"]["clock_tolerance_s"])
+    assert got["team"]["discounted_reward"] == pytest.approx(by_time["discounted_reward"], rel=1e-12)
     assert got["team"]["discounted_reward_index_rule"] == evaluate_paths(grid, paths, 0.99)["discounted_reward"]
-    assert got["team"]["near_ties"] >= 1  # the dock: every boat's start cell at t = 0, boat0 takes it
+    for rep in (got, want):  # never above the index rule; fleet_mission's clock is each boat's sampled_at
+        assert rep["team"]["discounted_reward"] <= rep["team"]["discounted_reward_index_rule"] + 1e-12
+    assert want["credit"]["clock"] == "sampled_at"
 
     # one folder per boat, as each boat's own computer writes it: the same report
     for i in range(3):

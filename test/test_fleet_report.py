@@ -264,6 +264,8 @@ def test_mixed_fleets_and_bad_records_are_refused_naming_file_field_value(tmp_pa
     _journal(tmp_path / "d0", 0, b)
     _journal(tmp_path / "back", 1, b, [T0 + 5, T0 + 4])
     (tmp_path / "empty").mkdir()
+    (tmp_path / "unborn" / "journal").mkdir(parents=True)
+    (tmp_path / "unborn" / "journal" / "boat1.journal").write_bytes(b'{"kind":"header","for')  # killed creating it
     bad = _journal(tmp_path / "corrupt", 1, b + [(5, 3)])
     lines = bad.read_text().splitlines(keepends=True)
     bad.write_text("".join(lines[:2] + ["{not json\n"] + lines[3:]))
@@ -291,6 +293,8 @@ def test_mixed_fleets_and_bad_records_are_refused_naming_file_field_value(tmp_pa
     assert f"{tmp_path / 'empty'}: no journal: expected" in refused("c0", "empty")
     assert "corrupt/journal/boat1.journal: line 3 is not valid JSON (journal corrupt)" in refused("c0", "corrupt")
     assert "given twice" in refused("c0", "c0")
+    assert "unborn/journal/boat1.journal: the journal is empty (its header was never committed" in refused("unborn")
+    assert "nowhere: not a folder of boat records" in refused("c0", "nowhere")
     assert "no fleet description: none of the folders holds fleet.json; pass --config" in refused("c0", config=None)
     # a torn last line is what a crash leaves: not an error, the torn record is not a sample
     rep = _merge(tmp_path / "c0", tmp_path / "torn", config=cfg)

@@ -87,7 +87,7 @@ def read_records(folders: Sequence[str | Path], log: Callable[[str], None] = pri
             if real in seen:
                 raise MergeError(f"{path}: given twice (also as {seen[real]})")
             seen[real] = path
-            rec = _read_one(folder, path, log)
+            rec = _read_one(folder, path, len(journals) == 1, log)
             if rec.index in out:
                 raise MergeError(f"{path}: field 'boat': boat index {rec.index} ({rec.name}) already comes from "
                                  f"{out[rec.index].journal}: one boat's records twice?")
@@ -95,23 +95,21 @@ def read_records(folders: Sequence[str | Path], log: Callable[[str], None] = pri
     return [out[i] for i in sorted(out)]
 
 
-def _read_one(folder: Path, path: Path, log: Callable[[str], None]) -> BoatRecords:
+def _read_one(folder: Path, path: Path, alone: bool, log: Callable[[str], None]) -> BoatRecords:
+    """One journal; the folder's status.jsonl and report_boat.json only when it is the folder's one boat."""
     try:
         state, _ = read_journal(path)
     except JournalError as exc:
         raise MergeError(str(exc)) from None
     if state is None:
-        raise MergeError(f"{path}: the journal is empty (not even its header was written): that boat never started")
+        raise MergeError(f"{path}: the journal is empty (its header was never committed: the planner stopped as it "
+                         "created it, before the boat's first sample)")
     boat = state.header.get("boat")
     if isinstance(boat, bool) or not isinstance(boat, int) or boat < 0:
         raise MergeError(f"{path}: header field 'boat' must be a boat index (0, 1, ...), got {boat!r}")
-    status = _last_status(folder / "status.jsonl", log) if len(_journals(folder)) == 1 else None
-    summary = _summary(folder / "report_boat.json", log) if len(_journals(folder)) == 1 else None
+    status = _last_status(folder / "status.jsonl", log) if alone else None
+    summary = _summary(folder / "report_boat.json", log) if alone else None
     return BoatRecords(folder, path, state, status, summary)
-
-
-def _journals(folder: Path) -> list[Path]:
-    return list(folder.glob(JOURNAL_GLOB))
 
 
 def _last_status(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:

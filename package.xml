@@ -40,6 +40,7 @@
   <exec_depend>python3-shapely</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
   <exec_depend>python3-cryptography</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-pymavlink-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 

@@ -180,13 +180,19 @@ def fleet_description(folders: Sequence[str | Path], config: str | Path | None) 
         if _roster(doc) != _roster(docs[0]):
             raise MergeError(f"{p}: field 'boats' (the roster) is {_roster(doc)} but {_roster(docs[0])} in "
                              f"{found[0]}: records of different fleets")
-    doc = dict(docs[0])
-    fleet_id = str(doc.pop("fleet_id", "") or "")  # the fleet file's identity, not a fleet file field
-    doc["boats"] = [{k: v for k, v in b.items() if k != "index"} for b in doc.get("boats", []) if isinstance(b, dict)]
+    fleet_id = str(docs[0].get("fleet_id") or "")  # the fleet file's identity, not a fleet file field
+    # only what a report reads: the radio, autopilot and bring-up sections are not re-validated on this computer
+    doc = {k: v for k, v in docs[0].items() if k in _REPORT_KEYS}
+    doc["boats"] = [{k: v for k, v in b.items() if k in ("name", "start")} for b in doc.get("boats", [])
+                    if isinstance(b, dict)]
     try:
         return fleet_from_dict(doc, src=str(found[0]), src_dir=found[0].parent), fleet_id
     except FleetConfigError as exc:
         raise MergeError(f"{exc} (pass --config FLEET.yaml if the fleet was resolved on another computer)") from None
+
+
+_REPORT_KEYS = ("field", "field_options", "geo_origin", "horizon", "seed", "gamma", "comms", "planner", "truth",
+                "boats")
 
 
 def _roster(doc: dict[str, Any]) -> list[Any]:

@@ -312,8 +312,8 @@ def test_a_boats_status_history_and_summary_give_its_state_and_radio_counters(tm
     folders = [tmp_path / "b0", tmp_path / "b1"]
     _journal(folders[0], 0, [(5, 0), (5, 1)])
     _journal(folders[1], 1, [(7, 3), (6, 3), (5, 3), (4, 3), (3, 3)])
-    for f in folders:
-        (f / "fleet.json").write_text(json.dumps(fleet.to_dict()))
+    for f in folders:  # as a bring-up resolves it, with sections a report does not read (another computer's radio)
+        (f / "fleet.json").write_text(json.dumps({**fleet.to_dict(), "network": {"local_domains": {"boat0": 3}}}))
     lines = [{"wall": T0, "status": {"state": "running", "decisions": 0}},
              {"wall": T0 + 9, "status": {"state": "failed", "reason": "autopilot link lost", "decisions": 7,
                                         "decisions_cut": 2}}]

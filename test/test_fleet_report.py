@@ -65,7 +65,7 @@ def test_merging_a_fleet_missions_journals_gives_its_report(ros_env, tmp_path, g
     mission = tmp_path / "mission"
     r = subprocess.run([sys.executable, "-m", "asv_sampling.cli.fleet_mission", "--config", str(cfg), "--boats", "3",
                         "--horizon", "10", "--seed", "4", "--start", "same", "--comm-range", "0.3",
-                        "--comm-period", "4", "--no-bag", "--out", str(mission)],
+                        "--comm-period", "4", "--out", str(mission)],
                        env=ros_env, cwd=tmp_path, capture_output=True, text=True, timeout=200)
     assert r.returncode == 0, r.stdout + r.stderr
     want = json.loads((mission / "report.json").read_text())
@@ -83,8 +83,9 @@ def test_merging_a_fleet_missions_journals_gives_its_report(ros_env, tmp_path, g
         assert got["team"][key] == want["team"][key], key
     for key in ("discounted_reward_index_rule", "total_reward", "per_boat_discounted_index_rule", "field", "seed"):
         assert got["truth"][key] == want["truth"][key], key
-    for key in ("starts", "seed", "horizon", "method", "gamma", "grid_shape"):
-        assert got[key] == want[key], key
+    for key in ("starts", "seed", "horizon", "method", "gamma", "grid_shape", "bag_messages"):
+        assert got[key] == want[key], key  # bag_messages: the mission's one bag, referenced once for its 3 boats
+    assert got["records"]["boat2"]["bags"] == [{"path": str(mission / "bag"), "messages": want["bag_messages"]}]
     for f in EXPORTS:  # the GIS files are byte for byte fleet_mission's
         assert (tmp_path / "merged" / f).read_bytes() == (mission / f).read_bytes(), f
     assert (tmp_path / "merged" / "paths.png").stat().st_size > 1000
@@ -115,7 +116,7 @@ def test_merging_a_fleet_missions_journals_gives_its_report(ros_env, tmp_path, g
         shutil.copy(mission / "fleet.json", tmp_path / f"boat{i}")
     code, per_boat = _run_report(*(tmp_path / f"boat{i}" for i in range(3)), "--out", tmp_path / "per_boat")
     assert code == 0
-    assert {**per_boat, "records": None} == {**got, "records": None}
+    assert {**per_boat, "records": None, "bag_messages": None} == {**got, "records": None, "bag_messages": None}
     assert per_boat["records"]["boat1"]["journal"] == str(tmp_path / "boat1" / "journal" / "boat1.journal")
 
     # a subset: boat1's records never came back; it is reported missing, the others are scored as they are
@@ -186,7 +187,8 @@ def test_mission_time_credit_differs_from_the_index_rule_when_a_boat_started_lat
     assert [b["discounted_reward"] for b in rep["boats"]] == by_time["per_boat_discounted"]
     assert [b["discounted_reward_index_rule"] for b in rep["boats"]] == by_index["per_boat_discounted"]
     assert rep["credit"] == {"headline": "mission_time", "clock": "wall", "clock_tolerance_s": 3.0,
-                             "index_rule": "discounted_reward_index_rule"}
+                             "index_rule": "discounted_reward_index_rule", "clock_tolerance_clock_s": 3.0,
+                             "time_scale": 1.0}
     assert rep["boats"][1]["fleet_time"] == [60.0 + 2.5 * k for k in range(5)]
     assert rep["boats"][1]["sampled_at"] == [float(k) for k in range(5)]  # its own mission time, as fleet_mission
     assert rep["fleet_id"] == fid and rep["fleet_start_utc"] == "2026-09-21T14:13:20.000Z"
@@ -198,14 +200,23 @@ def test_mission_time_credit_differs_from_the_index_rule_when_a_boat_started_lat
 
 
 def test_a_rehearsals_wall_clock_is_scaled_to_mission_seconds(tmp_path, grid):
+    """x20: boat1's clock 3 s later is 60 mission seconds later; the clock tolerance (seconds of the boats'
+    clocks, their offsets) is scaled alike, so those 3 s cannot decide who was first at (5, 3): the index rule."""
     cfg = _fleet_file(tmp_path)
     a = [(5, 0), (5, 1), (5, 2), (5, 3), (5, 4)]
     b = [(7, 3), (6, 3), (5, 3), (4, 3), (3, 3)]
     _journal(tmp_path / "b0", 0, a, [T0 + 0.125 * k for k in range(5)], time_scale=20.0)
     _journal(tmp_path / "b1", 1, b, [T0 + 3.0 + 0.125 * k for k in range(5)], time_scale=20.0)
-    rep = _merge(tmp_path / "b0", tmp_path / "b1", config=cfg)
+    rep = _merge(tmp_path / "b0", tmp_path / "b1", config=cfg, tolerance=3.5)
     assert rep["boats"][1]["fleet_time"] == pytest.approx([60.0 + 2.5 * k for k in range(5)])
     assert rep["boats"][1]["sampled_at"] == [float(k) for k in range(5)] and rep["credit"]["clock"] == "wall"
+    assert (rep["credit"]["clock_tolerance_s"], rep["credit"]["time_scale"]) == (70.0, 20.0)
+    assert rep["team"]["near_ties"] == 1
+    assert rep["team"]["discounted_reward"] == evaluate_paths(grid, [np.array(a), np.array(b)], 0.99)[
+        "discounted_reward"]
+    tight = _merge(tmp_path / "b0", tmp_path / "b1", config=cfg, tolerance=0.5)  # 10 mission s: boat0 first
+    assert tight["team"]["near_ties"] == 0
+    assert tight["team"]["discounted_reward"] < rep["team"]["discounted_reward"]
 
 
 def test_a_crash_resumed_journal_merges_to_one_continuous_path(tmp_path, grid):
@@ -337,6 +348,59 @@ def test_a_boats_status_history_and_summary_give_its_state_and_radio_counters(tm
 
     with pytest.raises(MergeError, match=r"b1/fleet.json: field 'seed' is 4 but 3 in .*b0/fleet.json"):
         _merge(*folders, config=None)
+
+
+def _bag(folder: Path, topic: str, n: int, close: bool = True) -> None:
+    """A real rosbag2 bag (MCAP) of ``n`` String messages, as the boat recorder writes it; unclosed: killed."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from asv_sampling.fleet.bag import BagWriter
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = BagWriter(folder).open()
+    bag.add_topic(topic, "std_msgs/msg/String")
+    for k in range(n):
+        bag.write(topic, k, store.serialize_cdr(store.types["std_msgs/msg/String"](data="{}"), "std_msgs/msg/String"))
+    if close:
+        bag.close()
+
+
+def test_the_bring_ups_records_as_it_writes_them(tmp_path, capsys):
+    """The layout the per-boat bring-up writes (docs/DEPLOY.md "Boat records"): boat0 aborted by the shore (its
+    planner held: 'paused'; report_boat.json's end_reason says why), restarted once (bag/0 closed, bag/1 cut short);
+    boat1 killed before its summary (radio.json's counters); the shore's folder is given too and skipped."""
+    cfg = _fleet_file(tmp_path)
+    fid = fleet_id_of(cfg)
+    b0, b1, shore = tmp_path / "boat0", tmp_path / "boat1", tmp_path / "shore"
+    _journal(b0, 0, [(5, 0), (5, 1), (5, 2)], [T0, T0 + 2.5, T0 + 5.0], fleet_id=fid)
+    _journal(b1, 1, [(7, 3), (6, 3), (5, 3), (4, 3), (3, 3)], [T0 + 1.0 + 2.5 * k for k in range(5)], fleet_id=fid)
+    counters = {"sent_messages": 8, "sent_bytes": 340, "repeats": 4, "heard_messages": 15, "heard_bytes": 628,
+                "passed": 4, "own": 7, "duplicate": 4, "out_of_range": 0, "unknown_sender": 0, "junk": 0}
+    (b0 / "status.jsonl").write_text(json.dumps({"wall": T0 + 6, "status": {"state": "paused", "decisions": 2}}) + "\n")
+    (b0 / "report_boat.json").write_text(json.dumps({"state": "paused", "end_reason": "aborted", "radio": counters}))
+    (b1 / "radio.json").write_text(json.dumps({**counters, "sent_messages": 3, "passed": 2, "duplicate": 0}))
+    _bag(b0 / "bag" / "0", "/boat0/pose", 5)
+    _bag(b0 / "bag" / "1", "/boat0/pose", 2, close=False)
+    _bag(b1 / "bag" / "0", "/boat1/pose", 7)
+    shore.mkdir()
+    (shore / "shore_report.json").write_text("{}")
+
+    code, rep = _run_report(b0, b1, shore, "--out", tmp_path / "out", "--config", cfg)
+    err = capsys.readouterr().err
+    assert code == 1 and f"{shore}: a shore station's records (shore_report.json): not needed" in err
+    boat0, boat1 = rep["boats"]
+    assert (boat0["state"], boat0["reason"]) == ("aborted", "aborted by the shore after 2 of 4 steps")
+    assert rep["failures"]["boat0"] == "aborted: aborted by the shore after 2 of 4 steps"
+    assert (boat0["messages"], boat0["bytes"], boat0["received_messages"]) == (8, 340, 8)  # passed + duplicate
+    assert (boat1["messages"], boat1["received_messages"]) == (3, 2) and boat1["state"] == "done"
+    assert rep["records"]["boat1"]["radio"] and not rep["records"]["boat1"]["report_boat"]
+    assert rep["records"]["boat0"]["bags"] == [{"path": str(b0 / "bag" / "0"), "messages": {"/boat0/pose": 5}},
+                                               {"path": str(b0 / "bag" / "1"), "messages": None}]
+    assert rep["bag_messages"] == {"/boat0/pose": 5, "/boat1/pose": 7}
+    assert set(rep["records"]) == {"boat0", "boat1"}
+    # the shore's folder alone holds no boat's records
+    code, _ = _run_report(shore, "--out", tmp_path / "shore_only", "--config", cfg)
+    assert code == 2 and "no boat's records among" in capsys.readouterr().err
 
 
 def test_console_script_help_without_ros():

@@ -36,8 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the fleet file the boats carried (default: the folders' fleet.json); its identity must "
                         "match the journals' fleet_id")
     p.add_argument("--clock-tolerance", type=float, default=CLOCK_TOLERANCE, metavar="S",
-                   help="mission seconds within which two boats' samples of a cell count as simultaneous (the "
-                        "boats' clock offsets): those go by the sample-index rule (default %(default)g)")
+                   help="seconds of the boats' clocks (their offsets) within which two boats' samples of a cell "
+                        "count as simultaneous: those go by the sample-index rule; a rehearsal sped up by "
+                        "time_scale multiplies it into mission seconds (default %(default)g)")
     return p
 
 
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         if (out / "report.json").exists():
             raise MergeError(f"--out {out}: already holds a report.json; choose a new folder")
         records = read_records(args.dirs, log=warn)
-        fleet, fleet_id = fleet_description(args.dirs, args.config)
+        fleet, fleet_id = fleet_description(list(dict.fromkeys(r.folder for r in records)), args.config)
         grid = load_field(fleet)
         check_one_fleet(records, fleet, grid, fleet_id)
         report = merge_report(fleet, grid, records, clock_tolerance=args.clock_tolerance)

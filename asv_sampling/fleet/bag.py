@@ -62,6 +62,18 @@ class BagWriter:
             self._writer.close()
 
 
+def bag_message_counts(path: str | Path) -> dict[str, int] | None:
+    """Messages per topic of a closed bag (its metadata), None for one that cannot be read: a bag whose writer was
+    killed has no metadata yet (``ros2 bag reindex`` rebuilds it)."""
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    try:
+        with Reader(Path(path)) as reader:
+            return {topic: int(info.msgcount) for topic, info in sorted(reader.topics.items())}
+    except (ReaderError, OSError, ValueError):
+        return None
+
+
 def read_bag(path: str | Path) -> dict[str, list[tuple[int, object]]]:
     """Every message of a bag, deserialized, by topic: for tests and quick inspection."""
     from rosbags.rosbag2 import Reader

@@ -10,10 +10,15 @@ What is read from where:
 - samples (cell, ``mission_time`` -> ``sampled_at``, value, ``wall``), decisions: the journal, the authority (a
   torn last line after a crash is dropped; a resumed journal is one continuous path);
 - state, reason, decisions cut short: the last line of ``status.jsonl`` when present, else ``report_boat.json``,
-  else the journal (done when it holds the horizon's samples);
-- radio counters: ``report_boat.json``'s ``radio`` (the boat's fleet link counters) when present, else the
+  else the journal (done when it holds the horizon's samples); a mission the boat recorder ended otherwise
+  (``report_boat.json``'s ``end_reason``: aborted, time_limit, interrupted) is in that state;
+- radio counters: ``report_boat.json``'s ``radio`` (the boat's fleet link counters) when present, else
+  ``radio.json`` (the same counters, rewritten during the mission: a boat killed before its summary), else the
   journal's own broadcasts (bytes and deliveries unknown: 0);
+- bags: ``bag/`` or ``bag/<k>/``, referenced with their messages per topic (not copied);
 - the field, roster, seed, gamma, horizon, truth: the fleet description (``--config`` or the folders' fleet.json).
+
+A shore station's folder (``shore_report.json``, no journal) is skipped with a note: the shore heard only part.
 
 Refused with a :class:`MergeError` naming file, field and value: a folder without a journal, a corrupt journal,
 two records of one boat, records of different fleets (fleet_id, seed, grid shape, time scale, or a boat name not
@@ -25,15 +30,17 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..core.journal import JournalError, JournalState, read_journal
+from .bag import bag_message_counts
 from .model import FleetConfig, FleetConfigError
 
 JOURNAL_GLOB = "journal/*.journal"
+SHORE_REPORT = "shore_report.json"  # what marks a shore station's folder (fleet_mission --shore): not read
 
 
 class MergeError(ValueError):
@@ -49,6 +56,7 @@ class BoatRecords:
     state: JournalState
     status: dict[str, Any] | None = None  # the last planner status of status.jsonl (None: no such file)
     summary: dict[str, Any] | None = None  # report_boat.json (None: none)
+    radio: dict[str, Any] | None = None  # the fleet link counters: report_boat.json's, else radio.json's
 
     @property
     def index(self) -> int:
@@ -59,7 +67,8 @@ class BoatRecords:
         return str(self.state.header.get("name", f"boat{self.index}"))
 
     def bags(self) -> list[str]:
-        """The boat's bags: ``bag/`` (one bring-up) or ``bag/<k>/`` (one per bring-up of the boat)."""
+        """The folder's bags: ``bag/`` (one bring-up, or a one-computer ``fleet_mission``) or ``bag/<k>/`` (one
+        per bring-up of the boat)."""
         bag = self.folder / "bag"
         if not bag.is_dir():
             return []
@@ -79,6 +88,10 @@ def read_records(folders: Sequence[str | Path], log: Callable[[str], None] = pri
         if not folder.is_dir():
             raise MergeError(f"{folder}: not a folder of boat records (expected {folder}/journal/<boat>.journal)")
         journals = sorted(folder.glob(JOURNAL_GLOB))
+        if not journals and (folder / SHORE_REPORT).exists():
+            log(f"{folder}: a shore station's records ({SHORE_REPORT}): not needed, the boats' journals are the "
+                "record; skipped")
+            continue
         if not journals:
             raise MergeError(f"{folder}: no journal: expected {folder}/journal/<boat>.journal (the planner's records "
                              "of that boat's samples)")
@@ -92,6 +105,9 @@ def read_records(folders: Sequence[str | Path], log: Callable[[str], None] = pri
                 raise MergeError(f"{path}: field 'boat': boat index {rec.index} ({rec.name}) already comes from "
                                  f"{out[rec.index].journal}: one boat's records twice?")
             out[rec.index] = rec
+    if not out:
+        raise MergeError(f"no boat's records among {[str(f) for f in folders]}: give the boats' folders "
+                         "(each with journal/<boat>.journal)")
     return [out[i] for i in sorted(out)]
 
 
@@ -108,8 +124,11 @@ def _read_one(folder: Path, path: Path, alone: bool, log: Callable[[str], None])
     if isinstance(boat, bool) or not isinstance(boat, int) or boat < 0:
         raise MergeError(f"{path}: header field 'boat' must be a boat index (0, 1, ...), got {boat!r}")
     status = _last_status(folder / "status.jsonl", log) if alone else None
-    summary = _summary(folder / "report_boat.json", log) if alone else None
-    return BoatRecords(folder, path, state, status, summary)
+    summary = _json_object(folder / "report_boat.json", log) if alone else None
+    radio = (summary or {}).get("radio")
+    if not isinstance(radio, dict):
+        radio = _json_object(folder / "radio.json", log) if alone else None
+    return BoatRecords(folder, path, state, status, summary, radio)
 
 
 def _last_status(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:
@@ -140,13 +159,14 @@ def _last_status(path: Path, log: Callable[[str], None]) -> dict[str, Any] | Non
     return None
 
 
-def _summary(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:
+def _json_object(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:
+    """report_boat.json or radio.json (optional: the journal has the samples); unreadable is a warning."""
     if not path.exists():
         return None
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        log(f"warning: {path}: not read ({exc}); radio counters from the journal")
+        log(f"warning: {path}: not read ({exc}); not used")
         return None
     return doc if isinstance(doc, dict) else None
 
@@ -295,6 +315,9 @@ def boat_entry(r: BoatRecords, fleet: FleetConfig, times: list[float]) -> dict[s
     state = st.get("state") or ("done" if done else "stopped")
     reason = st.get("reason") or ("horizon reached" if done else
                                   f"the journal ends after {max(0, len(samples) - 1)} of {fleet.horizon} steps")
+    ended = (r.summary or {}).get("end_reason")
+    if state not in ("done", "failed") and ended in RECORDER_ENDS:  # the recorder ended it (a held planner: paused)
+        state, reason = ended, f"{RECORDER_ENDS[ended]} after {max(0, len(samples) - 1)} of {fleet.horizon} steps"
     return {
         "name": r.name,
         "state": state,
@@ -309,17 +332,25 @@ def boat_entry(r: BoatRecords, fleet: FleetConfig, times: list[float]) -> dict[s
     }
 
 
+RECORDER_ENDS = {"aborted": "aborted by the shore", "time_limit": "time limit reached",
+                 "interrupted": "the boat's bring-up was interrupted"}  # report_boat.json end_reason -> why
+
+
 def radio_counters(records: Sequence[BoatRecords]) -> dict[str, Any]:
-    """The comms dict :func:`~.report.build_report` takes: the boat's fleet link counters (``report_boat.json``
-    ``radio``: ``sent_messages``, ``sent_bytes``, ``heard_messages``, repeats included) where it wrote them, else
-    its journaled broadcasts (own visit messages published; bytes and deliveries unknown: 0)."""
+    """The comms dict :func:`~.report.build_report` takes: the boat's fleet link counters (``core/fleet_link``
+    names; repeats included) where it wrote them, else its journaled broadcasts (own visit messages published;
+    bytes and deliveries unknown: 0). Deliveries (``received_messages``, as the comms emulator counts them): the
+    teammates' messages that got through (``passed`` + ``duplicate``: not its own echoes, not out of the
+    rehearsal's range), or ``heard_messages`` where those are not split."""
     boats, totals = {}, {"sent_messages": 0, "sent_bytes": 0, "received_messages": 0}
     for r in records:
-        radio = (r.summary or {}).get("radio")
-        radio = radio if isinstance(radio, dict) else {}
+        radio = r.radio or {}
+        heard = _count(radio.get("heard_messages"), 0)
+        if isinstance(radio.get("passed"), int):
+            heard = _count(radio.get("passed"), 0) + _count(radio.get("duplicate"), 0)
         c = {"sent_messages": _count(radio.get("sent_messages"), r.state.broadcasts),
              "sent_bytes": _count(radio.get("sent_bytes"), 0),
-             "received_messages": _count(radio.get("heard_messages"), 0)}
+             "received_messages": heard}
         boats[r.name] = c
         for k in totals:
             totals[k] += c[k]
@@ -332,7 +363,10 @@ def _count(v: Any, default: int) -> int:
 
 def merge_report(fleet: FleetConfig, grid: Any, records: Sequence[BoatRecords], *, clock_tolerance: float,
                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """report.json content from the boats' records (the roster's boats without records: ``missing``)."""
+    """report.json content from the boats' records (the roster's boats without records: ``missing``).
+
+    ``clock_tolerance``: seconds of the boats' clocks (their offsets); on the ``wall`` clock of a sped-up
+    rehearsal that is ``time_scale`` times as many mission seconds."""
     from .model import truth_seed
     from .placement import load_truth
     from .processes import fleet_method
@@ -340,6 +374,9 @@ def merge_report(fleet: FleetConfig, grid: Any, records: Sequence[BoatRecords], 
 
     by_index = {r.index: r for r in records}
     times, clock, start_wall = credit_clock(records)
+    scale = _scale(next((r for r in records if r.state.samples), records[0])) if clock == "wall" else 1.0
+    # a folder's bags once (a one-computer fleet_mission folder: one bag of every boat)
+    folder_bags = {r.folder: [{"path": b, "messages": bag_message_counts(b)} for b in r.bags()] for r in records}
     boats, missing, failures, unfinished = [], [], {}, []
     for i, b in enumerate(fleet.boats):
         r = by_index.get(i)
@@ -384,10 +421,23 @@ def merge_report(fleet: FleetConfig, grid: Any, records: Sequence[BoatRecords], 
         "fleet_id": ids[0] if ids else None,
         "fleet_start_utc": _utc(start_wall),
         "records": {r.name: {"folder": str(r.folder), "journal": str(r.journal), "status": r.status is not None,
-                             "report_boat": r.summary is not None, "bags": r.bags()} for r in records},
+                             "report_boat": r.summary is not None, "radio": r.radio is not None,
+                             "bags": folder_bags[r.folder]} for r in records},
+        "bag_messages": _sum_counts(b["messages"] for bs in folder_bags.values() for b in bs),
     }
-    return build_report(grid, fleet.gamma, boats, radio_counters(records), {**fixed, **dict(extra or {})},
-                        truth=truth, truth_info=truth_info, clock_tolerance=clock_tolerance, clock=clock)
+    report = build_report(grid, fleet.gamma, boats, radio_counters(records), {**fixed, **dict(extra or {})},
+                          truth=truth, truth_info=truth_info, clock_tolerance=clock_tolerance * scale, clock=clock)
+    report["credit"].update(clock_tolerance_clock_s=float(clock_tolerance), time_scale=scale)
+    return report
+
+
+def _sum_counts(counts: Iterable[dict[str, int] | None]) -> dict[str, int]:
+    """Messages per topic over the boats' bags (``fleet_mission``'s ``bag_messages``); unreadable bags add none."""
+    out: dict[str, int] = {}
+    for c in counts:
+        for topic, n in (c or {}).items():
+            out[topic] = out.get(topic, 0) + n
+    return dict(sorted(out.items()))
 
 
 def _utc(epoch: float | None) -> str | None:

@@ -29,7 +29,7 @@ import numpy as np
 from ..core.grid import Grid
 from ..core.metrics import evaluate_paths, evaluate_paths_by_time
 
-CLOCK_TOLERANCE = 3.0  # mission seconds: boats' clocks closer than this cannot say who sampled a cell first
+CLOCK_TOLERANCE = 3.0  # seconds: boats' clocks closer than this cannot say who sampled a cell first
 
 Times = Sequence[Sequence[float]]
 

@@ -406,6 +406,13 @@ def test_geotiff_scoremap_structured_geotransforms(scratch, crs, a, e, x0, y0, c
     _check_scoremap(path, **({} if cell is None else {"cell_size": cell}))
 
 
+def test_geotiff_bounds_off_the_earth_refused_before_proj(scratch):
+    """Bounds no projection puts on the Earth are refused by name before PROJ's bounds transform sees them."""
+    path = _geotiff(scratch, "far.tif", Affine(20.0, 0.0, 1e16, 0.0, -20.0, 1e16), "EPSG:32633")
+    with pytest.raises(GridError, match="not on the Earth"):
+        load_scoremap(path, cell_size=40.0)
+
+
 NAV2_DOC = {"image": "nav2.png", "resolution": 0.5, "origin": [1.0, 2.0, 0.0], "negate": 0,
             "occupied_thresh": 0.65, "free_thresh": 0.25, "mode": "trinary", "geo_origin": list(GEO),
             "scores": {"expression": "gray / 255", "clip_negative": True}}
@@ -676,8 +683,6 @@ def test_journal_whose_last_rng_state_is_damaged_is_a_journal_error(journal_case
 @pytest.mark.parametrize("transform,message", [
     # 1e-12 m pixels: GDAL cannot invert the geotransform (rasterio's CPLE_AppDefinedError escaped load_scoremap)
     (Affine(1e-12, 0, 500_000.0, 0, -1e-12, 6_640_000.0), r"CPLE_AppDefinedError: Cannot invert geotransform"),
-    # 1e12 m pixels: the footprint cannot be transformed (CPLE_AppDefinedError as well)
-    (Affine(1e12, 0, 500_000.0, 0, -1e12, 6_640_000.0), r"CPLE_AppDefinedError: Too many points"),
 ])
 def test_geotiff_that_gdal_cannot_warp_is_a_loader_error(scratch, transform, message):
     path = _geotiff(scratch, "gdal.tif", transform)
@@ -688,6 +693,8 @@ def test_geotiff_that_gdal_cannot_warp_is_a_loader_error(scratch, transform, mes
 @pytest.mark.parametrize("transform,crs", [
     (Affine(20.0, 0, 500_000.0, 0, -20.0, 6_640_000.0), "EPSG:4326"),  # UTM metres labelled as degrees
     (Affine(20.0, 0, float("nan"), 0, -20.0, 6_640_000.0), "EPSG:32633"),  # a NaN geotransform
+    # 1e12 m pixels: was GDAL's CPLE_AppDefinedError "Too many points" from the footprint transform
+    (Affine(1e12, 0, 500_000.0, 0, -1e12, 6_640_000.0), "EPSG:32633"),
 ])
 def test_geotiff_whose_footprint_is_off_the_earth_is_a_loader_error(scratch, transform, crs):
     # was geodesy's GeodesyError from the tangent plane at a centre of (inf, nan) or (6640000, 500000)

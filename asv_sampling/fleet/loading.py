@@ -205,9 +205,11 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     p = Path(path) if path is not None else default_config_path()
     src = str(p)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise FleetConfigError(f"{src}: cannot read fleet file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise FleetConfigError(f"{src}: not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:

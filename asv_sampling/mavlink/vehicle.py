@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import math
 import statistics
 import threading
 import time
@@ -328,7 +329,9 @@ class Vehicle:
     def _on_position(self, msg: Any, now: float) -> None:
         st = self.state
         has_abs = st.ekf_flags is not None and bool(st.ekf_flags & EKF_POS_HORIZ_ABS)
-        if (msg.lat == 0 and msg.lon == 0) or not (st.home is not None or has_abs):
+        if not _on_earth(msg.lat, msg.lon):
+            why = f"GLOBAL_POSITION_INT {msg.lat}, {msg.lon} is not on the Earth (degrees x 1e7)"
+        elif (msg.lat == 0 and msg.lon == 0) or not (st.home is not None or has_abs):
             why = f"EKF not ready: GLOBAL_POSITION_INT {msg.lat}, {msg.lon}"
         elif st.fix_type < 3:
             why = f"GPS fix_type {st.fix_type} < 3 (3D)"
@@ -340,7 +343,7 @@ class Vehicle:
             self._update(position_stamp=now, position_valid=False, time_boot_ms=msg.time_boot_ms)
             return
         self._update(lat=msg.lat * 1e-7, lon=msg.lon * 1e-7, alt=msg.alt * 1e-3,
-                     heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0, vel_north=msg.vx / 100.0,
+                     heading_deg=msg.hdg / 100.0 if msg.hdg < 36000 else None,  # 65535: unknown vel_north=msg.vx / 100.0,
                      vel_east=msg.vy / 100.0, position_stamp=now, position_valid=True, time_boot_ms=msg.time_boot_ms)
 
     def _on_gps(self, msg: Any, now: float) -> None:
@@ -350,6 +353,10 @@ class Vehicle:
         self._update(ekf_flags=msg.flags)
 
     def _on_home(self, msg: Any, now: float) -> None:
+        if not _on_earth(msg.latitude, msg.longitude):
+            LOG.warning("ignored a %s off the Earth: %s, %s (degrees x 1e7)", msg.get_type(), msg.latitude,
+                        msg.longitude)
+            return
         self._update(home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
 
     def _on_origin(self, msg: Any, now: float) -> None:
@@ -363,7 +370,8 @@ class Vehicle:
             self.cond.notify_all()
 
     def _on_target_echo(self, msg: Any, now: float) -> None:
-        self._update(target_echo=(msg.lat_int * 1e-7, msg.lon_int * 1e-7))
+        if _on_earth(msg.lat_int, msg.lon_int):  # else not an echo of any target we send
+            self._update(target_echo=(msg.lat_int * 1e-7, msg.lon_int * 1e-7))
 
     def _on_nav_output(self, msg: Any, now: float) -> None:
         self._update(wp_dist=int(msg.wp_dist))
@@ -371,7 +379,15 @@ class Vehicle:
     def _on_param_value(self, msg: Any, now: float) -> None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         field = {"WP_RADIUS": "wp_radius", "LOIT_RADIUS": "loit_radius"}.get(name.rstrip("\x00"))
-        if field is not None:
+        if field is not None and not (math.isfinite(msg.param_value) and msg.param_value > 0.0):
+            LOG.warning("ignored the vehicle's %s = %r (a radius must be a positive number)", name.rstrip("\x00"),
+                        msg.param_value)
+        elif field is not None:
             if getattr(self.state, field) != float(msg.param_value):
                 LOG.info("vehicle %s = %g", name.rstrip("\x00"), msg.param_value)
             self._update(**{field: float(msg.param_value)})
+
+
+def _on_earth(lat_e7: int, lon_e7: int) -> bool:
+    """A MAVLink position (degrees x 1e7) that names a place: anything else is a corrupt or hostile message."""
+    return -900_000_000 <= lat_e7 <= 900_000_000 and -1_800_000_000 <= lon_e7 <= 1_800_000_000

@@ -252,6 +252,14 @@ def _window(ds: Any, crs: Any, box: tuple[float, ...] | None, src: str) -> tuple
     from rasterio.warp import transform_bounds
     from rasterio.windows import Window, from_bounds
 
+    # Refuse coordinates no projection puts on the Earth before PROJ sees them: with 1e16-metre or NaN bounds its
+    # bounds transform can crawl (a fuzzed file spent minutes in it on a loaded machine).
+    limit = 1.0e3 if crs.is_geographic else 1.0e8  # degrees / metres (the Earth's circumference is 4e7 m)
+    if not all(math.isfinite(v) and abs(v) <= limit for v in ds.bounds):
+        raise LoaderError(
+            f"{src}: its footprint is not on the Earth (bounds {[float(v) for v in ds.bounds]} in {crs.to_string()}):"
+            " is the CRS right (projected metres labelled EPSG:4326?) and the geotransform sane?"
+        )
     footprint = transform_bounds(crs, "EPSG:4326", *ds.bounds, densify_pts=21)
     lon_min, lat_min, lon_max, lat_max = footprint
     if not (-180.0 <= lon_min <= lon_max <= 180.0 and -90.0 < lat_min <= lat_max < 90.0):  # NaN fails too

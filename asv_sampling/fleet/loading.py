@@ -74,7 +74,8 @@ if TYPE_CHECKING:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock", "network", "start_at",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock", "signing", "network",
+    "start_at",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -209,11 +210,11 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     src = str(p)
     try:
         data = p.read_bytes()
-        text = data.decode()
+        text = data.decode("utf-8")
     except OSError as exc:
         raise FleetConfigError(f"{src}: cannot read fleet file: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise FleetConfigError(f"{src}: not a text file (byte {exc.start} is not UTF-8)") from None
+        raise FleetConfigError(f"{src}: not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -269,6 +270,9 @@ def fleet_from_dict(
     base_port, port_step, speedup = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
     sim = _tie_clock(src, sim, speedup, time_scale_given="time_scale" in ov or "time_scale" in (raw.get("sim") or {}))
     planner = _mapping(src, "planner", raw.get("planner"))
+    signing = raw.get("signing", True)  # YAML reads on / off as true / false
+    if not isinstance(signing, bool):
+        raise field_error(src, "signing", f"must be on or off, got {signing!r}")
     truth = _truth(src, src_dir, raw.get("truth"), ov)
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
@@ -284,7 +288,7 @@ def fleet_from_dict(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, truth=truth, network=network, start_at=start_at, fleet_id=fleet_id,
+        planner=planner, truth=truth, signing=signing, network=network, start_at=start_at, fleet_id=fleet_id,
         source=src, field_source=OVERRIDES if "scoremap" in ov else src,
         start_source=OVERRIDES if ("start" in ov or "dock" in ov) else src,
     )

@@ -37,7 +37,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .model import FleetConfig, NetworkConfig, field_error
+from .model import FleetConfig, NetworkConfig, field_error, key_store_path
 
 DISCOVERY_MODES = ("simple", "server")
 DISCOVERY_PORT = 11811  # the Fast DDS discovery server's default UDP port
@@ -278,12 +278,10 @@ def write_profile(fleet: FleetConfig, folder: str | Path) -> Path:
     return path
 
 
-def key_store_path(fleet: FleetConfig) -> Path:
-    """``network.keys``, else ``<fleet file stem>.keys`` beside the fleet file (where ``fleet_keys init`` puts it)."""
-    if fleet.network.keys:
-        return Path(fleet.network.keys)
-    f = Path(fleet.source)
-    return f.with_name(f.stem + ".keys")
+def fleet_key_store(fleet: FleetConfig) -> Path:
+    """The fleet's key store: ``network.keys``, else ``<fleet file stem>.keys`` beside the fleet file (where
+    ``fleet_keys init`` puts it; ``model.key_store_path``)."""
+    return key_store_path(fleet.source, fleet.network.keys or None)
 
 
 def discovery_server_argv(fleet: FleetConfig, computer: str, executable: str) -> list[list[str]]:

@@ -152,7 +152,7 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
     whose exit ends the boat's bring-up. Lifecycle nodes start unconfigured: the recorder configures them at once
     and activates them at the start. ``clock_offset``: a rehearsal's error of this computer's clock, in seconds.
     """
-    from .network import fleet_process_env, key_store_path
+    from .network import fleet_key_store, fleet_process_env
 
     if grid is None:
         grid = load_field(fleet)
@@ -184,7 +184,7 @@ def build_boat_processes(fleet: FleetConfig, boat: str | int, out_dir: str | Pat
              "range_gate": bool(net.range_gate),
              "comm_range": -1.0 if fleet.comms.comm_range is None else float(fleet.comms.comm_range),
              "comm_range_m": -1.0 if fleet.comms.comm_range_m is None else float(fleet.comms.comm_range_m),
-             "fleet_id": fleet.fleet_id, "keys": str(key_store_path(fleet)),
+             "fleet_id": fleet.fleet_id, "keys": str(fleet_key_store(fleet)),
              "command_state": str(out / "commands.json"), "sender_counter": str(out / "visits_counter"),
              "auth_state": str(out / "visits_auth.json"), **clock}
     specs.append(ProcessSpec("boat_radio", "boat_radio", f"{PKG}.nodes.boat_radio", f"/{b.name}", parameters=radio,
@@ -202,12 +202,12 @@ def build_shore_processes(fleet: FleetConfig, out_dir: str | Path, *, monitor_on
                           ) -> list[ProcessSpec]:
     """The shore station's processes: a discovery server if the shore hosts one, then the shore station node (the
     shore computer's one fleet participant; its services and displays on the shore's own domain)."""
-    from .network import fleet_process_env, key_store_path
+    from .network import fleet_key_store, fleet_process_env
 
     out = Path(out_dir).resolve()
     net = fleet.network
     params = {"fleet_file": str(Path(fleet.source).resolve()), "out_dir": str(out),
-              "keys": str(key_store_path(fleet)), "command_period": float(net.command_period),
+              "keys": str(fleet_key_store(fleet)), "command_period": float(net.command_period),
               "monitor_only": bool(monitor_only), "send_start": bool(send_start), "record": bool(record),
               "start_delay": float(start_delay)}
     return [*_discovery_servers(fleet, "shore"),
@@ -289,12 +289,33 @@ def _autopilot_chain(fleet: FleetConfig, b: BoatConfig, grid: Grid) -> list[Proc
     else:
         conn = str(b.connection)
     bridge: dict[str, Any] = {"boat_index": b.index, "connection": conn,
-                              "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME}
+                              "arrival_radius": float(s.arrival_radius), "auto_arm": True, **_SIM_TIME,
+                              **_signing(fleet, b)}
     if fleet.field_options.get("fence"):  # the survey polygon the grid was cut with also fences the autopilot
         bridge["fence"] = str(Path(str(fleet.field_options["fence"])).expanduser().resolve())
     specs.append(ProcessSpec("mavlink_bridge", "mavlink_bridge", f"{PKG}.nodes.mavlink_bridge", ns,
                              parameters=bridge, boat=b.name))
     return specs
+
+
+def _signing(fleet: FleetConfig, b: BoatConfig) -> dict[str, Any]:
+    """The bridge's signing parameters: a real autopilot's link is signed with the boat's key from the fleet's
+    key store (fleet_keys init / install-signing), unless the fleet file says ``signing: off`` (the bridge then
+    warns at every start); the project's simulator boats run unsigned."""
+    if b.autopilot != "mavlink":
+        return {"require_signing": False}
+    if not fleet.signing:
+        return {"require_signing": False}
+    from ..core.auth import KeyStore
+    from .network import fleet_key_store
+
+    key = KeyStore(fleet_key_store(fleet)).mavlink_key_path(b.name)
+    if not key.is_file():
+        raise field_error(fleet.source, "signing",
+                          f"boat {b.name} (autopilot: mavlink) has no MAVLink signing key at {key}: run fleet_keys "
+                          f"init {fleet.source} and fleet_keys install-signing for each boat, or set signing: off "
+                          "(anyone with a radio can then command the boats)")
+    return {"signing_key_file": str(key.resolve()), "require_signing": True}
 
 
 def _sensor_sim(fleet: FleetConfig, b: BoatConfig) -> ProcessSpec:

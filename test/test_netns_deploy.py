@@ -227,7 +227,7 @@ def test_three_boats_on_a_lossy_slow_radio_complete_as_simulated_and_the_shore_m
 def test_a_partition_a_reboot_and_a_late_boat_lose_nothing(bed, ros_env, ros_domain_id, tmp_path):
     start_at = time.time() + 30.0
     dep = Deployment(bed, tmp_path, ros_env, ros_domain_id, horizon=60, start_at=start_at,
-                     network={"linger": 10.0})
+                     network={"linger": 20.0})
     before, t0 = _link_bytes(bed), time.monotonic()
     dep.start("boat0")
     dep.start("boat1")
@@ -239,8 +239,21 @@ def test_a_partition_a_reboot_and_a_late_boat_lose_nothing(bed, ros_env, ros_dom
     dep.start("boat2")  # boots 20 s after the start time
     time.sleep(max(0.0, cut[1] - time.time()))
     bed.heal("b1")
-    n0 = len(dep.samples("boat0"))
-    dep.wait("boat0 a few samples after the heal", lambda: len(dep.samples("boat0")) >= min(n0 + 3, 55), 60)
+    journal0 = tmp_path / "boat0" / "journal" / "boat0.journal"
+
+    def from_boat1() -> set:
+        state = read_journal(journal0)[0]
+        return {m for m in state.heard_msgs if m[0] == 1} if state is not None else set()
+
+    before_heal = from_boat1()
+
+    def cut_heard_by_boat0() -> bool:  # a boat1 message heard after the heal, and boat0 knows every cell of the cut
+        alone = {c.cell for c in dep.samples("boat1") if cut[0] <= c.wall <= cut[1]}
+        state = read_journal(journal0)[0]  # (the journal's heard cells: only those new to boat0)
+        known = set(state.heard) | {c.cell for c in state.samples} if state is not None else set()
+        return bool(alone) and from_boat1() > before_heal and alone <= known
+
+    dep.wait("boat1's cells of the cut to reach boat0 after the heal", cut_heard_by_boat0, 90)
     dep.kill("b0")  # boat0's computer loses power ...
     at_kill = len(dep.samples("boat0"))
     time.sleep(2.0)
@@ -265,7 +278,8 @@ def test_a_partition_a_reboot_and_a_late_boat_lose_nothing(bed, ros_env, ros_dom
     alone = [s.cell for s in samples["boat1"] if cut[0] <= s.wall <= cut[1]]
     assert len(alone) >= 5, alone
     broadcast = {s.cell for s in samples["boat1"][: 5 * (len(samples["boat1"]) // 5)]}
-    assert set(alone) & broadcast <= heard["boat0"], "boat1's cells of the cut never reached boat0"
+    assert set(alone) & broadcast <= heard["boat0"] | {s.cell for s in samples["boat0"]}, \
+        "boat1's cells of the cut never reached boat0"
     # the late boat: started 20 s after start_at on its clock, heard its teammates and was heard
     assert reports["boat2"]["start_wall"] >= start_at + 20.0 and heard["boat2"]
     assert heard["boat2"] & {s.cell for s in samples["boat0"]} and (heard["boat0"] | heard["boat1"]) & {

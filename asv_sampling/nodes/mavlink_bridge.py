@@ -1,8 +1,7 @@
 """mavlink_bridge: one boat's planner <-> its ArduPilot Rover autopilot over MAVLink.
 
-Why: on a real fleet the planner's map-frame waypoints must reach the boat's autopilot as latitude/longitude
-and the autopilot's telemetry must come back as the boat's map-frame pose, exactly as kinematic_sim does in
-simulation, so the planner cannot tell the difference. What the bridge *decides* (arrival, the drive-through,
+Why: the planner's map-frame waypoints must reach the autopilot as latitude/longitude and its telemetry come back
+as a map-frame pose exactly as kinematic_sim does, so the planner cannot tell the difference. What it *decides* (arrival, the drive-through,
 end actions, hold and release, the fence, the clock hold, link supervision) is one object usable without ROS,
 :class:`~asv_sampling.mavlink.guided_mission.GuidedMission` (its docstring and docs/MAVLINK.md say how it
 behaves); this node only converts messages and parameters. One process per boat, in namespace ``/boatN``:
@@ -17,11 +16,9 @@ behaves); this node only converts messages and parameters. One process per boat,
   autopilot declared arrival at, once per target (how the planner learns the boat got there);
 - under ``use_sim_time`` no target goes out while /clock is still at 0 (the mission has not started;
   fleet_mission's sim_clock holds time until the whole graph has matched);
-- a lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`): **configure** checks the parameters,
-  opens the link and *watches* (nothing commanded); **activate** drives; **deactivate** puts the boat in HOLD
-  unless end_action placed it, the link staying open (else the GCS failsafe takes the boat); **cleanup** closes
-  the link as an exit does. The link opens at configure so that "inactive" means the same before the first
-  activate and after a deactivate. SIGINT before the mission is over puts the boat in HOLD (``hold_on_exit``).
+- a lifecycle node (:class:`~asv_sampling.nodes.lifecycle.ManagedNode`): configure checks the parameters, opens
+  the link and watches; activate drives; deactivate holds, the link open (else the GCS failsafe takes the boat);
+  cleanup closes it; SIGINT before the mission is over puts the boat in HOLD (``hold_on_exit``).
 """
 
 from __future__ import annotations
@@ -38,7 +35,8 @@ from std_msgs.msg import Float64MultiArray, String
 from asv_sampling.core.geodesy import parse_lat_lon
 from asv_sampling.core.grid import GridError
 from asv_sampling.mavlink.client import ClientConfig, MavlinkClient, MavlinkError, parse_connection
-from asv_sampling.mavlink.guided_mission import END_ACTIONS, Fix, GuidedEvents, GuidedMission, GuidedOptions
+from asv_sampling.mavlink.guided_mission import GuidedMission
+from asv_sampling.mavlink.guided_options import Fix, GuidedEvents, GuidedOptions, parse_end_action
 from asv_sampling.mavlink.mission import BOOT_TIMEOUT_S
 
 from . import conversions, topics
@@ -66,12 +64,6 @@ def _byte_id(lo: int) -> Validator:
         return None if ok else f"must be an integer {lo}..255"
 
     return check
-
-
-def _end_action(value: Any) -> str:
-    if value not in END_ACTIONS:
-        raise ValueError(f"must be one of {', '.join(END_ACTIONS)}, got {value!r}")
-    return value
 
 
 SPECS = (
@@ -106,7 +98,7 @@ SPECS = (
     ParamSpec("progress_timeout", 30.0, "autopilot s without progress towards the target: re-issue it once, then "
               "report the boat stuck", positive, read_only=True),
     ParamSpec("end_action", "loiter", "when planner/status says done/failed: loiter (GUIDED at the last target), "
-              "rtl or hold (motors off, the boat drifts)", parsed_by(_end_action), read_only=True),
+              "rtl or hold (motors off, the boat drifts)", parsed_by(parse_end_action), read_only=True),
     ParamSpec("signing_key_file", "", "MAVLink 2 signing key file ('' = no signing)", None, read_only=True),
     ParamSpec("require_signing", True, "never arm over an unsigned link (no signing_key_file); false only with "
               "the fleet file's signing: off, warned at every start", None, read_only=True),

@@ -17,14 +17,10 @@ something at an instant when it has new cells (or extras): one message, the next
 stopped between a sample and its broadcast (a crash) broadcasts at its next chance: the rule is "an instant
 passed since the last broadcast", not "t is an instant".
 
-What a broadcast carries: by default the cells sampled since the last broadcast (an *increment*: the paper's
-scheme, what the experiments measure). With ``cumulative`` (a fleet on a real radio, ``docs/DEPLOY.md``) every
-broadcast carries all of the boat's own distinct cells (up to ``max_cells``: beyond, the newest half and a
-round-robin page of the older ones) and always its position, so a lost, late or repeated message changes nothing
-once the next one arrives. Receivers need no change: they keep only cells new to them (a set union: idempotent,
-order-free) and drop a repeated ``(sender, seq)``. With no message lost a cumulative team makes exactly the
-decisions of an incremental one (the same cells reach the same boats at the same instants; a position more in a
-message is read only by brains that already send one), which ``test_mission`` checks for every method.
+What a broadcast carries: by default the cells sampled since the last one (an *increment*: the paper's scheme).
+With ``cumulative`` (a real radio, ``docs/DEPLOY.md`` section 4) all of the boat's own distinct cells (``max_cells``:
+beyond, the newest half and a round-robin page of the older) and its position, so a lost message is repaired by the
+next; receivers keep only new cells. Without loss the decisions are an incremental team's (``test_mission``).
 """
 
 from __future__ import annotations
@@ -336,9 +332,7 @@ class BoatMission:
         return data
 
     def _own_cells(self) -> list[Cell]:
-        """A cumulative broadcast's cells: every own distinct cell in visit order, or, beyond ``max_cells``, the
-        newest half of them and page ``seq % pages`` of the older ones (every cell goes out every ``pages``
-        broadcasts)."""
+        """A cumulative broadcast's cells: every own cell, or the newest half and page ``seq % pages`` of the rest."""
         own = list(dict.fromkeys(self.visited))
         if len(own) <= self.max_cells:
             return own

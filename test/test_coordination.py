@@ -259,3 +259,27 @@ def test_stream_of_a_teammate_after_n_decisions(field, theta):
     rng = np.random.default_rng([7, 1])
     rng.random(13)
     assert model.stream(1, 13).random() == rng.random()
+
+
+def test_a_large_lookahead_fleet_is_predicted_exactly_by_every_planner(theta):
+    """Fleets beyond ``SMALL_FLEET`` replan every few steps and roll out their nearest teammates only: still a
+    deterministic function of the model, so boats each running their own model (the ROS planners, no shared
+    memo) follow the simulation's paths with no correction."""
+    from asv_sampling.core.lookahead import LookaheadConfig
+
+    grid = Grid(mixture_of_gaussians((20, 20), np.random.default_rng(4), n_components=6, width_range=(0.05, 0.15)))
+    k, horizon, seed = 6, 16, 3
+    cfg = LookaheadConfig(depth=12, rollouts=1, branches=2, targets=2)
+    assert cfg.for_fleet(k).replan > 1 and cfg.for_fleet(k).mates < k - 1
+    ref = simulate_team(grid, "lookahead", k, horizon, "same", seed=seed, policy=theta, comm_range=None,
+                        comm_period=4, lookahead=cfg, keep_brains=True)
+    assert all(b.corrections == 0 for b in ref.brains)
+    start = tuple(int(x) for x in ref.starts[0])
+    opts = MethodOptions(horizon=horizon, lookahead=cfg,
+                         coordination=CoordinationSettings(comm_range_cells=0.0, comm_period=4))
+    for i in (0, k - 1):
+        m = BoatMission.with_method("lookahead", grid, i, Roster((start,) * k, seed), theta, opts)
+        m.start(start)
+        while len(m.visited) <= horizon and m.decide() is not None:
+            m.sample()
+        assert m.visited == [tuple(int(x) for x in c) for c in ref.paths[i].tolist()]

@@ -139,3 +139,53 @@ def test_config_is_checked():
     for bad in (dict(depth=-1), dict(rollouts=-1), dict(branches=1.5), dict(gamma=0.0), dict(budget_ms=0)):
         with pytest.raises(LookaheadError):
             LookaheadConfig(**bad)
+
+
+def test_refine_finishes_a_cut_table_with_the_full_answer(field, theta):
+    """A planner sends a cut decision's waypoint, then finishes the table: the final move, plan and random
+    stream are those of the uncut decision (what teammates predict), whatever the budget cut."""
+    full = _brain(field, theta, LookaheadConfig(depth=30, rollouts=3))
+    cut = _brain(field, theta, LookaheadConfig(depth=30, rollouts=3, budget_ms=40.0))
+    cut.clock = iter(range(0, 10**6, 1)).__next__  # a second per reading: every budget overruns at once
+    for _ in range(6):
+        mf, first = full.propose(), cut.propose()
+        assert first is not None and field.is_navigable(first[0])
+        assert cut.refine() == mf and cut.plan == full.plan and cut.refine() is None  # nothing left to finish
+        assert cut.rng.bit_generator.state == full.rng.bit_generator.state
+        full.sample(*mf)
+        cut.sample(*mf)
+    assert (cut.decisions_cut, full.decisions_cut) == (6, 0)
+
+
+def test_a_replanning_boat_follows_its_plan_between_tables(field, theta):
+    """``replan`` P: a full table at path indices t with (t + index) % P == 0 (or when the plan runs out or
+    a planned cell was taken), the incumbent plan in between; the random stream moves on a block per decision
+    either way, so a teammate's model stays in step."""
+    b = _brain(field, theta, LookaheadConfig(depth=20, rollouts=1, branches=4, targets=4, replan=4))
+    tables = []
+    for _ in range(12):
+        keeps = b.keeps_plan()
+        planned = list(b.plan)
+        move = b.propose()
+        if keeps:
+            assert move[0] == planned[0]
+        tables.append(not keeps)
+        b.sample(*move)
+    assert tables[0] and sum(tables) <= 12 // 4 + 2 and not all(tables)
+    assert b.rng.bit_generator.state == _advanced(0, 12 * b.draws_per_decision())
+    while not b.keeps_plan():
+        b.sample(*b.propose())
+    prize = next(c for c in b.plan[:4] if b.belief.value(c) > 0)
+    b.belief.zero(prize)  # somebody takes a cell the plan counted on: a new table at once
+    assert not b.keeps_plan()
+
+
+def test_fleet_sizing_keeps_small_fleets_and_bounds_large_ones():
+    cfg = LookaheadConfig()
+    assert (cfg.for_fleet(3).replan, cfg.for_fleet(3).mates) == (1, 0)  # unchanged: the full table every step
+    big = cfg.for_fleet(20)
+    assert big.replan > 1 and big.mates > 0
+    assert LookaheadConfig(replan=1, mates=0).for_fleet(20) == LookaheadConfig(replan=1, mates=0)
+    for bad in (dict(replan=0), dict(mates=-1), dict(replan=1.5)):
+        with pytest.raises(LookaheadError, match=next(iter(bad))):
+            LookaheadConfig(**bad)

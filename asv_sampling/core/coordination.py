@@ -331,6 +331,12 @@ class CoordinatedBrain(_ModelBoat):
         """Own lookahead decisions the wall-clock budget cut short (0 for other kinds)."""
         return int(getattr(self.own, "decisions_cut", 0))
 
+    def refine(self) -> tuple[Cell, int] | None:
+        """The full table's move of an own decision the wall-clock budget cut (None: nothing was cut, or the
+        own brain decides in one go); see ``LookaheadBrain.refine``."""
+        refine = getattr(self.own, "refine", None)
+        return refine() if refine is not None else None
+
     def extras(self) -> dict:
         m, i = self.model, self.index
         step = int(m.steps[i]) + (1 if self._stayed else 0)

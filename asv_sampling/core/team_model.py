@@ -110,6 +110,7 @@ class TeamModel:
         self.zkey = 0  # hash of the set of cells zeroed since the prior (with a memo only)
         self.lookahead = lookahead if lookahead is not None else LookaheadConfig()
         # the wall-clock cap is the executing boat's own: modelled teammates always run the full count
+        self.lookahead = self.lookahead.for_fleet(k)
         exact = dataclasses.replace(self.lookahead, budget_ms=None)
         rngs = rngs if rngs is not None else [self.stream(j) for j in range(k)]
         labels = components(grid) if kind == "maxima" else None
@@ -161,6 +162,9 @@ class TeamModel:
                 lens[j] = len(p)
         return self.cells.copy(), self.heads.copy(), active, arr, lens, int(self.steps[index])
 
+    def step_of(self, index: int) -> int:
+        return int(self.steps[index])
+
     # --- stepping --------------------------------------------------------------------------------------------
     def decide(self, j: int) -> tuple[Cell, int] | None:
         """Boat j's next move in the model (its brain's ``propose``; maxima boats see the others' targets)."""
@@ -169,15 +173,15 @@ class TeamModel:
             b.claims = {k: o.target for k, o in enumerate(self.brains)
                         if k != j and self.alive[k] and o.target is not None}
         self.decisions[j] += 1
-        if self.memo is None:
+        if self.memo is None or b.keeps_plan():  # following its plan costs less than a memo key
             return b.propose()
         key = self._memo_key(j)
         hit = self.memo.get(key)
         if hit is None:
             move = b.propose()
-            self.memo[key] = hit = (move, list(b.plan), b.rng.bit_generator.state)
-        move, plan, state = hit
-        b.plan = list(plan)
+            self.memo[key] = hit = (move, list(b.plan), b.rng.bit_generator.state, dict(b._expect))
+        move, plan, state, expect = hit
+        b.plan, b._expect = list(plan), dict(expect)
         b.rng.bit_generator.state = state
         return move
 

@@ -19,6 +19,7 @@ fixed count (``budget_ms=None``).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -37,6 +38,10 @@ class TeamView(Protocol):
     def team_state(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
         """(cells (K, 2), headings (K,), active (K,) bool, plans (K, L, 2), plan lengths (K,), path index of
         ``index``'s last cell). Plans hold each teammate's next cells from its current step on."""
+        ...
+
+    def step_of(self, index: int) -> int:
+        """Path index of boat ``index``'s last cell."""
         ...
 
 
@@ -72,11 +77,15 @@ class LookaheadBrain(PolicyBrain):
         self._table = CandidateTable(cfg, policy.n_actions, grid.shape)
         self._feats = np.empty(policy.layout.n_features())
         self._logs: tuple[np.ndarray, ...] = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0))
+        self._expect: dict[Cell, float] = {}  # belief value of each planned cell when planned (replan > 1)
+        self._pending: tuple | None = None  # a table the budget cut: (arrays, candidates scored), for refine()
+        self.clock: Callable[[], float] = time.perf_counter  # seconds; injectable (a test forces cuts with it)
 
     def draws_per_decision(self) -> int:
         return self.config.draws(self.policy.n_actions)
 
     def sample(self, cell: Cell, heading: int) -> float:
+        self._pending = None  # the belief changes: a cut table can no longer be finished
         self.samples += 1
         if self.plan and self.plan[0] == cell:
             self.plan = self.plan[1:]
@@ -86,7 +95,7 @@ class LookaheadBrain(PolicyBrain):
 
     def rebase(self, grid: Grid, cleared: np.ndarray) -> None:
         super().rebase(grid, cleared)
-        self.plan = []
+        self.plan, self._pending = [], None
 
     def _team(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
         if self.team is not None:
@@ -96,10 +105,74 @@ class LookaheadBrain(PolicyBrain):
         return (cells, heads, np.ones(1, np.bool_), np.zeros((1, 0, 2), np.int64), np.zeros(1, np.int64),
                 self.samples - 1)
 
+    def keeps_plan(self) -> bool:
+        """True when this decision follows the incumbent plan instead of scoring a table (``config.replan``).
+
+        A pure function of the boat's state in its team model (step, plan, belief), so a teammate modelling
+        this boat takes the same branch.
+        """
+        period = int(self.config.replan or 1)
+        if period <= 1 or not self.plan:
+            return False
+        step = int(self.team.step_of(self.index)) if self.team is not None else self.samples - 1
+        if (step + 1 + self.index) % period == 0:
+            return False
+        values = self.belief._values
+        for cell in self.plan[:period]:  # somebody took a cell this plan counted on: plan afresh
+            if values[cell] < self._expect.get(cell, 0.0):
+                return False
+        first = self.plan[0]
+        pol = self.policy
+        return adjacent_move(pol.action_set_code, self.cell[0], self.cell[1], pol._heading(self.heading), first[0],
+                             first[1], self.belief._nav) >= 0
+
     def propose(self) -> tuple[Cell, int] | None:
+        pol = self.policy
+        self._pending = None
+        if self.keeps_plan():
+            self.rng.bit_generator.advance(self.draws_per_decision())  # the block a full decision draws
+            first = self.plan[0]
+            d = adjacent_move(pol.action_set_code, self.cell[0], self.cell[1], pol._heading(self.heading), first[0],
+                              first[1], self.belief._nav)
+            return first, int(d)
+        args = self._prepare()
+        n, budget = self._table.n, self.config.budget_ms
+        t0 = self.clock()
+        done = 0
+        while done < n:  # chunks: incumbent and one rollout per move first, then branches, targets, sampled
+            nxt = n if budget is None else min(n, done + (self._table.o_branch if done == 0 else pol.n_actions))
+            self._score(args, done, nxt)
+            done = nxt
+            if budget is not None and 1000.0 * (self.clock() - t0) >= budget:
+                break
+        if done < n:
+            self.decisions_cut += 1
+            self._pending = (args, done)
+        return self._choose(args, done)
+
+    def refine(self) -> tuple[Cell, int] | None:
+        """Score the rest of a table the wall-clock budget cut; the full table's move (None: nothing was cut).
+
+        Why: a cut decision may differ from the one teammates predict of this boat (they score the full
+        table). A planner sends the cut decision's waypoint first, then calls this before anything else
+        changes the belief, and re-targets when the full answer differs: the mission then follows the
+        decision every model predicts, for the price of a late waypoint.
+        """
+        if self._pending is None:
+            return None
+        args, done = self._pending
+        self._pending = None
+        self._score(args, done, self._table.n)
+        return self._choose(args, self._table.n)
+
+    def _prepare(self) -> tuple:
+        """This decision's arrays: team state, uniforms (the fixed block), candidate table, depth, tail."""
         cfg, pol, b, tab = self.config, self.policy, self.belief, self._table
         cells, heads, active, plans, plan_len, step = self._team()
         me = self.index if self.team is not None else 0
+        active = active.astype(np.int8)  # 1: rolled out with θ after its plan
+        if cfg.mates and int(np.count_nonzero(active)) > cfg.mates + 1:
+            active[~_nearest(cells, active > 0, me, self.cell, int(cfg.mates)) & (active > 0)] = 2  # plan only
         na = pol.n_actions
         uni = self.rng.random((na * cfg.rollouts, cfg.depth + 1))
         pick = self.rng.random((cfg.branches, 2))
@@ -112,31 +185,31 @@ class LookaheadBrain(PolicyBrain):
         lens = plan_len.copy()
         lens[me] = 0
         tab.fill(own, pick, b, self.cell, pol.action_set_code == 1, depth, float(cfg.gamma))
-        n = tab.n
         g = float(cfg.gamma)  # discounted number of mission steps after the rollout's end
         if self.horizon is None:
             steps_left = 1.0 / (1.0 - g) if g < 1.0 else 0.0
         else:
             left = max(0, int(self.horizon) - (step + 1) - depth)
             steps_left = (1.0 - g**left) / (1.0 - g) if g < 1.0 else float(left)
-        tail = float(cfg.terminal) * steps_left
-        t0 = time.perf_counter()
-        done = 0
-        while done < n:  # chunks: incumbent and one rollout per move first, then branches, targets, sampled
-            nxt = n if cfg.budget_ms is None else min(n, done + (tab.o_branch if done == 0 else na))
-            evaluate_candidates(
-                b._prior_sat, b._nav_sat, b._fen, b._values, b._nav, pol.layout.levels, pol.layout.groups, b.scale,
-                pol._theta2d, pol.perm, pol.action_set_code, pol.shared, cells, heads, active, plans, lens, me,
-                depth, tab.plans[done:nxt], tab.plan_len[done:nxt], tab.prefix[done:nxt], tab.action[done:nxt],
-                tab.row[done:nxt], uni, float(cfg.gamma), self._feats,
-                *self._undo_log((depth + 1) * len(cells) + 1, b._fen.shape),
-                tail, tab.window, tab.traj[done:nxt], tab.scores[done:nxt],
-            )
-            done = nxt
-            if cfg.budget_ms is not None and 1000.0 * (time.perf_counter() - t0) >= cfg.budget_ms:
-                break
-        if done < n:
-            self.decisions_cut += 1
+        return cells, heads, active, plans, lens, me, depth, uni, float(cfg.terminal) * steps_left
+
+    def _score(self, args: tuple, lo: int, hi: int) -> None:
+        """Score candidates ``lo:hi`` of the table into ``table.scores`` (and their own cells into ``traj``)."""
+        cells, heads, active, plans, lens, me, depth, uni, tail = args
+        pol, b, tab = self.policy, self.belief, self._table
+        evaluate_candidates(
+            b._prior_sat, b._nav_sat, b._fen, b._values, b._nav, pol.layout.levels, pol.layout.groups, b.scale,
+            pol._theta2d, pol.perm, pol.action_set_code, pol.shared, cells, heads, active, plans, lens, me,
+            depth, tab.plans[lo:hi], tab.plan_len[lo:hi], tab.prefix[lo:hi], tab.action[lo:hi],
+            tab.row[lo:hi], uni, float(self.config.gamma), self._feats,
+            *self._undo_log((depth + 1) * len(cells) + 1, b._fen.shape),
+            tail, tab.window, tab.traj[lo:hi], tab.scores[lo:hi],
+        )
+
+    def _choose(self, args: tuple, done: int) -> tuple[Cell, int] | None:
+        """The best of the first ``done`` candidates: its first move, and its continuation as the plan."""
+        depth, heads, me = args[6], args[1], args[5]
+        pol, b, tab = self.policy, self.belief, self._table
         scores = tab.scores[:done]
         self.last_scores = scores.copy()
         if not np.isfinite(scores).any():
@@ -144,6 +217,8 @@ class LookaheadBrain(PolicyBrain):
             return None
         best = int(np.argmax(scores))  # first maximum: the incumbent, then the lowest action, wins ties
         self.plan = [(int(r), int(c)) for r, c in tab.traj[best, : depth + 1]]  # sample() pops the first
+        if int(self.config.replan or 1) > 1:
+            self._expect = {cell: float(b._values[cell]) for cell in self.plan}
         first = self.plan[0]
         d = int(adjacent_move(pol.action_set_code, self.cell[0], self.cell[1], int(heads[me]), first[0], first[1],
                               b._nav))
@@ -157,3 +232,14 @@ class LookaheadBrain(PolicyBrain):
             self._logs = (np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap),
                           np.empty(cap * per, np.int64), np.empty(cap * per, np.int64), np.empty(cap * per))
         return self._logs
+
+
+def _nearest(cells: np.ndarray, active: np.ndarray, me: int, here: Cell, mates: int) -> np.ndarray:
+    """``active`` with only boat ``me`` and its ``mates`` nearest active teammates (Chebyshev cells; ties: lower
+    index) left on (the others follow their plans, then hold: far away, their θ tails matter least)."""
+    d = np.maximum(np.abs(cells[:, 0] - here[0]), np.abs(cells[:, 1] - here[1]))
+    order = [j for j in np.lexsort((np.arange(len(d)), d)) if active[j] and j != me]
+    out = np.zeros_like(active)
+    out[me] = active[me]
+    out[np.array(order[:mates], dtype=np.int64)] = True
+    return out

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+SMALL_FLEET = 3  # fleets of up to this many boats score the full table every step (for_fleet)
+FLEET_MATES = 4  # teammates rolled out per table in larger fleets (for_fleet)
 
 
 class LookaheadError(ValueError):
@@ -25,6 +28,15 @@ class LookaheadConfig:
     small prize that leaves the boat far from everything else. ``gamma`` discounts the rollout reward per step
     (the metric's discount). ``budget_ms`` caps the wall-clock time of one decision (None: always the full
     count, as simulations and tests need).
+
+    Fleets (:meth:`for_fleet`): a boat that models its teammates scores every teammate's table too, so a fleet of
+    K costs each boat K tables per step. ``replan`` P > 1 makes every boat (own and modelled alike) follow its
+    incumbent plan and score a full table only at path indices t with (t + index) % P == 0, when the plan runs
+    out or when somebody took a cell of its next P planned cells: K / P tables per step. ``mates`` M > 0 rolls
+    out θ only for the M teammates nearest the boat (ties: lower index) once their plans end; the others follow
+    their plans, then hold. Both are deterministic in the team model's state, so a modelled teammate
+    still reproduces every decision. None: sized by :meth:`for_fleet` (1 and all for fleets of up to
+    ``SMALL_FLEET`` boats: their decisions are those of the full table every step).
     """
 
     depth: int = 60
@@ -35,6 +47,8 @@ class LookaheadConfig:
     terminal: float = 0.1
     gamma: float = 0.99
     budget_ms: float | None = None
+    replan: int | None = None
+    mates: int | None = None
 
     def __post_init__(self) -> None:
         if int(self.depth) != self.depth or self.depth < 0:
@@ -51,6 +65,24 @@ class LookaheadConfig:
             raise LookaheadError(f"lookahead gamma must be in (0, 1], got {self.gamma!r}")
         if self.budget_ms is not None and not float(self.budget_ms) > 0:
             raise LookaheadError(f"lookahead budget_ms must be > 0 (or None), got {self.budget_ms!r}")
+
+        if self.replan is not None and (int(self.replan) != self.replan or self.replan < 1):
+            raise LookaheadError(f"lookahead replan must be an integer >= 1 (or None), got {self.replan!r}")
+        if self.mates is not None and (int(self.mates) != self.mates or self.mates < 0):
+            raise LookaheadError(f"lookahead mates must be an integer >= 0 (or None), got {self.mates!r}")
+
+    def for_fleet(self, n_boats: int) -> LookaheadConfig:
+        """This config with ``replan`` and ``mates`` sized for a fleet of ``n_boats`` where they are None.
+
+        Why these sizes: a modelled fleet scores about K / P tables per boat and step, each rolling out 1 + M
+        boats; P = ceil(K / 2) keeps that at two tables whatever K, and M = 4 bounds each table's cost (the
+        nearest four are the teammates whose next cells a move can contest). Fleets of up to ``SMALL_FLEET``
+        boats keep the full table every step (P = 1, every teammate rolled out).
+        """
+        k = int(n_boats)
+        replan = self.replan if self.replan is not None else (1 if k <= SMALL_FLEET else -(-k // 2))
+        mates = self.mates if self.mates is not None else (0 if k <= SMALL_FLEET else FLEET_MATES)
+        return replace(self, replan=int(replan), mates=int(mates))
 
     def draws(self, n_actions: int) -> int:
         """Uniforms drawn per decision: a fixed block, whatever the budget cuts."""

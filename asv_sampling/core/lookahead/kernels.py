@@ -189,8 +189,9 @@ def evaluate_candidates(
 
     Candidate c: ``me`` follows its plan (``cand_plans[c, :cand_plan_len[c]]``: the incumbent, or a path to a
     target) for ``cand_prefix[c]`` steps, takes action
-    ``cand_action[c]`` (-1: none) at that step, then the continuation ``cand_row[c]`` (see :func:`_own_move`). Teammates follow their plans (``plans[j, :plan_len[j]]``, the
-    next cells from their current step) then θ's argmax. Step k = 0 is the rest of the current step (own move,
+    ``cand_action[c]`` (-1: none) at that step, then the continuation ``cand_row[c]`` (see :func:`_own_move`).
+    Teammates follow their plans (``plans[j, :plan_len[j]]``, the next cells from their current step) then θ's
+    argmax (``active[j]`` 1), or hold where their plan ends (2: a far teammate); 0: not rolled out. Step k = 0 is the rest of the current step (own move,
     then the active boats after ``me``), k >= 1 full steps in index order, weighted ``gamma**k``. ``out[c]`` =
     -inf when the first move is invalid. The belief (values, fen) is restored bit for bit after every
     candidate (undo logs: ``log_*`` the cells, ``fl_*`` the Fenwick entries).
@@ -244,7 +245,7 @@ def evaluate_candidates(
                         dj = adjacent_move(action_set, pr, pc, ph, tr, tc, nav)
                         if dj >= 0:
                             pr, pc, ph, moved = tr, tc, dj, True
-                    if not moved:
+                    if not moved and active[j] == 1:  # 2: a far teammate holds once its plan ends
                         a, pr, pc, ph = _policy_move(
                             prior_sat, nav_sat, fen, values, nav, levels, groups, scale, theta, perm, action_set,
                             shared, pr, pc, ph, 0.0, True, feats, scratch,

@@ -219,3 +219,30 @@ def test_health_says_what_the_planner_waits_for(policy, grid):
     assert values["samples"] == 1 and values["refused_visits"] == 0 and values["decision_ms_last"] != ""
     p.fail("journal x: disk full")
     assert p.health("/boat0/pose")[:2] == ("error", "failed: journal x: disk full") and not p.running
+
+
+def test_a_cut_decision_is_finished_after_its_waypoint_and_retargeted(policy):
+    """The budget cuts every decision (an injected clock): the waypoint of the cut table goes out first, then the
+    planner finishes the table and re-targets where the full answer differs, so the boat samples exactly what
+    an uncut planner (and every teammate's model of it) samples; keeping the cut answers does not."""
+    from asv_sampling.core.fields import mixture_of_gaussians
+
+    grid = Grid(mixture_of_gaussians((24, 24), np.random.default_rng(3), n_components=10, width_range=(0.02, 0.1)),
+                resolution=2.0)
+    runs = {}
+    for name, budget, retarget in (("full", 0.0, True), ("after", 40.0, True), ("before", 40.0, False)):
+        p, rec = planner(policy, None, method="lookahead", fleet_starts=((12, 12),) * 2, boat=1, horizon=30,
+                         decision_budget_ms=budget or None, retarget=retarget)
+        p.take_map(grid, 1)
+        p.mission.brain.own.clock = iter(range(10**6)).__next__  # a second per reading: every budget overruns
+        p.pose(centre(grid, (12, 12)), 0.0)
+        t = 0.0
+        while p.running:
+            t += 1.0
+            p.pose(centre(grid, rec.target), t)
+        runs[name] = (p.mission.visited, p.status(), len(rec.waypoints))
+    full, after, before = runs["full"], runs["after"], runs["before"]
+    assert full[1]["decisions_cut"] == 0 and after[1]["decisions_cut"] == after[1]["decisions"] == 30
+    assert after[0] == full[0] and after[1]["retargets"] > 0
+    assert after[2] == full[2] + after[1]["retargets"]  # one extra waypoint per re-target
+    assert before[1]["retargets"] == 0 and before[0] != full[0]

@@ -79,6 +79,7 @@ class PlannerSettings:
     decision_budget_ms: float | None
     journal_path: str
     name: str
+    retarget: bool = True  # finish a cut decision after its waypoint went out (False: keep it, as before issue 20)
 
     def check_roster(self) -> None:
         """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""
@@ -139,6 +140,7 @@ class BoatPlanner:
         self.measured: tuple[float, float] | None = None  # (stamp, value) of the latest sensor reading
         self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
         self._entry: Cell | None = None  # the cell a boat off the field was sent to (its way onto the field)
+        self.retargets = 0  # cut decisions whose full table moved elsewhere: the waypoint was sent again
 
     @property
     def running(self) -> bool:
@@ -325,6 +327,25 @@ class BoatPlanner:
             return self._finish(f"no valid move from {here}")
         self.out.publish_waypoint(target, here)
         self.out.publish_status()
+        refine = getattr(m.brain, "refine", None)
+        if self.settings.retarget and refine is not None:
+            self._retarget(m, refine(), here)
+
+    def _retarget(self, m: BoatMission, move: tuple[Cell, int] | None, here: Cell) -> None:
+        """The full table of a decision the budget cut (its waypoint is out): re-target when it differs.
+
+        Why: teammates predict this boat from the full table; a boat that kept the cut answer would leave
+        their models, which then give back its claims and re-anchor it (a correction costs reward). The
+        boat has not sampled yet, so the only cost is the late waypoint.
+        """
+        if move is None or move[0] == m.target:
+            return
+        self.retargets += 1
+        self.out.log("info", f"decision {m.decisions} was cut by the {self.settings.decision_budget_ms} ms budget; "
+                             f"the full table moves to {move[0]}, not {m.target}: re-targeting")
+        m.target, m.target_heading = move
+        self.out.publish_waypoint(move[0], here)
+        self.out.publish_status()
 
     # --- teammates --------------------------------------------------------------------------------------------
     def hear(self, visit: VisitMessage) -> bool:
@@ -354,7 +375,7 @@ class BoatPlanner:
         if st["state"] == "running" and not self.active:
             st["state"] = "paused"
         st.update(name=s.name, horizon=s.horizon, map_version=self.map_version, refused=dict(self.refused),
-                  lifecycle="active" if self.active else "inactive")
+                  lifecycle="active" if self.active else "inactive", retargets=self.retargets)
         return st
 
     def health(self, pose_topic: str) -> tuple[str, str, dict[str, Any]]:
@@ -362,7 +383,7 @@ class BoatPlanner:
         st = self.status()
         values = {"state": st["state"], "samples": st["samples"], "horizon": st["horizon"],
                   "map_version": st["map_version"], "heard": st["heard"], "messages_sent": st["messages_sent"],
-                  "decisions": st["decisions"], "decisions_cut": st["decisions_cut"],
+                  "decisions": st["decisions"], "decisions_cut": st["decisions_cut"], "retargets": st["retargets"],
                   **{f"refused_{k}": v for k, v in st["refused"].items()},
                   **{f"decision_ms_{k}": "" if v is None else v for k, v in st["decision_ms"].items()}}
         m = self.mission

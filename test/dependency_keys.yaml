@@ -47,3 +47,6 @@ test:  # test_depend: what the tests import or load as plugins
   pytest: {rosdep: python3-pytest, pypi: pytest}
   pytest_timeout: {rosdep: python3-pytest-timeout, pypi: pytest-timeout}  # every test's @pytest.mark.timeout
   hypothesis: {rosdep: python3-hypothesis, pypi: hypothesis}  # test/test_fuzz*.py
+
+optional:  # extras outside requirements.txt and package.xml: imported only when asked for, pinned in their file
+  ray: {pypi: ray, requirements: requirements-ray.txt, why: "run_experiments --ray ADDRESS (experiments/runner.py)"}

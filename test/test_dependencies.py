@@ -16,6 +16,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = yaml.safe_load((Path(__file__).parent / "dependency_keys.yaml").read_text())
 RUNTIME = {**TABLE["imports"], **TABLE["not_imported"]}
+OPTIONAL = TABLE.get("optional", {})  # extras (requirements-ray.txt ...): neither package.xml nor requirements.txt
 LOCAL = {"asv_sampling", "conftest", "rosharness"}  # this repository's own modules (test helpers included)
 
 
@@ -45,14 +46,14 @@ def declared(kind: str) -> list[str]:
     return [e.text.strip() for e in root if e.tag in (kind, "depend") and e.text]
 
 
-def pins() -> dict[str, str]:
-    """requirements.txt: normalised distribution name -> the exact version pinned."""
+def pins(file: str = "requirements.txt") -> dict[str, str]:
+    """A requirements file: normalised distribution name -> the exact version pinned."""
     out = {}
-    for line in (ROOT / "requirements.txt").read_text().splitlines():
+    for line in (ROOT / file).read_text().splitlines():
         line = line.split("#", 1)[0].strip()
         if line:
             m = re.fullmatch(r"([A-Za-z0-9._-]+)==([A-Za-z0-9.+!-]+)", line)
-            assert m, f"requirements.txt: {line!r} is not pinned as NAME==VERSION"
+            assert m, f"{file}: {line!r} is not pinned as NAME==VERSION"
             out[_norm(m[1])] = m[2]
     return out
 
@@ -64,6 +65,7 @@ def _norm(name: str) -> str:
 def test_every_import_of_the_code_is_declared_in_package_xml():
     imports = third_party_imports("asv_sampling", "launch")
     assert {"rclpy", "numpy", "pymavlink", "rosbags", "launch_ros", "diagnostic_msgs"} <= set(imports)  # it sees
+    imports = {name: files for name, files in imports.items() if name not in OPTIONAL}
     missing = {name: sorted(files) for name, files in imports.items() if name not in TABLE["imports"]}
     assert not missing, f"imported but not in test/dependency_keys.yaml (add its rosdep key and pin): {missing}"
     exec_deps = set(declared("exec_depend"))
@@ -74,7 +76,7 @@ def test_every_import_of_the_code_is_declared_in_package_xml():
 
 def test_the_tests_and_benchmarks_import_only_declared_packages():
     imports = third_party_imports("test", "benchmarks")
-    known = set(TABLE["imports"]) | set(TABLE["test"])
+    known = set(TABLE["imports"]) | set(TABLE["test"]) | set(OPTIONAL)
     assert not {n: sorted(f) for n, f in imports.items() if n not in known}
     assert {TABLE["test"][n]["rosdep"] for n in TABLE["test"]} <= set(declared("test_depend"))
 
@@ -103,3 +105,17 @@ def test_every_runtime_import_is_pinned_in_requirements():
     assert not unpinned, f"imported but not pinned (NAME==VERSION) in requirements.txt: {unpinned}"
     ros = {n: v for n, v in pinned.items() if n.startswith("ros-")}
     assert ros["ros-rclpy"].startswith("7.1.") and ros["ros-std-msgs"].startswith("5.3.")  # Jazzy, not Kilted
+
+
+def test_optional_extras_are_pinned_in_their_own_file_and_nowhere_else():
+    """An extra (ray) stays out of the default install: pinned exactly in its requirements file, not in
+    requirements.txt or package.xml, and every pin there agrees with requirements.txt where both pin a name."""
+    base = pins()
+    for name, v in OPTIONAL.items():
+        extra = pins(v["requirements"])
+        assert _norm(v["pypi"]) in extra, f"{name}: not pinned in {v['requirements']}"
+        assert _norm(v["pypi"]) not in base, f"{name} is an optional extra but pinned in requirements.txt"
+        clash = {n: (ver, base[n]) for n, ver in extra.items() if n in base and base[n] != ver}
+        assert not clash, f"{v['requirements']} pins differ from requirements.txt: {clash}"
+    keys = set(declared("exec_depend")) | set(declared("test_depend"))
+    assert not {n for n in OPTIONAL if n in keys or f"python3-{n}" in keys}

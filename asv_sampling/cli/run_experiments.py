@@ -177,6 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list from gauss_a,gauss_b,reef,diffusion,diffusion_trimmed (all five)")
     g.add_argument("--theta", default=None, metavar="FILE", help="θ YAML for the policy (config/theta_default.yaml)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the trials on a Ray cluster: auto, ray://HOST:10001, or local (a fresh local "
+                        "instance of --workers CPUs); needs the optional ray extra (requirements-ray.txt); results "
+                        "are those of the local pool")
 
     p = _Parser(prog="run_experiments", description=__doc__.splitlines()[0] + (
         " Each subcommand writes CSV, summary.json and PNG figures (mean with standard-error bands) to --out."))
@@ -230,7 +234,7 @@ def _options(args: argparse.Namespace, argv: list[str]) -> Options:
         starts=starts if starts is not None else ([start] if start is not None else None),
         methods=getattr(args, "methods", None), scoremap=getattr(args, "scoremap", None),
         fail_step=getattr(args, "fail_step", None), ranges=getattr(args, "ranges", None),
-        team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress,
+        team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress, ray=args.ray,
         loss=getattr(args, "loss", 0.0), fail_at=getattr(args, "fail_at", None), periods=getattr(args, "periods", None),
         argv={k: v for k, v in vars(args).items()} | {"argv": argv},
     )

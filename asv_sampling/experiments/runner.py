@@ -1,9 +1,16 @@
-"""Trial runner: seeded trial specs, one worker function, and a spawn process pool.
+"""Trial runner: seeded trial specs, one worker function, and a spawn process pool (or a Ray cluster).
 
 Why this shape: every trial is a small picklable :class:`Trial` whose random streams are derived from the
 run's ``--seed`` and the trial's own configuration (never from worker identity or completion order), so a run
-gives identical numbers on 1 or 16 workers. Grids are shipped to each worker once (pool initializer), not per
-trial; each worker caches loaded θ files and bounds.
+gives identical numbers on 1 or 16 workers, or on a Ray cluster. Grids are shipped to each worker once (pool
+initializer; on Ray one object in the cluster's store), not per trial; each worker caches loaded θ files and
+bounds.
+
+Ray (``ray_address``; the optional extra ``requirements-ray.txt``): each trial is one Ray task running
+:func:`run_trial` on a worker of the cluster at that address (``auto``: the cluster this machine belongs to,
+``ray://HOST:10001``: a remote one, ``local``: a fresh local instance with ``workers`` CPUs; an already
+initialised Ray connection is used as it is). Every node of the cluster needs this package at the same version
+(its workers import ``asv_sampling``) and the θ file at the same path.
 """
 
 from __future__ import annotations
@@ -96,16 +103,29 @@ def run_trial(trial: Trial) -> dict[str, Any]:
 
 
 # ---- driver side ------------------------------------------------------------------------------------------
+_GRIDS_TOKEN: list[str] = [""]  # which run's grids _GRIDS holds (a Ray worker serves many runs)
+
+
+def run_trial_with(token: str, grids: dict[str, Grid], trial: Trial) -> dict[str, Any]:
+    """:func:`run_trial` on a worker that may not hold this run's grids yet (a Ray task)."""
+    if _GRIDS_TOKEN[0] != token:
+        _init_worker(grids)
+        _GRIDS_TOKEN[0] = token
+    return run_trial(trial)
+
+
 def run_trials(
     trials: Sequence[Trial],
     grids: dict[str, Grid],
     workers: int | None = None,
     progress: bool = True,
     desc: str = "trials",
+    ray_address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``trials`` (in order of the returned list) on ``workers`` processes (spawn), with a progress bar.
 
-    ``workers == 1`` runs in this process: same code path per trial, no pool start-up cost.
+    ``workers == 1`` runs in this process: same code path per trial, no pool start-up cost. ``ray_address``:
+    one Ray task per trial on that cluster instead (module docstring); the rows are the same.
     """
     from tqdm import tqdm
 
@@ -114,7 +134,9 @@ def run_trials(
     results: list[dict[str, Any] | None] = [None] * n
     bar = tqdm(total=n, desc=desc, disable=not progress, unit="trial", dynamic_ncols=True)
     try:
-        if workers == 1 or n <= 1:
+        if ray_address is not None:
+            _run_on_ray(trials, grids, ray_address, workers, results, bar)
+        elif workers == 1 or n <= 1:
             _init_worker(grids)
             for i, t in enumerate(trials):
                 results[i] = run_trial(t)
@@ -135,6 +157,35 @@ def run_trials(
     finally:
         bar.close()
     return [r for r in results if r is not None]
+
+
+def _run_on_ray(trials: Sequence[Trial], grids: dict[str, Grid], address: str, workers: int,
+                results: list[dict[str, Any] | None], bar: Any) -> None:
+    """One Ray task per trial on the cluster at ``address``; results land in ``results`` in trial order."""
+    try:
+        import ray
+    except ImportError:
+        raise ExperimentError("--ray needs the optional ray package: pip install -r requirements-ray.txt") from None
+    import uuid
+
+    if not ray.is_initialized():
+        try:
+            if address == "local":
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise ExperimentError(f"--ray {address}: cannot connect: {exc}") from None
+    task = ray.remote(num_cpus=1)(run_trial_with)
+    token = uuid.uuid4().hex
+    grids_ref = ray.put(grids)
+    index = {task.remote(token, grids_ref, t): i for i, t in enumerate(trials)}
+    refs = list(index)
+    while refs:
+        ready, refs = ray.wait(refs, num_returns=min(len(refs), 16), timeout=1.0)
+        for ref in ready:
+            results[index[ref]] = ray.get(ref)
+            bar.update(1)
 
 
 # ---- aggregation ------------------------------------------------------------------------------------------

@@ -88,8 +88,8 @@ def start_policy_suite(opts: Options) -> tuple[float, Path]:
 
 
 def run(opts: Options, trials: list[Trial], grids: dict[str, Grid], desc: str) -> list[dict[str, Any]]:
-    """Run the trials on ``opts.workers`` processes (rows in trial order)."""
-    return run_trials(trials, grids, workers=opts.workers, progress=opts.progress, desc=desc)
+    """Run the trials on ``opts.workers`` processes, or on the Ray cluster ``opts.ray`` (rows in trial order)."""
+    return run_trials(trials, grids, workers=opts.workers, progress=opts.progress, desc=desc, ray_address=opts.ray)
 
 
 def common_summary(opts: Options, name: str, wall: float, n_trials_run: int) -> dict[str, Any]:
@@ -107,6 +107,7 @@ def common_summary(opts: Options, name: str, wall: float, n_trials_run: int) -> 
         "theta": opts.theta or str(default_theta_path()),
         "quick": opts.quick,
         "workers": opts.workers,
+        "ray": opts.ray,
         "trials_run": n_trials_run,
         "wall_time_s": round(wall, 3),
         "args": opts.argv,

@@ -48,6 +48,9 @@ class Options:
     periods: Sequence[int] | None = None
     team_sizes: Sequence[int] | None = None
     progress: bool = True
+    ray: str | None = None  # run the trials on this Ray cluster (runner.run_trials), not the local pool
+    fleet_sizes: Sequence[int] | None = None  # fleet-size: the fleets to try (1..12)
+    knee_share: float = 0.1  # fleet-size: one more boat below this share of the team reward is not worth it
     argv: dict[str, Any] = field(default_factory=dict)
 
     # resolved defaults

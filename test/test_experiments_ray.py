@@ -1,0 +1,47 @@
+"""run_experiments on a Ray cluster (the optional extra, requirements-ray.txt): a local Ray instance started
+here runs the same trials as the local process pool, row for row. Skipped, saying why, without ray."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray", reason="the optional ray extra is not installed: "
+                                        "pip install -r requirements-ray.txt (run_experiments --ray)")
+
+from asv_sampling.cli.run_experiments import main  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A bounded local instance: 2 CPUs, no dashboard; shut down after the module."""
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _run(tmp_path, name: str, *extra: str) -> dict:
+    field = tmp_path / "f.npy"
+    if not field.exists():
+        r, c = np.mgrid[0:14, 0:12].astype(float)
+        np.save(field, 3.0 * np.exp(-((r - 3) ** 2 + (c - 8) ** 2) / 6.0) + np.exp(-((r - 10) ** 2 + (c - 3) ** 2) / 4))
+    out = tmp_path / name
+    rc = main(["compare", "--scoremap", str(field), "--robots", "2", "--horizon", "20", "--trials", "3",
+               "--seed", "5", "--methods", "policy,coordinated,maxima,random", "--start", "random", "--out", str(out),
+               "--no-progress", *extra])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for k in ("wall_time_s", "workers", "ray", "args"):
+        summary.pop(k)
+    return summary
+
+
+@pytest.mark.timeout(300)
+def test_trials_on_a_local_ray_instance_are_those_of_the_process_pool(tmp_path, local_ray):
+    pool = _run(tmp_path, "pool", "--workers", "2")
+    on_ray = _run(tmp_path, "ray", "--ray", "auto")  # the instance this test started
+    assert json.dumps(on_ray, sort_keys=True) == json.dumps(pool, sort_keys=True)
+    assert (tmp_path / "ray" / "trials.csv").read_text() == (tmp_path / "pool" / "trials.csv").read_text()
+    assert ray.is_initialized()

@@ -16,8 +16,9 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = yaml.safe_load((Path(__file__).parent / "dependency_keys.yaml").read_text())
 RUNTIME = {**TABLE["imports"], **TABLE["not_imported"]}
-OPTIONAL = TABLE.get("optional", {})  # extras (requirements-ray.txt ...): neither package.xml nor requirements.txt
-LOCAL = {"asv_sampling", "conftest", "rosharness"}  # this repository's own modules (test helpers included)
+OPTIONAL = TABLE["optional"]  # extras (requirements-ray.txt ...): neither package.xml nor requirements.txt
+# this repository's own modules: the package and every helper module beside the tests and benchmarks
+LOCAL = {"asv_sampling"} | {p.stem for folder in ("test", "benchmarks") for p in (ROOT / folder).glob("*.py")}
 
 
 def third_party_imports(*folders: str) -> dict[str, set[str]]:
@@ -65,7 +66,7 @@ def _norm(name: str) -> str:
 def test_every_import_of_the_code_is_declared_in_package_xml():
     imports = third_party_imports("asv_sampling", "launch")
     assert {"rclpy", "numpy", "pymavlink", "rosbags", "launch_ros", "diagnostic_msgs"} <= set(imports)  # it sees
-    imports = {name: files for name, files in imports.items() if name not in OPTIONAL}
+    imports = {name: files for name, files in imports.items() if "requirements" not in OPTIONAL.get(name, {})}
     missing = {name: sorted(files) for name, files in imports.items() if name not in TABLE["imports"]}
     assert not missing, f"imported but not in test/dependency_keys.yaml (add its rosdep key and pin): {missing}"
     exec_deps = set(declared("exec_depend"))
@@ -112,6 +113,8 @@ def test_optional_extras_are_pinned_in_their_own_file_and_nowhere_else():
     requirements.txt or package.xml, and every pin there agrees with requirements.txt where both pin a name."""
     base = pins()
     for name, v in OPTIONAL.items():
+        if "requirements" not in v:  # a benchmark's comparison, never installed by us
+            continue
         extra = pins(v["requirements"])
         assert _norm(v["pypi"]) in extra, f"{name}: not pinned in {v['requirements']}"
         assert _norm(v["pypi"]) not in base, f"{name} is an optional extra but pinned in requirements.txt"

@@ -26,7 +26,6 @@ import argparse
 import dataclasses
 import math
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -38,10 +37,8 @@ from asv_sampling.core.grid import Grid
 from asv_sampling.core.metrics import evaluate_paths
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import resolve_starts, simulate_team
+from asv_sampling.experiments.families import family_field
 from asv_sampling.nodes.planner_params import SPECS, planner_settings
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from eval_coordination import mog_field  # noqa: E402  (held-out fields of the coordination evaluation)
 
 DEFAULTS = planner_settings({s.name: s.default for s in SPECS}, "boat0")
 
@@ -170,14 +167,8 @@ def _cut(task: tuple) -> tuple:
 
 
 def field(size: int, f: int) -> Grid:
-    """Held-out field f (eval_coordination's MoG family) at ``size`` cells a side."""
-    if size == 64:
-        return mog_field(f)
-    from asv_sampling.core.fields import mixture_of_gaussians
-
-    rng = np.random.default_rng([880_008, 7, size, f])
-    return Grid(mixture_of_gaussians((size, size), rng, n_components=int(rng.integers(8, 40)),
-                                     width_range=(0.005, 0.12), log_widths=True))
+    """Held-out field f of the MoG family (``experiments.families``) at ``size`` cells a side."""
+    return family_field("mog", size, f)
 
 
 def _se(x: np.ndarray) -> float:

@@ -44,17 +44,15 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 
 import numpy as np
-from scipy import ndimage
 
 from asv_sampling.core.baselines.bound import upper_bound
-from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
+from asv_sampling.core.fields import mixture_of_gaussians
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
-from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
 from asv_sampling.core.team import resolve_starts, simulate_team
+from asv_sampling.experiments.families import HELD_OUT_SEED, family_field
 
-HELD_OUT_SEED = 880_008  # never used by train_policy (seed 0) nor its validation set
 SIZE = 64
 HORIZON = 400
 SCENARIOS = {
@@ -67,26 +65,11 @@ SCENARIOS = {
 
 
 def mog_field(f: int) -> Grid:
-    rng = np.random.default_rng([HELD_OUT_SEED, 1, f])
-    k = int(rng.integers(2, 25))
-    return Grid(mixture_of_gaussians((SIZE, SIZE), rng, n_components=k, width_range=(0.005, 0.18), log_widths=True))
+    return family_field("mog", SIZE, f)
 
 
 def bathy_field(f: int) -> Grid:
-    rng = np.random.default_rng([HELD_OUT_SEED, 2, f])
-    rows, cols = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
-    depth = 2.0 + 30.0 * cols / SIZE + 10.0 * (_smooth_noise((SIZE, SIZE), rng, 6.0) - 0.5)
-    depth -= 6.0 * np.exp(-((cols - 3.0) / 4.0) ** 2) * (0.5 + _smooth_noise((SIZE, SIZE), rng, 4.0))  # the shore
-    for _ in range(int(rng.integers(3, 7))):  # shoals
-        r0, c0, w, hgt = rng.uniform(0, SIZE), rng.uniform(0.2, 1.0) * SIZE, rng.uniform(2.5, 7.0), rng.uniform(8, 22)
-        depth -= hgt * np.exp(-0.5 * ((rows - r0) ** 2 + (cols - c0) ** 2) / w**2)
-    scores, nav = bathymetry_scores(depth, min_depth=0.5, max_depth=15.0, deep="zero", source=f"bathy field {f}")
-    labels, n = ndimage.label(nav, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
-    if n > 1:  # keep the main water body: a lake nobody can reach is no survey area
-        sizes = ndimage.sum(nav, labels, range(1, n + 1))
-        nav = labels == 1 + int(np.argmax(sizes))
-        scores = np.where(nav, scores, 0.0)
-    return Grid(scores, nav, 5.0)
+    return family_field("bathy", SIZE, f)
 
 
 FAMILIES = {"mog": mog_field, "bathy": bathy_field}

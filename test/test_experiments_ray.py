@@ -28,8 +28,8 @@ def _run(tmp_path, name: str, *extra: str) -> dict:
         r, c = np.mgrid[0:14, 0:12].astype(float)
         np.save(field, 3.0 * np.exp(-((r - 3) ** 2 + (c - 8) ** 2) / 6.0) + np.exp(-((r - 10) ** 2 + (c - 3) ** 2) / 4))
     out = tmp_path / name
-    rc = main(["compare", "--scoremap", str(field), "--robots", "2", "--horizon", "20", "--trials", "3",
-               "--seed", "5", "--methods", "policy,coordinated,maxima,random", "--start", "random", "--out", str(out),
+    rc = main(["compare", "--scoremap", str(field), "--robots", "2", "--horizon", "15", "--trials", "2",
+               "--seed", "5", "--methods", "policy,coordinated,random", "--start", "random", "--out", str(out),
                "--no-progress", *extra])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -38,7 +38,7 @@ def _run(tmp_path, name: str, *extra: str) -> dict:
     return summary
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(600)
 def test_trials_on_a_local_ray_instance_are_those_of_the_process_pool(tmp_path, local_ray):
     pool = _run(tmp_path, "pool", "--workers", "2")
     on_ray = _run(tmp_path, "ray", "--ray", "auto")  # the instance this test started

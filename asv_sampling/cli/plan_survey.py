@@ -9,6 +9,12 @@ QGroundControl ``.plan`` (MAV_CMD_NAV_WAYPOINT items + the fence as geofence) an
 sample cells with their prior score), ``plan.json`` (cells, waypoints, rewards, grid geometry) and
 ``paths.png`` (the waypoints on the raster, scale bar and north arrow).
 No ROS needed; upload a ``.waypoints`` file with ``mavlink.mission.upload_mission`` or any ground station.
+
+How many boats: ``--fleet-sizes 1-12`` first sweeps the fleet size on this field from the one start (the dock:
+``--starts same`` or ``R,C``) for ``--horizon`` steps or ``--endurance-h`` hours at ``--cruise-speed``
+(``experiments.suites.fleet_size``: team and per-boat reward with SE, the knee where one more boat adds less than
+``--knee-share`` of the team reward), writes ``fleet_size/fleet_size.json`` and its figure, and plans the
+missions for the knee's fleet (``--boats`` is then ignored).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from typing import Any
 import numpy as np
 
 PROG = "plan_survey"
-METHODS = ("darp", "lawnmower", "policy", "maxima", "shaping", "random")
+METHODS = ("darp", "lawnmower", "policy", "coordinated", "lookahead", "maxima", "shaping", "random")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--comm-range", type=float, default=1.0, help="online methods: range, fraction of D_max (%(default)s)")
     g.add_argument("--comm-period", type=int, default=10, help="online methods: broadcast period (%(default)s)")
     g.add_argument("--gamma", type=float, default=0.99, help="reward discount (%(default)s)")
+    g = p.add_argument_group("how many boats (a fleet-size sweep before the plan)")
+    from .run_experiments import add_fleet_size_options
+
+    add_fleet_size_options(g, method=False)
+    g.add_argument("--trials", type=int, default=10, help="--fleet-sizes: trials (seeds) per fleet size (%(default)s)")
+    g.add_argument("--workers", type=int, default=None, help="--fleet-sizes: worker processes (os.cpu_count())")
+    g.add_argument("--ray", default=None, metavar="ADDRESS", help="--fleet-sizes: run the trials on a Ray cluster")
     g = p.add_argument_group("waypoints")
     g.add_argument("--smooth", action="store_true", help="Savitzky-Golay smooth the paths (obstacle-checked)")
     g.add_argument("--smooth-window", type=int, default=7, help="smoothing window, odd >= 3 (%(default)s)")
@@ -117,6 +130,9 @@ def run(args: argparse.Namespace) -> list[Path]:
     grid, area = _load(args)
     if grid.geo_origin is None:
         raise ValueError(f"{args.scoremap}: the scoremap has no geo_origin; give --geo-origin LAT LON")
+    extra: list[Path] = []
+    if args.fleet_sizes is not None:
+        extra, args.boats = fleet_sizes(grid, args)
     paths = plan_paths(grid, args)
     names = [f"boat{i}" for i in range(len(paths))]
     waypoints = {n: waypoints_of(grid, p, args) for n, p in zip(names, paths, strict=True)}
@@ -139,7 +155,31 @@ def run(args: argparse.Namespace) -> list[Path]:
     lines = [(f"{n} ({len(waypoints[n])} waypoints)", waypoints[n]) for n in names]
     figure = save_map(map_figure(grid, lines, f"{args.method} plan: prior-score reward {m['discounted_reward']:.2f}"),
                       out / "paths.png")
-    return files + [out / "plan.json", figure]
+    return extra + files + [out / "plan.json", figure]
+
+
+def fleet_sizes(grid: Any, args: argparse.Namespace) -> tuple[list[Path], int]:
+    """The fleet-size sweep on the loaded field (``experiments.suites.fleet_size``): its files, and the knee,
+    the fleet the plan is then made for."""
+    import os
+
+    from ..experiments.suites import Options, fleet_size_on
+
+    opts = Options(
+        out=Path(args.out) / "fleet_size", seed=args.seed, workers=args.workers or os.cpu_count(), trials=args.trials,
+        horizon=args.horizon, comm_range=args.comm_range, comm_period=args.comm_period, gamma=args.gamma,
+        theta=args.theta, starts=[args.starts], methods=[args.method], progress=False, ray=args.ray,
+        fleet_sizes=args.fleet_sizes, knee_share=args.knee_share, knee_metric=args.knee_metric,
+        endurance_h=args.endurance_h, cruise_speed=args.cruise_speed, argv={"argv": sys.argv[1:]},
+    )
+    summary = fleet_size_on(opts, {"scoremap": grid})
+    block = summary["fields"]["scoremap"]
+    if args.endurance_h is not None:
+        args.horizon = block["horizon"]
+    print(f"{PROG}: fleet sizes {summary['fleet_sizes'][0]}..{summary['fleet_sizes'][-1]}: knee K = {block['knee']} "
+          f"({summary['knee_rule']}{'' if block['knee_reached'] else '; not reached: every boat added more'}); "
+          f"planning for {block['knee']} boats", file=sys.stderr)
+    return [opts.out / "fleet_size.json", Path(summary["figures"]["scoremap"])], int(block["knee"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -151,10 +191,12 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.missionfiles import MissionFileError
     from ..core.policy import ThetaError
     from ..core.team import TeamError
+    from ..experiments.runner import ExperimentError
 
     try:
         files = run(args)
-    except (GridError, AreaError, BaselineError, ExportError, MissionFileError, ThetaError, TeamError, ValueError) as exc:
+    except (GridError, AreaError, BaselineError, ExportError, MissionFileError, ThetaError, TeamError, ExperimentError,
+            ValueError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

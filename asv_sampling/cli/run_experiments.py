@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, NoReturn
 if TYPE_CHECKING:
     from ..experiments.suites import Options
 
-SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "coordination", "adaptive", "all")
+SUBCOMMANDS = ("comm-sweep", "team-size", "compare", "failure", "constrained", "coordination", "adaptive", "fleet-size",
+               "all")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -169,6 +170,55 @@ def _loss_and_failure(s: argparse.ArgumentParser) -> None:
     s.add_argument("--fail-at", type=_nonneg_int, default=None, metavar="T", help="boat 0 fails after T steps")
 
 
+def _fleet_sizes(text: str) -> list[int]:
+    from ..experiments.suites.fleet_size import parse_sizes
+
+    try:
+        return parse_sizes(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--fleet-sizes: ")) from None
+
+
+def _share(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}") from None
+    if not 0.0 < v < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text}")
+    return v
+
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return v
+
+    return conv
+
+
+def add_fleet_size_options(s: argparse.ArgumentParser, method: bool = True) -> None:
+    """The fleet-size sweep's options (run_experiments fleet-size; plan_survey --fleet-sizes, which has its own
+    --method)."""
+    s.add_argument("--fleet-sizes", type=_fleet_sizes, default=None, metavar="N-M|N,M,...",
+                   help="fleet sizes to try (1-12)")
+    if method:
+        s.add_argument("--method", default="coordinated",
+                       help="the method every fleet runs (coordinated; lookahead plans best and costs most)")
+    s.add_argument("--knee-share", type=_share, default=0.1, metavar="S",
+                   help="the knee: the smallest K whose next boat adds less than S of the team reward (0.1)")
+    s.add_argument("--knee-metric", choices=("total_reward", "discounted_reward"), default="total_reward",
+                   help="the reward the knee is read from (total_reward)")
+    s.add_argument("--endurance-h", type=_positive_float("--endurance-h"), default=None, metavar="HOURS",
+                   help="endurance in hours at --cruise-speed (instead of --horizon): steps = hours * 3600 * "
+                        "speed / cell size")
+
+
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     g = common.add_argument_group("common options")
@@ -254,6 +304,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list from correct,shifted15,shifted30,missing,phantom,gain (all)")
     s.add_argument("--noise", type=_names, default=None, help="sensor noise std values (0.02,0.1)")
     s.add_argument("--team-sizes", type=_ints, default=None, help="team sizes, one dock (1,2,3)")
+    s = sub.add_parser("fleet-size", parents=[common],
+                       help="team and per-boat reward against the number of boats from one dock, and the knee")
+    add_fleet_size_options(s)
+    s.add_argument("--cruise-speed", type=_positive_float("--cruise-speed"), default=2.0, metavar="M/S",
+                   help="cruise speed for --endurance-h (2.0)")
+    s.add_argument("--scoremap", default=None, metavar="FILE",
+                   help="the field (any format core.scoremaps reads); default: each of the paper's fields")
+    s.add_argument("--start", type=_start, default="same",
+                   help="the dock: same (the navigable cell nearest the centre) or R,C (same)")
     s = sub.add_parser("all", parents=[common], help="the full reproduction: every subcommand into DIR/<name>")
     s.add_argument("--theta-heading3", default=None, metavar="FILE", help="as for constrained")
     return p
@@ -269,7 +328,10 @@ def _options(args: argparse.Namespace, argv: list[str]) -> Options:
         horizon=args.horizon, robots=args.robots, comm_range=args.comm_range, comm_period=args.comm_period,
         gamma=args.gamma, size=args.size, theta=args.theta, distributions=args.distributions,
         starts=starts if starts is not None else ([start] if start is not None else None),
-        methods=getattr(args, "methods", None), scoremap=getattr(args, "scoremap", None),
+        methods=getattr(args, "methods", None) or ([args.method] if getattr(args, "method", None) else None),
+        fleet_sizes=getattr(args, "fleet_sizes", None), knee_share=getattr(args, "knee_share", 0.1),
+        knee_metric=getattr(args, "knee_metric", "total_reward"), endurance_h=getattr(args, "endurance_h", None),
+        cruise_speed=getattr(args, "cruise_speed", 2.0), scoremap=getattr(args, "scoremap", None),
         fail_step=getattr(args, "fail_step", None), ranges=getattr(args, "ranges", None),
         team_sizes=getattr(args, "team_sizes", None), progress=not args.no_progress, ray=args.ray,
         loss=getattr(args, "loss", 0.0), fail_at=getattr(args, "fail_at", None), periods=getattr(args, "periods", None),
@@ -300,6 +362,8 @@ def _run(args: argparse.Namespace, argv: list[str]) -> dict:
         return suites.coordination(opts)
     if args.command == "adaptive":
         return suites.adaptive(opts)
+    if args.command == "fleet-size":
+        return suites.fleet_size(opts)
     if args.command == "constrained":
         from ..experiments.heading3 import heading3_theta
 

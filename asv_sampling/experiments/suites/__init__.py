@@ -1,7 +1,7 @@
 """The paper's experiments (Figs. 7-10) as functions writing CSV, summary.json and PNG figures to a folder.
 
 One module per suite (``comm_sweep``, ``team_size``, ``compare``, ``failure``, ``constrained``, ``coordination``,
-``adaptive``), each a function
+``adaptive``, ``fleet_size``), each a function
 ``suite(opts) -> summary``; ``options`` holds :class:`Options`, ``common`` what they share, ``starts`` the start
 specifications. Design choices (docs/EXPERIMENTS.md explains them):
 
@@ -21,9 +21,11 @@ from .compare import compare
 from .constrained import constrained
 from .coordination import coordination
 from .failure import failure
+from .fleet_size import fleet_size, fleet_size_on
 from .options import Options, with_out
 from .starts import check_start, parse_cells
 from .team_size import team_size
 
-__all__ = ["Options", "adaptive", "check_start", "comm_sweep", "compare", "constrained", "coordination", "failure", "parse_cells",
+__all__ = ["Options", "adaptive", "check_start", "comm_sweep", "compare", "constrained", "coordination", "failure", "fleet_size",
+           "fleet_size_on", "parse_cells",
            "team_size", "with_out"]

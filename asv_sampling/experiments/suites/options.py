@@ -59,6 +59,9 @@ class Options:
     ray: str | None = None  # run the trials on this Ray cluster (runner.run_trials), not the local pool
     fleet_sizes: Sequence[int] | None = None  # fleet-size: the fleets to try (1..12)
     knee_share: float = 0.1  # fleet-size: one more boat below this share of the team reward is not worth it
+    knee_metric: str = "total_reward"  # fleet-size: the reward the knee is read from (or "discounted_reward")
+    endurance_h: float | None = None  # fleet-size: hours at cruise_speed instead of a horizon
+    cruise_speed: float = 2.0  # fleet-size: m/s, with endurance_h
     argv: dict[str, Any] = field(default_factory=dict)
 
     # resolved defaults

@@ -1,6 +1,7 @@
 """Fleet figures: default-mission wall time, a 10-boat 300-step mission, CPU/memory per planner, relay latency.
 
     .venv/bin/python benchmarks/bench_fleet.py [--quick] [--domain 88]
+    .venv/bin/python benchmarks/bench_fleet.py --quick --lookahead [--time-scale 2] [--lookahead-size 256]
 
 Prints one line per figure. Missions run through the real fleet_mission runner (every node its own process);
 CPU and RSS of each process are read from /proc while it runs. Relay latency: 10 fake boats in this process
@@ -34,12 +35,16 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
         return None
 
 
-def run_mission(label: str, overrides: dict, out: Path) -> None:
+def run_mission(label: str, overrides: dict, out: Path, method: str | None = None) -> None:
+    import dataclasses
+
     from asv_sampling.fleet.loading import load_fleet
     from asv_sampling.fleet.placement import load_field, with_starts
     from asv_sampling.fleet.runner import MissionRunner
 
     fleet = load_fleet(None, overrides)
+    if method is not None:
+        fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": method})
     grid = load_field(fleet)
     fleet = with_starts(fleet, grid)
     runner = MissionRunner(fleet, grid, out, log=lambda s: None)
@@ -68,6 +73,11 @@ def run_mission(label: str, overrides: dict, out: Path) -> None:
           f"{report['mission_wall_s']:.1f} s wall = {report['mission_time_s']:.0f} s simulated), "
           f"{len(steps)} boats, steps min/max {min(steps)}/{max(steps)}, complete={report['complete']}, "
           f"team discounted reward {report['team']['discounted_reward']:.3f}")
+    cut = [int(b.get("decisions_cut", 0)) for b in report["boats"]]
+    dec = [int(b.get("decisions", 0)) for b in report["boats"]]
+    if any(cut) or method == "lookahead":
+        print(f"{label}: decisions cut by the budget {sum(cut)} of {sum(dec)} ({100 * sum(cut) / max(sum(dec), 1):.1f} "
+              f"%; per boat max {max(cut)}), re-targeted {sum(int(b.get('retargets', 0)) for b in report['boats'])}")
     mission_s = max(report["mission_wall_s"], 1e-9)
     planners = [(k, v) for k, v in usage.items() if k.endswith("_planner")]
     if planners:
@@ -175,6 +185,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the 10-boat 300-step mission")
     ap.add_argument("--domain", type=int, default=88)
     ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--lookahead", action="store_true",
+                    help="also a 10-boat lookahead mission from one dock on a held-out MoG field")
+    ap.add_argument("--lookahead-size", type=int, default=256, help="its field side in cells (256)")
+    ap.add_argument("--lookahead-horizon", type=int, default=200, help="its horizon (200)")
+    ap.add_argument("--time-scale", type=float, default=2.0, help="its simulated seconds per wall second (2)")
     args = ap.parse_args()
     from asv_sampling.procs import ros_env
 
@@ -187,6 +202,18 @@ def main() -> None:
     if not args.quick:
         run_mission("10-boat 300-step mission (x20)", {"boats": 10, "horizon": 300, "time_scale": 20.0,
                                                        "start": "random", "time_limit": 900.0}, tmp / "ten")
+    if args.lookahead:
+        from asv_sampling.experiments.families import family_field
+
+        grid = family_field("mog", args.lookahead_size, 0)
+        field = tmp / "mog.npz"
+        np.savez(field, scores=grid.scores, resolution=5.0, geo_origin=np.array([13.19, -59.64]))
+        mid = args.lookahead_size // 2
+        run_mission(f"10-boat lookahead mission from one dock ({args.lookahead_size}^2, H {args.lookahead_horizon}, "
+                    f"x{args.time_scale:g})",
+                    {"boats": 10, "horizon": args.lookahead_horizon, "time_scale": args.time_scale, "dock": f"{mid},{mid}",
+                     "time_limit": 1800.0, "scoremap": str(field), "comm_range": 0.2}, tmp / "ten_lookahead",
+                    method="lookahead")
     relay_latency(10, args.rounds, env)
 
 

@@ -9,8 +9,10 @@ instantaneous moves, one process, so figures do not depend on DDS or on the mach
 Two measurements:
 
 - ``--boats 10,20 --size 256``: per planner, the median / p90 of ``decision_ms`` (``BoatMission.decide``: own
-  decision and the teammates modelled before it) and of the whole step (decide + sample, which models the
-  teammates after it), and the team reward against ``simulate_team`` of the same seed;
+  decision and the teammates modelled before it, wall clock) and of the whole step (decide + sample, which
+  models the teammates after it) in wall and CPU time (CPU: one core's work, what a boat's computer pays, read
+  from ``time.thread_time`` so that a loaded machine does not inflate it), and the team reward against
+  ``simulate_team`` of the same seed (equal when every planner predicts its teammates exactly);
 - ``--cut-rate 0.05``: cuts forced deterministically (an injected clock makes the chosen decisions, drawn from
   the seed, overrun the budget after their first chunk), the planner re-targeting on the full table (the
   default) or keeping the cut answer (``retarget=False``, the behaviour before issue 20); the loss per cut
@@ -100,6 +102,7 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
     channel = Channel(k, comm_range_cells(grid, comm_range), comm_period, loss=loss,
                       rng=np.random.default_rng([seed, 0xC0C0, 0]))
     step_ms: list[float] = []
+    step_cpu: list[float] = []  # CPU ms of each boat-step (one core's work, whatever the machine's load)
     dec: list[float] = []  # decision_ms of every decision after the first (BoatMission.decide)
     for j, p in enumerate(planners):
         p.activate()
@@ -116,9 +119,10 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
                 continue
             clocks[j].armed = bool(cuts[j, t + 1])  # the decision this pose triggers is the boat's (t+1)-th
             n_dec = p.mission.decisions
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             p.pose(grid.cell_center(outs[j].target), float(t))
             step_ms.append(1000.0 * (time.perf_counter() - t0))
+            step_cpu.append(1000.0 * (time.thread_time() - c0))
             clocks[j].armed = False
             if p.mission.decisions > n_dec:
                 dec.append(float(p.mission.decision_ms.last))
@@ -140,6 +144,8 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
         "decision_ms_p90": float(np.percentile(dec_ms, 90)) if dec_ms.size else math.nan,
         "decision_ms_mean": float(np.mean([s["decision_ms"]["mean"] or 0.0 for s in status])),
         "step_ms_median": float(np.median(step_ms)), "step_ms_p90": float(np.percentile(step_ms, 90)),
+        "step_cpu_median": float(np.median(step_cpu)), "step_cpu_p90": float(np.percentile(step_cpu, 90)),
+        "step_cpu_max": float(np.max(step_cpu)),
         "decisions": int(sum(s["decisions"] for s in status)),
         "cut": int(sum(s["decisions_cut"] for s in status)), "retargets": int(sum(s["retargets"] for s in status)),
         "corrections": int(sum(getattr(p.mission.brain, "corrections", 0) for p in planners)),
@@ -215,7 +221,8 @@ def main() -> None:
         k = task[0]
         print(f"{args.method}, {k} planners, {args.size}^2, H {args.horizon}, field {task[3]}: decision_ms median "
               f"{res['decision_ms_median']:.1f} (p90 {res['decision_ms_p90']:.1f}, mean {res['decision_ms_mean']:.1f}), "
-              f"whole step median {res['step_ms_median']:.1f} ms (p90 {res['step_ms_p90']:.1f}); cut "
+              f"whole step median {res['step_ms_median']:.1f} ms wall (p90 {res['step_ms_p90']:.1f}), CPU median "
+              f"{res['step_cpu_median']:.1f} ms (p90 {res['step_cpu_p90']:.1f}, max {res['step_cpu_max']:.0f}); cut "
               f"{res['cut']} of {res['decisions']}; team {res['reward']:.2f} vs simulate_team {sim_reward:.2f} "
               f"({sim_ms:.2f} ms per boat-step); corrections {res['corrections']}")
 

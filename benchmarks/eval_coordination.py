@@ -8,7 +8,11 @@ Fields (generated here from seeds the trainer never uses; the shipped θ trains 
 - ``bathy``: a real-data-like reef survey built with the bathymetry loader's rule
   (``core.scoremaps.bathymetry.bathymetry_scores``): depths from a shore on the west sloping offshore, low-frequency noise
   and a few shoals; land (depth <= 0) and the 0.5 m draft margin are not navigable, water deeper than 15 m
-  scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed.
+  scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed;
+- ``plumes``, ``fronts``, ``gp``, ``sparse``, ``islands`` (``--families``): the families of
+  ``asv_sampling/experiments/families.py`` that no generator of ``core.fields`` makes and no lookahead setting
+  was tuned on (elongated plumes, a meandering front, a smooth random field, many tiny hotspots, islands);
+  after the run a markdown table gives per family and team size policy, lookahead, greedy and the paired ratios.
 
 Trial t of a family uses field ``offset + t % fields`` and run seed ``t``; every method runs on the same (field, seed)
 pairs, so ratios are paired. H = 400, γ = 0.99, shared start (the navigable cell nearest the centre) unless a
@@ -51,7 +55,8 @@ from asv_sampling.core.grid import Grid
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import resolve_starts, simulate_team
-from asv_sampling.experiments.families import HELD_OUT_SEED, family_field
+from asv_sampling.experiments.families import FAMILIES as ALL_FAMILIES
+from asv_sampling.experiments.families import HELD_OUT, HELD_OUT_SEED, family_field
 
 SIZE = 64
 HORIZON = 400
@@ -72,12 +77,12 @@ def bathy_field(f: int) -> Grid:
     return family_field("bathy", SIZE, f)
 
 
-FAMILIES = {"mog": mog_field, "bathy": bathy_field}
+FAMILIES = tuple(ALL_FAMILIES)  # experiments/families.py: mog, bathy and the held-out plumes, fronts, gp, ...
 
 
 @lru_cache(maxsize=64)
 def field(family: str, f: int) -> Grid:
-    return FAMILIES[family](f)
+    return family_field(family, SIZE, f)
 
 
 @lru_cache(maxsize=1)
@@ -175,6 +180,24 @@ def targets(res: dict, families: list[str], boats: list[int]) -> list[tuple[str,
     return out
 
 
+def table(res: dict, families: list[str], boats: list[int]) -> None:
+    """Per family and team size (shared start): policy, lookahead, greedy and the paired ratios (markdown)."""
+    rows = []
+    for fam in families:
+        for k in boats:
+            pol, la, gr = (res.get((fam, "shared", k, m)) for m in ("policy", "lookahead", "greedy"))
+            if not (pol and la and gr):
+                continue
+            (rp, sp), (rg, sg) = ratio(la, pol), ratio(la, gr)
+            rows.append(f"| {fam}{' (held out)' if fam in HELD_OUT else ''} | {k} | {mean_se(pol)[0]:.2f} ± "
+                        f"{mean_se(pol)[1]:.2f} | {mean_se(la)[0]:.2f} ± {mean_se(la)[1]:.2f} | {mean_se(gr)[0]:.2f} ± "
+                        f"{mean_se(gr)[1]:.2f} | {rp:.3f} ± {sp:.3f} | {rg:.3f} ± {sg:.3f} |")
+    if rows:
+        print("\n| family | boats | policy | lookahead | greedy | lookahead / policy | lookahead / greedy |")
+        print("|---|---|---|---|---|---|---|")
+        print("\n".join(rows))
+
+
 def timing(la: dict, steps: int, boats: int) -> None:
     """Median decision time of a lookahead team on 256 x 256 (the node's cost per decision)."""
     from asv_sampling.core.brains import MethodOptions, make_brain
@@ -222,7 +245,10 @@ def main() -> int:
                     help="use fields OFFSET.. (a fresh set: the lookahead settings were chosen on fields 0-4)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
-    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--families", default="mog,bathy",
+                    help=f"comma list from {','.join(FAMILIES)} (held out of all tuning: {','.join(HELD_OUT)})")
+    ap.add_argument("--lookahead", default="", metavar="K=V,...",
+                    help="lookahead settings beyond --depth/--rollouts/--branches, e.g. terminal=0.2,targets=12")
     ap.add_argument("--boats", default="1,2,3")
     ap.add_argument("--methods", default=None, help="restrict to these methods")
     ap.add_argument("--depth", type=int, default=None)
@@ -234,6 +260,10 @@ def main() -> int:
     args = ap.parse_args()
     la = {k: v for k, v in (("depth", args.depth), ("rollouts", args.rollouts), ("branches", args.branches))
           if v is not None}
+    for item in filter(None, args.lookahead.split(",")):
+        key, _, val = item.partition("=")
+        la[key.strip()] = (val.strip().lower() == "true") if val.strip().lower() in ("true", "false") else (
+            float(val) if "." in val else int(val))
     print(f"lookahead: {LookaheadConfig(**la)}", flush=True)
     if args.timing or args.timing_only:
         timing(la, 60, 3)
@@ -275,6 +305,7 @@ def main() -> int:
                 if row:
                     cells = "  ".join(f"{m} {mean_se(v)[0]:.2f} ± {mean_se(v)[1]:.2f}" for m, v in row)
                     print(f"{fam:6s} {sc:8s} K={k}: {cells}")
+    table(res, families, boats)
     print("\ntargets:")
     for name, val, ok in targets(res, families, boats):
         print(f"  [{'met' if ok else 'NOT met'}] {name}: {val}")

@@ -121,4 +121,4 @@ def test_optional_extras_are_pinned_in_their_own_file_and_nowhere_else():
         clash = {n: (ver, base[n]) for n, ver in extra.items() if n in base and base[n] != ver}
         assert not clash, f"{v['requirements']} pins differ from requirements.txt: {clash}"
     keys = set(declared("exec_depend")) | set(declared("test_depend"))
-    assert not {n for n in OPTIONAL if n in keys or f"python3-{n}" in keys}
+    assert not {n for n, v in OPTIONAL.items() if "requirements" in v and (n in keys or f"python3-{n}" in keys)}

@@ -16,8 +16,21 @@ from asv_sampling.cli.run_experiments import main  # noqa: E402
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A bounded local instance: 2 CPUs, no dashboard; shut down after the module."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    """A bounded local instance: 2 CPUs, no dashboard; shut down after the module.
+
+    Ray gives its raylet a fixed 30 s to register (ray/_private/node.py), which a machine loaded far beyond its
+    cores can miss: a start that timed out is tried again, and after three the test is skipped saying so (Ray's
+    start-up is not what it checks)."""
+    for _ in range(3):
+        try:
+            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+            break
+        except Exception as exc:  # ray raises a bare Exception for a startup timeout
+            ray.shutdown()
+            if "timed out during startup" not in str(exc):
+                raise
+    else:
+        pytest.skip("a local Ray instance did not start within Ray's fixed 30 s, three times (machine overloaded)")
     yield
     ray.shutdown()
 
@@ -33,7 +46,7 @@ def _run(tmp_path, name: str, *extra: str) -> dict:
                "--no-progress", *extra])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
-    for k in ("wall_time_s", "workers", "ray", "args"):
+    for k in ("wall_time_s", "workers", "ray", "args", "figures"):  # figures: paths under each run's own folder
         summary.pop(k)
     return summary
 

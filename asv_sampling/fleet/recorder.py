@@ -423,6 +423,7 @@ class MissionRecorder(MissionJudge):
                 "values": list(st.get("values", []))[:n],
                 "decisions": st.get("decisions", 0),
                 "decisions_cut": st.get("decisions_cut", 0),
+                "retargets": st.get("retargets", 0),
             })
             first = visited[0] if visited else b.start
             starts.append(list(first) if first is not None else None)

@@ -99,9 +99,10 @@ def build_report(
                 "bytes": int(c.get("sent_bytes", 0)),
                 "received_messages": int(c.get("received_messages", 0)),
                 "decisions": int(b.get("decisions", 0)),
-                # lookahead decisions the planner's wall-clock budget cut short: why a mission can differ from the
-                # core's for its seed (0 for the other methods)
+                # lookahead decisions the planner's wall-clock budget cut short (their waypoint went out early; 0
+                # for the other methods), and those of them whose full table moved elsewhere: re-targeted
                 "decisions_cut": int(b.get("decisions_cut", 0)),
+                "retargets": int(b.get("retargets", 0)),
             }
         )
     report: dict[str, Any] = {

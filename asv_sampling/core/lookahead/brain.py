@@ -12,8 +12,13 @@ Determinism: the rollout uniforms of one decision are one fixed-size block drawn
 its seed and decision count) reproduces it. Anytime: with ``budget_ms`` the kernel runs chunk by chunk (the
 incumbent and one rollout per move first) and stops when the wall-clock budget is spent (always after at least
 one chunk); the block drawn is the same, so the generator stays in step, but a cut decision may differ from the
-one a teammate predicts (the coordination model corrects that from broadcasts). Simulations and tests use the
-fixed count (``budget_ms=None``).
+one a teammate predicts. :meth:`LookaheadBrain.refine` scores the rest of the table afterwards (the planner sends
+the cut decision's waypoint first and re-targets if the full answer differs), so a mission can still follow the
+decisions every teammate's model predicts. Simulations and tests use the fixed count (``budget_ms=None``).
+
+Fleets (``LookaheadConfig.replan`` / ``mates``, sized by ``for_fleet``): between full tables a boat follows its
+incumbent plan (:meth:`LookaheadBrain.keeps_plan`, a pure function of its model state, so modelled teammates
+take the same branch), and far teammates follow their plans in the rollouts without θ tails.
 """
 
 from __future__ import annotations

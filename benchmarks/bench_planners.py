@@ -16,10 +16,14 @@ Two measurements:
 - ``--cut-rate 0.05``: cuts forced deterministically (an injected clock makes the chosen decisions, drawn from
   the seed, overrun the budget after their first chunk), the planner re-targeting on the full table (the
   default) or keeping the cut answer (``retarget=False``, the behaviour before issue 20); the loss per cut
-  decision = (reward without cuts - reward with them) / cuts, paired over the same fields and seeds.
+  decision = (reward without cuts - reward with them) / cuts, paired over the same fields and seeds;
+- ``--reward-kept``: what the cheaper fleet model (``LookaheadConfig.for_fleet``: re-plan every ceil(K/2) steps,
+  4 nearest teammates rolled out) keeps of the full one (a table every step, every teammate rolled out), in
+  ``simulate_team`` from one dock, paired over the same fields and seeds, with CPU ms per boat-step of each.
 
     .venv/bin/python benchmarks/bench_planners.py --boats 10,20 --size 256 --horizon 200 --trials 1
     .venv/bin/python benchmarks/bench_planners.py --cut --boats 2,3 --trials 12 --loss 0.2
+    .venv/bin/python benchmarks/bench_planners.py --reward-kept --boats 10 --size 64 --horizon 200 --trials 4
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import numpy as np
 from asv_sampling.core.boat_planner import BoatPlanner
 from asv_sampling.core.comms import Channel, comm_range_cells
 from asv_sampling.core.grid import Grid
+from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.metrics import evaluate_paths
 from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import resolve_starts, simulate_team
@@ -172,6 +177,16 @@ def _cut(task: tuple) -> tuple:
     return task, full, before, after
 
 
+def _kept(task: tuple) -> tuple:
+    k, size, horizon, f, full = task
+    grid = field(size, f)
+    cfg = LookaheadConfig(replan=1, mates=0) if full else LookaheadConfig()
+    t0 = time.process_time()
+    sim = simulate_team(grid, "lookahead", k, horizon, "same", seed=f, policy=load_theta(None), comm_range=0.2,
+                        lookahead=cfg)
+    return task, float(sim.metrics["discounted_reward"]), 1000.0 * (time.process_time() - t0) / (k * horizon)
+
+
 def field(size: int, f: int) -> Grid:
     """Held-out field f of the MoG family (``experiments.families``) at ``size`` cells a side."""
     return family_field("mog", size, f)
@@ -192,6 +207,8 @@ def main() -> None:
     ap.add_argument("--cut-rate", type=float, default=0.05, help="share of decisions cut with --cut")
     ap.add_argument("--loss", type=float, default=0.2, help="message loss with --cut")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--reward-kept", action="store_true",
+                    help="simulate_team: the fleet model's reward against the full model's (paired)")
     args = ap.parse_args()
     sizes = [int(x) for x in args.boats.split(",")]
     print(f"bench_planners: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
@@ -213,6 +230,21 @@ def main() -> None:
                       f"team {got.mean():.2f} vs uncut {full.mean():.2f}: loss per cut decision "
                       f"{per.mean():.3f} ± {_se(per):.3f} ({100 * per.mean() / full.mean():.2f} % of the team "
                       f"reward), total {np.mean(full - got):+.2f} ± {_se(full - got):.2f}")
+        return
+    if args.reward_kept:
+        tasks = [(k, args.size, args.horizon, f, full) for k in sizes for f in range(args.trials) for full in (0, 1)]
+        with ProcessPoolExecutor(args.workers) as ex:
+            out = list(ex.map(_kept, tasks))
+        for k in sizes:
+            fleet = {t[3]: (r, ms) for t, r, ms in out if t[0] == k and not t[4]}
+            full = {t[3]: (r, ms) for t, r, ms in out if t[0] == k and t[4]}
+            a = np.array([fleet[f][0] for f in sorted(fleet)])
+            b = np.array([full[f][0] for f in sorted(full)])
+            kept = a / b
+            print(f"lookahead, {k} boats from one dock, {args.size}^2, H {args.horizon}, {len(a)} fields: fleet model "
+                  f"{a.mean():.2f} ± {_se(a):.2f} ({np.mean([v[1] for v in fleet.values()]):.1f} ms CPU per boat-step) "
+                  f"vs full model {b.mean():.2f} ± {_se(b):.2f} ({np.mean([v[1] for v in full.values()]):.1f} ms): "
+                  f"kept {a.mean() / b.mean():.3f} (per field {', '.join(f'{x:.3f}' for x in kept)})")
         return
     tasks = [(k, args.size, args.horizon, f, args.method) for k in sizes for f in range(args.trials)]
     with ProcessPoolExecutor(min(args.workers, len(tasks))) as ex:

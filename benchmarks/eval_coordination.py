@@ -181,20 +181,23 @@ def targets(res: dict, families: list[str], boats: list[int]) -> list[tuple[str,
 
 
 def table(res: dict, families: list[str], boats: list[int]) -> None:
-    """Per family and team size (shared start): policy, lookahead, greedy and the paired ratios (markdown)."""
+    """Per family and team size (shared start): mean ± SE of each method and lookahead's paired ratios (markdown)."""
     rows = []
+    names = ("policy", "coordinated", "lookahead", "greedy")
     for fam in families:
         for k in boats:
-            pol, la, gr = (res.get((fam, "shared", k, m)) for m in ("policy", "lookahead", "greedy"))
-            if not (pol and la and gr):
+            got = {m: res.get((fam, "shared", k, m)) for m in names}
+            if not got["lookahead"]:
                 continue
-            (rp, sp), (rg, sg) = ratio(la, pol), ratio(la, gr)
-            rows.append(f"| {fam}{' (held out)' if fam in HELD_OUT else ''} | {k} | {mean_se(pol)[0]:.2f} ± "
-                        f"{mean_se(pol)[1]:.2f} | {mean_se(la)[0]:.2f} ± {mean_se(la)[1]:.2f} | {mean_se(gr)[0]:.2f} ± "
-                        f"{mean_se(gr)[1]:.2f} | {rp:.3f} ± {sp:.3f} | {rg:.3f} ± {sg:.3f} |")
+            cells = [f"{mean_se(v)[0]:.2f} ± {mean_se(v)[1]:.2f}" if v else "–" for v in got.values()]
+            ratios = ["{:.3f} ± {:.3f}".format(*ratio(got["lookahead"], got[m])) if got[m] else "–"
+                      for m in ("policy", "coordinated", "greedy")]
+            rows.append(f"| {fam}{' (held out)' if fam in HELD_OUT else ''} | {k} | {' | '.join(cells)} | "
+                        f"{' | '.join(ratios)} |")
     if rows:
-        print("\n| family | boats | policy | lookahead | greedy | lookahead / policy | lookahead / greedy |")
-        print("|---|---|---|---|---|---|---|")
+        print("\n| family | boats | policy | coordinated | lookahead | greedy | lookahead / policy | "
+              "lookahead / coordinated | lookahead / greedy |")
+        print("|---|---|---|---|---|---|---|---|---|")
         print("\n".join(rows))
 
 

@@ -58,3 +58,19 @@ def test_trials_on_a_local_ray_instance_are_those_of_the_process_pool(tmp_path, 
     assert json.dumps(on_ray, sort_keys=True) == json.dumps(pool, sort_keys=True)
     assert (tmp_path / "ray" / "trials.csv").read_text() == (tmp_path / "pool" / "trials.csv").read_text()
     assert ray.is_initialized()
+
+
+@pytest.mark.timeout(300)
+def test_a_fleet_size_sweep_on_ray_is_that_of_the_process_pool(tmp_path, local_ray):
+    """The sweep that outgrows one machine (issue 20): the same table and knee on Ray as on the local pool."""
+    r, c = np.mgrid[0:12, 0:12].astype(float)
+    np.save(tmp_path / "f.npy", np.exp(-((r - 3) ** 2 + (c - 9) ** 2) / 5.0) + np.exp(-((r - 9) ** 2 + (c - 2) ** 2) / 4))
+    got = {}
+    for name, extra in (("pool", ["--workers", "2"]), ("ray", ["--ray", "auto"])):
+        rc = main(["fleet-size", "--scoremap", str(tmp_path / "f.npy"), "--fleet-sizes", "1-3", "--trials", "2",
+                   "--horizon", "12", "--start", "6,6", "--out", str(tmp_path / name), "--no-progress", *extra])
+        assert rc == 0
+        got[name] = json.loads((tmp_path / name / "fleet_size.json").read_text())["fields"]
+        assert (tmp_path / name / "trials.csv").exists()
+    assert json.dumps(got["ray"], sort_keys=True) == json.dumps(got["pool"], sort_keys=True)
+    assert (tmp_path / "ray" / "trials.csv").read_text() == (tmp_path / "pool" / "trials.csv").read_text()

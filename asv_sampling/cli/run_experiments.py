@@ -56,30 +56,30 @@ def _positive_int(name: str) -> Callable[[str], int]:
 _nonneg_int = _int_at_least(0)
 
 
-def _nonneg_float(name: str) -> Callable[[str], float]:
+def _number(name: str, ok: Callable[[float], bool], what: str) -> Callable[[str], float]:
+    """An argparse type: a float that ``ok`` accepts, else an error saying ``name`` must be ``what``."""
     def conv(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number >= 0, got {text!r}") from None
-        if not (v >= 0 and v != float("inf")):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text}")
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text}")
         return v
 
     return conv
+
+
+def _nonneg_float(name: str) -> Callable[[str], float]:
+    return _number(name, lambda v: 0 <= v < float("inf"), "a finite number >= 0")
 
 
 def _fraction(name: str) -> Callable[[str], float]:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number in [0, 1], got {text!r}") from None
-        if not 0.0 <= v <= 1.0:
-            raise argparse.ArgumentTypeError(f"{name} must be a fraction of D_max in [0, 1], got {text}")
-        return v
+    return _number(name, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1] (a fraction)")
 
-    return conv
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    return _number(name, lambda v: v > 0 and v != float("inf"), "a finite number > 0")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -179,29 +179,6 @@ def _fleet_sizes(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--fleet-sizes: ")) from None
 
 
-def _share(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}") from None
-    if not 0.0 < v < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text}")
-    return v
-
-
-def _positive_float(name: str) -> Callable[[str], float]:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
-        return v
-
-    return conv
-
-
 def add_fleet_size_options(s: argparse.ArgumentParser, method: bool = True) -> None:
     """The fleet-size sweep's options (run_experiments fleet-size; plan_survey --fleet-sizes, which has its own
     --method)."""
@@ -210,7 +187,8 @@ def add_fleet_size_options(s: argparse.ArgumentParser, method: bool = True) -> N
     if method:
         s.add_argument("--method", default="coordinated",
                        help="the method every fleet runs (coordinated; lookahead plans best and costs most)")
-    s.add_argument("--knee-share", type=_share, default=0.1, metavar="S",
+    share = _number("--knee-share", lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
+    s.add_argument("--knee-share", type=share, default=0.1, metavar="S",
                    help="the knee: the smallest K whose next boat adds less than S of the team reward (0.1)")
     s.add_argument("--knee-metric", choices=("total_reward", "discounted_reward"), default="total_reward",
                    help="the reward the knee is read from (total_reward)")

@@ -91,8 +91,11 @@ class CutClock:
 
 def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "lookahead", loss: float = 0.0,
               comm_range: float = 0.2, comm_period: int = 10, cut_rate: float = 0.0, retarget: bool = True,
-              policy=None) -> dict:
-    """One mission of K planners in lockstep (module docstring); returns reward, times and counters."""
+              policy=None, steps: int | None = None) -> dict:
+    """One mission of K planners in lockstep (module docstring); returns reward, times and counters.
+
+    ``steps``: stop after that many steps of the ``horizon``-step mission (decision times at full depth for
+    less CPU; the reward is then that of the partial paths)."""
     policy = policy if policy is not None else load_theta(None)
     starts = resolve_starts(grid, "same", k)
     base = dataclasses.replace(
@@ -118,7 +121,7 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
         clocks[j].armed = bool(cuts[j, 1])
         p.pose(grid.cell_center(starts[j]), 0.0)
         clocks[j].armed = False
-    for t in range(1, horizon + 1):
+    for t in range(1, min(horizon, steps or horizon) + 1):
         for j, p in enumerate(planners):
             if not p.running or outs[j].target is None:
                 continue
@@ -150,7 +153,7 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
         "decision_ms_mean": float(np.mean([s["decision_ms"]["mean"] or 0.0 for s in status])),
         "step_ms_median": float(np.median(step_ms)), "step_ms_p90": float(np.percentile(step_ms, 90)),
         "step_cpu_median": float(np.median(step_cpu)), "step_cpu_p90": float(np.percentile(step_cpu, 90)),
-        "step_cpu_max": float(np.max(step_cpu)),
+        "step_cpu_max": float(np.max(step_cpu)), "step_cpu_mean": float(np.mean(step_cpu)),
         "decisions": int(sum(s["decisions"] for s in status)),
         "cut": int(sum(s["decisions_cut"] for s in status)), "retargets": int(sum(s["retargets"] for s in status)),
         "corrections": int(sum(getattr(p.mission.brain, "corrections", 0) for p in planners)),
@@ -158,9 +161,11 @@ def run_fleet(grid: Grid, k: int, horizon: int, seed: int, *, method: str = "loo
 
 
 def _timing(task: tuple) -> tuple:
-    k, size, horizon, f, method = task
+    k, size, horizon, f, method, steps = task
     grid = field(size, f)
-    res = run_fleet(grid, k, horizon, f, method=method)
+    res = run_fleet(grid, k, horizon, f, method=method, steps=steps)
+    if steps is not None and steps < horizon:
+        return task, res, math.nan, math.nan
     t0 = time.process_time()
     sim = simulate_team(grid, method, k, horizon, "same", seed=f, policy=load_theta(None), comm_range=0.2)
     sim_ms = 1000.0 * (time.process_time() - t0) / (k * horizon)
@@ -202,6 +207,8 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256, help="field side in cells (64: eval_coordination's fields)")
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--trials", type=int, default=1, help="fields (and seeds) per fleet size")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="time only the first N steps of the --horizon mission (no simulate_team comparison)")
     ap.add_argument("--method", default="lookahead")
     ap.add_argument("--cut", action="store_true", help="force cuts: loss per cut decision before / after re-target")
     ap.add_argument("--cut-rate", type=float, default=0.05, help="share of decisions cut with --cut")
@@ -246,17 +253,19 @@ def main() -> None:
                   f"vs full model {b.mean():.2f} ± {_se(b):.2f} ({np.mean([v[1] for v in full.values()]):.1f} ms): "
                   f"kept {a.mean() / b.mean():.3f} (per field {', '.join(f'{x:.3f}' for x in kept)})")
         return
-    tasks = [(k, args.size, args.horizon, f, args.method) for k in sizes for f in range(args.trials)]
+    tasks = [(k, args.size, args.horizon, f, args.method, args.steps) for k in sizes for f in range(args.trials)]
     with ProcessPoolExecutor(min(args.workers, len(tasks))) as ex:
         out = list(ex.map(_timing, tasks))
     for task, res, sim_reward, sim_ms in out:
         k = task[0]
-        print(f"{args.method}, {k} planners, {args.size}^2, H {args.horizon}, field {task[3]}: decision_ms median "
+        part = f" (first {args.steps} steps)" if args.steps is not None and args.steps < args.horizon else ""
+        print(f"{args.method}, {k} planners, {args.size}^2, H {args.horizon}{part}, field {task[3]}: decision_ms median "
               f"{res['decision_ms_median']:.1f} (p90 {res['decision_ms_p90']:.1f}, mean {res['decision_ms_mean']:.1f}), "
               f"whole step median {res['step_ms_median']:.1f} ms wall (p90 {res['step_ms_p90']:.1f}), CPU median "
-              f"{res['step_cpu_median']:.1f} ms (p90 {res['step_cpu_p90']:.1f}, max {res['step_cpu_max']:.0f}); cut "
-              f"{res['cut']} of {res['decisions']}; team {res['reward']:.2f} vs simulate_team {sim_reward:.2f} "
-              f"({sim_ms:.2f} ms per boat-step); corrections {res['corrections']}")
+              f"{res['step_cpu_median']:.1f} ms (p90 {res['step_cpu_p90']:.1f}, mean {res['step_cpu_mean']:.1f}, max "
+              f"{res['step_cpu_max']:.0f}); cut {res['cut']} of {res['decisions']}; team {res['reward']:.2f}"
+              + ("" if math.isnan(sim_reward) else f" vs simulate_team {sim_reward:.2f} ({sim_ms:.2f} ms per boat-step)")
+              + f"; corrections {res['corrections']}")
 
 
 if __name__ == "__main__":

@@ -207,6 +207,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256, help="field side in cells (64: eval_coordination's fields)")
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--trials", type=int, default=1, help="fields (and seeds) per fleet size")
+    ap.add_argument("--field-offset", type=int, default=0, help="use fields OFFSET.. of the held-out MoG family")
     ap.add_argument("--steps", type=int, default=None,
                     help="time only the first N steps of the --horizon mission (no simulate_team comparison)")
     ap.add_argument("--method", default="lookahead")
@@ -253,7 +254,8 @@ def main() -> None:
                   f"vs full model {b.mean():.2f} ± {_se(b):.2f} ({np.mean([v[1] for v in full.values()]):.1f} ms): "
                   f"kept {a.mean() / b.mean():.3f} (per field {', '.join(f'{x:.3f}' for x in kept)})")
         return
-    tasks = [(k, args.size, args.horizon, f, args.method, args.steps) for k in sizes for f in range(args.trials)]
+    fields = range(args.field_offset, args.field_offset + args.trials)
+    tasks = [(k, args.size, args.horizon, f, args.method, args.steps) for k in sizes for f in fields]
     with ProcessPoolExecutor(min(args.workers, len(tasks))) as ex:
         out = list(ex.map(_timing, tasks))
     for task, res, sim_reward, sim_ms in out:

@@ -220,8 +220,9 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [int(x) for x in args.boats.split(",")]
     print(f"bench_planners: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
+    fields = range(args.field_offset, args.field_offset + args.trials)  # 64-cell MoG fields 0-4 tuned lookahead
     if args.cut:
-        tasks = [(k, args.size, args.horizon, f, args.cut_rate, args.loss) for k in sizes for f in range(args.trials)]
+        tasks = [(k, args.size, args.horizon, f, args.cut_rate, args.loss) for k in sizes for f in fields]
         with ProcessPoolExecutor(args.workers) as ex:
             out = list(ex.map(_cut, tasks))
         for k in sizes:
@@ -240,7 +241,7 @@ def main() -> None:
                       f"reward), total {np.mean(full - got):+.2f} ± {_se(full - got):.2f}")
         return
     if args.reward_kept:
-        tasks = [(k, args.size, args.horizon, f, full) for k in sizes for f in range(args.trials) for full in (0, 1)]
+        tasks = [(k, args.size, args.horizon, f, full) for k in sizes for f in fields for full in (0, 1)]
         with ProcessPoolExecutor(args.workers) as ex:
             out = list(ex.map(_kept, tasks))
         for k in sizes:
@@ -254,7 +255,6 @@ def main() -> None:
                   f"vs full model {b.mean():.2f} ± {_se(b):.2f} ({np.mean([v[1] for v in full.values()]):.1f} ms): "
                   f"kept {a.mean() / b.mean():.3f} (per field {', '.join(f'{x:.3f}' for x in kept)})")
         return
-    fields = range(args.field_offset, args.field_offset + args.trials)
     tasks = [(k, args.size, args.horizon, f, args.method, args.steps) for k in sizes for f in fields]
     with ProcessPoolExecutor(min(args.workers, len(tasks))) as ex:
         out = list(ex.map(_timing, tasks))

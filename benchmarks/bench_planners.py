@@ -21,9 +21,13 @@ Two measurements:
   4 nearest teammates rolled out) keeps of the full one (a table every step, every teammate rolled out), in
   ``simulate_team`` from one dock, paired over the same fields and seeds, with CPU ms per boat-step of each.
 
-    .venv/bin/python benchmarks/bench_planners.py --boats 10,20 --size 256 --horizon 200 --trials 1
-    .venv/bin/python benchmarks/bench_planners.py --cut --boats 2,3 --trials 12 --loss 0.2
-    .venv/bin/python benchmarks/bench_planners.py --reward-kept --boats 10 --size 64 --horizon 200 --trials 4
+    .venv/bin/python benchmarks/bench_planners.py --boats 10,20 --size 256 --horizon 200 --steps 24 --field-offset 5
+    .venv/bin/python benchmarks/bench_planners.py --cut --cut-rate 0.2 --boats 2,3 --size 96 --horizon 80 --trials 4
+    .venv/bin/python benchmarks/bench_planners.py --reward-kept --boats 10 --size 64 --horizon 100 --trials 3 \
+        --field-offset 5
+
+(the figures and their loads: docs/EXPERIMENTS.md, "Fleets of 10-20 boats"). The 64-cell MoG fields 0-4 are those
+the lookahead settings were tuned on: measure from ``--field-offset 5``.
 """
 
 from __future__ import annotations

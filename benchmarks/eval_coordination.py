@@ -8,7 +8,11 @@ Fields (generated here from seeds the trainer never uses; the shipped θ trains 
 - ``bathy``: a real-data-like reef survey built with the bathymetry loader's rule
   (``core.scoremaps.bathymetry.bathymetry_scores``): depths from a shore on the west sloping offshore, low-frequency noise
   and a few shoals; land (depth <= 0) and the 0.5 m draft margin are not navigable, water deeper than 15 m
-  scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed.
+  scores 0, shallower water scores higher; 64 x 64 cells at 5 m, lakes cut off from the main water removed;
+- ``plumes``, ``fronts``, ``gp``, ``sparse``, ``islands`` (``--families``): the families of
+  ``asv_sampling/experiments/families.py`` that no generator of ``core.fields`` makes and no lookahead setting
+  was tuned on (elongated plumes, a meandering front, a smooth random field, many tiny hotspots, islands);
+  after the run a markdown table gives per family and team size policy, lookahead, greedy and the paired ratios.
 
 Trial t of a family uses field ``offset + t % fields`` and run seed ``t``; every method runs on the same (field, seed)
 pairs, so ratios are paired. H = 400, γ = 0.99, shared start (the navigable cell nearest the centre) unless a
@@ -44,17 +48,16 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 
 import numpy as np
-from scipy import ndimage
 
 from asv_sampling.core.baselines.bound import upper_bound
-from asv_sampling.core.fields import _smooth_noise, mixture_of_gaussians
+from asv_sampling.core.fields import mixture_of_gaussians
 from asv_sampling.core.grid import Grid
 from asv_sampling.core.lookahead import LookaheadConfig
 from asv_sampling.core.policy import load_theta
-from asv_sampling.core.scoremaps.bathymetry import bathymetry_scores
 from asv_sampling.core.team import resolve_starts, simulate_team
+from asv_sampling.experiments.families import FAMILIES as ALL_FAMILIES
+from asv_sampling.experiments.families import HELD_OUT, HELD_OUT_SEED, family_field
 
-HELD_OUT_SEED = 880_008  # never used by train_policy (seed 0) nor its validation set
 SIZE = 64
 HORIZON = 400
 SCENARIOS = {
@@ -67,34 +70,19 @@ SCENARIOS = {
 
 
 def mog_field(f: int) -> Grid:
-    rng = np.random.default_rng([HELD_OUT_SEED, 1, f])
-    k = int(rng.integers(2, 25))
-    return Grid(mixture_of_gaussians((SIZE, SIZE), rng, n_components=k, width_range=(0.005, 0.18), log_widths=True))
+    return family_field("mog", SIZE, f)
 
 
 def bathy_field(f: int) -> Grid:
-    rng = np.random.default_rng([HELD_OUT_SEED, 2, f])
-    rows, cols = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
-    depth = 2.0 + 30.0 * cols / SIZE + 10.0 * (_smooth_noise((SIZE, SIZE), rng, 6.0) - 0.5)
-    depth -= 6.0 * np.exp(-((cols - 3.0) / 4.0) ** 2) * (0.5 + _smooth_noise((SIZE, SIZE), rng, 4.0))  # the shore
-    for _ in range(int(rng.integers(3, 7))):  # shoals
-        r0, c0, w, hgt = rng.uniform(0, SIZE), rng.uniform(0.2, 1.0) * SIZE, rng.uniform(2.5, 7.0), rng.uniform(8, 22)
-        depth -= hgt * np.exp(-0.5 * ((rows - r0) ** 2 + (cols - c0) ** 2) / w**2)
-    scores, nav = bathymetry_scores(depth, min_depth=0.5, max_depth=15.0, deep="zero", source=f"bathy field {f}")
-    labels, n = ndimage.label(nav, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
-    if n > 1:  # keep the main water body: a lake nobody can reach is no survey area
-        sizes = ndimage.sum(nav, labels, range(1, n + 1))
-        nav = labels == 1 + int(np.argmax(sizes))
-        scores = np.where(nav, scores, 0.0)
-    return Grid(scores, nav, 5.0)
+    return family_field("bathy", SIZE, f)
 
 
-FAMILIES = {"mog": mog_field, "bathy": bathy_field}
+FAMILIES = tuple(ALL_FAMILIES)  # experiments/families.py: mog, bathy and the held-out plumes, fronts, gp, ...
 
 
 @lru_cache(maxsize=64)
 def field(family: str, f: int) -> Grid:
-    return FAMILIES[family](f)
+    return family_field(family, SIZE, f)
 
 
 @lru_cache(maxsize=1)
@@ -192,6 +180,27 @@ def targets(res: dict, families: list[str], boats: list[int]) -> list[tuple[str,
     return out
 
 
+def table(res: dict, families: list[str], boats: list[int]) -> None:
+    """Per family and team size (shared start): mean ± SE of each method and lookahead's paired ratios (markdown)."""
+    rows = []
+    names = ("policy", "coordinated", "lookahead", "greedy")
+    for fam in families:
+        for k in boats:
+            got = {m: res.get((fam, "shared", k, m)) for m in names}
+            if not got["lookahead"]:
+                continue
+            cells = [f"{mean_se(v)[0]:.2f} ± {mean_se(v)[1]:.2f}" if v else "–" for v in got.values()]
+            ratios = ["{:.3f} ± {:.3f}".format(*ratio(got["lookahead"], got[m])) if got[m] else "–"
+                      for m in ("policy", "coordinated", "greedy")]
+            rows.append(f"| {fam}{' (held out)' if fam in HELD_OUT else ''} | {k} | {' | '.join(cells)} | "
+                        f"{' | '.join(ratios)} |")
+    if rows:
+        print("\n| family | boats | policy | coordinated | lookahead | greedy | lookahead / policy | "
+              "lookahead / coordinated | lookahead / greedy |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        print("\n".join(rows))
+
+
 def timing(la: dict, steps: int, boats: int) -> None:
     """Median decision time of a lookahead team on 256 x 256 (the node's cost per decision)."""
     from asv_sampling.core.brains import MethodOptions, make_brain
@@ -239,7 +248,10 @@ def main() -> int:
                     help="use fields OFFSET.. (a fresh set: the lookahead settings were chosen on fields 0-4)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
-    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--families", default="mog,bathy",
+                    help=f"comma list from {','.join(FAMILIES)} (held out of all tuning: {','.join(HELD_OUT)})")
+    ap.add_argument("--lookahead", default="", metavar="K=V,...",
+                    help="lookahead settings beyond --depth/--rollouts/--branches, e.g. terminal=0.2,targets=12")
     ap.add_argument("--boats", default="1,2,3")
     ap.add_argument("--methods", default=None, help="restrict to these methods")
     ap.add_argument("--depth", type=int, default=None)
@@ -251,6 +263,10 @@ def main() -> int:
     args = ap.parse_args()
     la = {k: v for k, v in (("depth", args.depth), ("rollouts", args.rollouts), ("branches", args.branches))
           if v is not None}
+    for item in filter(None, args.lookahead.split(",")):
+        key, _, val = item.partition("=")
+        la[key.strip()] = (val.strip().lower() == "true") if val.strip().lower() in ("true", "false") else (
+            float(val) if "." in val else int(val))
     print(f"lookahead: {LookaheadConfig(**la)}", flush=True)
     if args.timing or args.timing_only:
         timing(la, 60, 3)
@@ -292,6 +308,7 @@ def main() -> int:
                 if row:
                     cells = "  ".join(f"{m} {mean_se(v)[0]:.2f} ± {mean_se(v)[1]:.2f}" for m, v in row)
                     print(f"{fam:6s} {sc:8s} K={k}: {cells}")
+    table(res, families, boats)
     print("\ntargets:")
     for name, val, ok in targets(res, families, boats):
         print(f"  [{'met' if ok else 'NOT met'}] {name}: {val}")

@@ -51,5 +51,6 @@ test:  # test_depend: what the tests import or load as plugins
   pytest_timeout: {rosdep: python3-pytest-timeout, pypi: pytest-timeout}  # every test's @pytest.mark.timeout
   hypothesis: {rosdep: python3-hypothesis, pypi: hypothesis}  # test/test_fuzz*.py
 
-optional:  # imported only inside try/except by a benchmark, as a comparison when present; never installed by us
+optional:  # imported only when present or asked for: a benchmark's comparison, or an extra pinned in its own file
   sklearn: {rosdep: python3-sklearn, pypi: scikit-learn, why: "benchmarks/bench_posterior.py: GaussianProcessRegressor"}
+  ray: {pypi: ray, requirements: requirements-ray.txt, why: "run_experiments --ray ADDRESS (experiments/runner.py)"}

@@ -327,14 +327,14 @@ def test_a_boats_status_history_and_summary_give_its_state_and_radio_counters(tm
         (f / "fleet.json").write_text(json.dumps({**fleet.to_dict(), "network": {"local_domains": {"boat0": 3}}}))
     lines = [{"wall": T0, "status": {"state": "running", "decisions": 0}},
              {"wall": T0 + 9, "status": {"state": "failed", "reason": "autopilot link lost", "decisions": 7,
-                                        "decisions_cut": 2}}]
+                                        "decisions_cut": 2, "retargets": 1}}]
     (folders[0] / "status.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines) + '{"wall": 1, "sta')
     (folders[1] / "report_boat.json").write_text(json.dumps({"state": "done", "reason": "horizon reached", "radio": {
         "sent_messages": 5, "sent_bytes": 420, "heard_messages": 9, "heard_bytes": 700}}))
     rep = _merge(*folders, config=None)
     b0, b1 = rep["boats"]
-    assert (b0["state"], b0["reason"], b0["failed"], b0["decisions"], b0["decisions_cut"]) == (
-        "failed", "autopilot link lost", True, 7, 2)
+    assert (b0["state"], b0["reason"], b0["failed"], b0["decisions"], b0["decisions_cut"], b0["retargets"]) == (
+        "failed", "autopilot link lost", True, 7, 2, 1)
     assert rep["failures"] == {"boat0": "failed: autopilot link lost"} and not rep["complete"]
     assert (b1["state"], b1["messages"], b1["bytes"], b1["received_messages"]) == ("done", 5, 420, 9)
     assert (b0["messages"], b0["bytes"]) == (0, 0)  # no report_boat.json: its journaled broadcasts (none)

@@ -329,6 +329,7 @@ def boat_entry(r: BoatRecords, fleet: FleetConfig, times: list[float]) -> dict[s
         "values": [s.value for s in samples],
         "decisions": int(st.get("decisions", samples[-1].decisions if samples else 0) or 0),
         "decisions_cut": int(st.get("decisions_cut", 0) or 0),
+        "retargets": int(st.get("retargets", 0) or 0),
     }
 
 

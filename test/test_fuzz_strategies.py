@@ -29,7 +29,7 @@ def fuzz_settings(max_examples: int) -> settings:
         max_examples=max_examples * SCALE,
         derandomize=True,
         database=None,
-        deadline=timedelta(seconds=30),  # ~1000x a healthy parse: a stuck parser fails, a loaded CI machine does not
+        deadline=timedelta(seconds=120),  # a stuck parser fails; a loaded machine does not (42.6 s seen at load 34)
         print_blob=True,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
                                HealthCheck.function_scoped_fixture],

@@ -18,7 +18,26 @@
     n_boats: 0                 # visits from boat indices >= n_boats are ignored; 0 = accept any
     sensor_timeout: 5.0        # a sample records the first 'sensor' reading within this many seconds after it
     method: "policy"           # policy (the paper's) | coordinated | lookahead | maxima | maxima_paper | random | shaping
+                               # | gp_ucb (no prior: GP-UCB targets of the measurements alone, the usual IPP baseline)
     fleet_starts: ""           # every boat's start "R,C;R,C;..." in boat order: the roster coordinated boats model
     comm_range: -1.0           # the fleet radio's range, fraction of D_max (-1: unset)
     comm_range_m: -1.0         # ... or metres, which win when set (both -1: unlimited)
     decision_budget_ms: 40.0   # wall-clock budget of one lookahead decision (0 = the full rollout count)
+    # adaptive boats plan on the posterior: the prior corrected by the measurements on 'sensor' (their own and
+    # those their teammates broadcast); methods policy | coordinated | lookahead | maxima (core/adaptive.py).
+    # Every boat of a fleet needs the same values here. A sample waits for its own reading (sensor_timeout), a
+    # team model's boat for its teammates' messages at each broadcast instant (adaptive_sync_wait):
+    # core/adaptive_boat.py, docs/ARCHITECTURE.md
+    adaptive: false
+    adaptive_beta: 0.0         # weight of the posterior's std (optimism in unexplored water); 0 = the mean
+    adaptive_sync: "auto"      # auto | instant | sample: when measurements enter the posterior
+    adaptive_every: 1          # own samples between syncs of a boat that syncs per sample
+    adaptive_tol: 0.001        # belief refresh tolerance, fraction of the prior's peak
+    adaptive_value_step: 0.0   # quantum of shared values, a power of two (field units); 0 = 1/1024 of the peak
+    adaptive_register: "full"  # full (shift, gain, offset) | affine | offset | none: re-registration of the prior
+    adaptive_max_shift_m: -1.0 # largest shift tried, metres; -1 = a third of the map's shorter side
+    adaptive_first_fit: 12     # measurements before the first hyperparameter fit
+    adaptive_growth: 1.4       # the next refit at this many times the data of the last
+    adaptive_sync_wait: 30.0   # longest wait at a broadcast instant for the teammates' messages, s of ROS time
+    gp_ucb_beta: 2.0           # gp_ucb only: weight of the GP's std
+    gp_ucb_gamma: 0.9          # gp_ucb only: per-step discount of a target's distance

@@ -238,21 +238,27 @@ class AdaptiveBrain:
 
     def replay(self, events: Sequence[tuple]) -> None:
         """Rebuild the posterior from a journal's events, in order (a resumed mission):
-        ``("own", (r, c, v))`` a measurement of own sample, ``("heard", [(r, c, v), ...])`` a teammate's message,
-        ``("instant",)`` a broadcast instant."""
+        ``("step", cell, heading)`` an own sample (taken again: a team model predicts its teammates on the belief
+        of that moment), ``("own", (r, c, v))`` a measurement of own sample, ``("message", msg, cells)`` a
+        teammate's message heard again (``("heard", [(r, c, v), ...])``: only its values, older journals),
+        ``("instant",)`` a broadcast instant (the sync, as it happened)."""
         self.posterior = Posterior(self.grid, self.settings.posterior, memo=self.memo)
         self._own, self._heard, self._seen, self._own_count = [], [], set(), 0
         for ev in events:
-            if ev[0] == "own":
+            if ev[0] == "step":
+                self.sample((int(ev[1][0]), int(ev[1][1])), int(ev[2]))
+            elif ev[0] == "message":  # a teammate's message heard again, its values with it ("heard": without)
+                self.hear_all(ev[2], [ev[1]])
+            elif ev[0] == "own":
                 cell = (int(ev[1][0]), int(ev[1][1]))
                 self.measure(cell, ev[1][2])
             elif ev[0] == "heard":
                 self._heard.extend(o for o in ((int(r), int(c), float(v)) for r, c, v in ev[1]) if self._valid(o))
             elif ev[0] == "instant":
-                self._absorb(sorted(self._own + self._heard))
-                self._own, self._heard = [], []
-        self._zmark_reset()
-        self.refresh(force=True)
+                self.at_broadcast_instant()
+        # no final refresh: the belief was refreshed at the moments it was live, so it is the live one, stale cells
+        # included (a teammate's visit heard ahead of the model is zeroed only at the next sync); a fresh brain
+        # (the resume's) that never synced still plans on the prior, as it did
 
     # --- the belief -----------------------------------------------------------------------------------------
     def field(self) -> np.ndarray:

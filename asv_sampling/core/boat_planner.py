@@ -16,6 +16,12 @@ rules of a mission on a real boat are this object's, so a test drives them witho
   a new prior (sampled and heard cells stay zero; a target that became land is decided again).
 - A held planner (``active`` False) decides, samples and sends nothing; maps, teammates' visits, poses and sensor
   readings are still taken in, so :meth:`BoatPlanner.activate` resumes the same mission.
+- A sample's value is the first sensor reading stamped at or after the pose that completed it (within
+  ``sensor_timeout``), from the last readings kept, so readings that overtake a pose still pair with their own.
+- Every planner calls ``BoatMission.at_broadcast_instant`` at its broadcast instants (after its own broadcast).
+  A boat whose brain learns from measurements (``adaptive``, ``gp_ucb``) first waits for its sample's reading
+  and, with a team model, for its teammates' messages of the instant: ``core.adaptive_boat.Rendezvous``, which
+  also says what happens to a reading or a message that comes late.
 
 What it publishes goes through :class:`Outputs` (the node's publishers and logger).
 """
@@ -23,13 +29,18 @@ What it publishes goes through :class:`Outputs` (the node's publishers and logge
 from __future__ import annotations
 
 import math
+import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from .adaptive import AdaptiveSettings
+from .adaptive_boat import DEFAULT_SYNC_WAIT, Rendezvous, planner_method, posterior_path, write_posterior
 from .brains import MODELLED, MethodOptions
 from .comms import VisitMessage, comm_range_cells
 from .coordination import CoordinationSettings
+from .gp_ucb import GPUCBSettings
 from .grid import Cell, Grid
 from .lookahead import LookaheadConfig
 from .mission import BoatMission, MissionError, idle_status
@@ -37,7 +48,8 @@ from .policy import Policy
 from .team import nearest_navigable
 from .team_model import Roster
 
-ROSTER_METHODS = (*MODELLED, "shaping")  # the methods that model their teammates from the fleet roster
+ROSTER_METHODS = (*MODELLED, "shaping", "gp_ucb")  # the methods that model their teammates from the fleet roster
+READINGS_KEPT = 64  # the latest sensor readings a sample's value is looked up in
 
 
 class Outputs(Protocol):
@@ -59,7 +71,9 @@ class PlannerSettings:
     """A planner's settings: the node's parameters, typed (their defaults are the parameter table's,
     ``nodes/planner_params.py``). ``comm_range`` is a fraction of D_max and ``comm_range_m`` metres (metres win;
     neither: unlimited); ``decision_budget_ms`` None runs every lookahead decision to the full rollout count;
-    ``name``: the boat's (its namespace), for the journal."""
+    ``name``: the boat's (its namespace), for the journal. ``adaptive``: settings of a boat planning on the
+    posterior (None: on the prior); ``gp_ucb``: of the gp_ucb method; ``sync_wait``: the longest wait, in seconds
+    of mission time, for teammates' messages at a broadcast instant (``core.adaptive_boat``)."""
 
     boat: int
     seed: int
@@ -79,9 +93,19 @@ class PlannerSettings:
     decision_budget_ms: float | None
     journal_path: str
     name: str
+    adaptive: AdaptiveSettings | None = None
+    gp_ucb: GPUCBSettings | None = None
+    sync_wait: float = DEFAULT_SYNC_WAIT
+
+    @property
+    def brain_method(self) -> str:
+        """The brain the boat runs: ``adaptive:METHOD`` when adaptive (``core.adaptive_boat.planner_method``)."""
+        return planner_method(self.method, self.adaptive is not None)
 
     def check_roster(self) -> None:
-        """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat."""
+        """The roster checks that need no map: a teammate-modelling method needs fleet_starts listing this boat
+        (and an adaptive boat a method that can learn)."""
+        self.brain_method  # noqa: B018 - MissionError when adaptive is asked of a method that cannot learn
         if not self.fleet_starts and self.method in ROSTER_METHODS:
             raise MissionError(f"method {self.method!r} needs fleet_starts (every boat's start cell)")
         if self.fleet_starts and self.boat >= len(self.fleet_starts):
@@ -102,9 +126,12 @@ class PlannerSettings:
     def method_options(self, grid: Grid) -> MethodOptions:
         fraction = self.comm_range if self.comm_range_m is None else None  # metres first, as the emulator reads them
         range_cells = comm_range_cells(grid, fraction, self.comm_range_m)
+        extra = {"adaptive": self.adaptive} if self.adaptive is not None else {}
+        if self.gp_ucb is not None:
+            extra["gp_ucb"] = self.gp_ucb
         return MethodOptions(
             greedy=self.greedy, horizon=self.horizon, lookahead=LookaheadConfig(budget_ms=self.decision_budget_ms),
-            coordination=CoordinationSettings(comm_range_cells=range_cells, comm_period=self.comm_period),
+            coordination=CoordinationSettings(comm_range_cells=range_cells, comm_period=self.comm_period), **extra,
         )
 
     def mission_options(self) -> dict[str, Any]:
@@ -136,7 +163,9 @@ class BoatPlanner:
         self.last_stamp: float | None = None
         self.last_xy: tuple[float, float] | None = None
         self.arrived: tuple[float, float] | None = None  # the waypoint the autopilot last said it reached
-        self.measured: tuple[float, float] | None = None  # (stamp, value) of the latest sensor reading
+        self.readings: deque[tuple[float, float]] = deque(maxlen=READINGS_KEPT)  # (stamp, value), latest last
+        self.rendezvous: Rendezvous | None = None  # a measuring boat's wait for readings and teammates
+        self._odd_quanta: set[int] = set()  # teammates' value quanta that differ from this boat's (warned once)
         self.refused = {"scoremap": 0, "visits": 0, "cells": 0, "poses": 0}
         self._entry: Cell | None = None  # the cell a boat off the field was sent to (its way onto the field)
 
@@ -174,7 +203,9 @@ class BoatPlanner:
         self.active = True
         m = self.mission
         if m is not None and self.running and m.started and not self._check_end():
-            if m.target is None or not m.grid.is_navigable(m.target):
+            if self.rendezvous is not None and self.rendezvous.pending:
+                self._progress()  # a sample's reading or an instant's messages are still awaited
+            elif m.target is None or not m.grid.is_navigable(m.target):
                 self._decide()
             elif self.last_xy is not None and self.last_stamp is not None:
                 self._advance_at(self.last_xy, self.last_stamp)
@@ -203,8 +234,9 @@ class BoatPlanner:
     def _new_mission(self, grid: Grid) -> None:
         s = self.settings
         self.mission = m = BoatMission.with_method(
-            s.method, grid, s.boat, s.roster(grid), self.policy, s.method_options(grid), **s.mission_options(),
+            s.brain_method, grid, s.boat, s.roster(grid), self.policy, s.method_options(grid), **s.mission_options(),
         )
+        self.rendezvous = Rendezvous(m, s.sensor_timeout, s.sync_wait) if m.shares_values else None
         for visit in self.pending:
             self.hear(visit)
         self.pending.clear()
@@ -213,8 +245,11 @@ class BoatPlanner:
             self.out.log("info", f"resumed journal {path}: {len(m.visited)} samples, {len(m.heard)} heard cells, "
                                  f"{m.decisions} decisions")
             self.out.publish_path(True)
+            step = self.rendezvous.resumed() if self.rendezvous is not None else ""
+            if step:
+                self.out.log("info", f"resumed at sample {m.step_index}: its {step} first (core/adaptive_boat.py)")
             if not self._check_end() and self.active:  # held: activate decides
-                self._decide()
+                self._resume_step(step)
 
     def journal_header(self) -> dict[str, Any]:
         assert self.mission is not None
@@ -223,9 +258,12 @@ class BoatPlanner:
 
     # --- the boat ---------------------------------------------------------------------------------------------
     def pose(self, xy: tuple[float, float], stamp: float) -> None:
-        """A pose (map metres) at ``stamp``: starts the mission, completes a target; held: only remembered."""
+        """A pose (map metres) at ``stamp``: starts the mission, completes a target; held: only remembered.
+        Poses are a measuring boat's clock too: they end its waits (``core.adaptive_boat``)."""
         self.last_stamp, self.last_xy = stamp, xy
         if self.active and self.mission is not None:
+            if self.rendezvous is not None and self.rendezvous.pending:
+                return self._progress()
             self._advance(self.mission, xy, stamp)
 
     def autopilot_arrived(self, xy: tuple[float, float]) -> None:
@@ -237,15 +275,26 @@ class BoatPlanner:
 
     def reading(self, stamp: float, value: float) -> bool:
         """A sensor reading; True when it became the value of the last sample (``BoatMission.measure``)."""
-        self.measured = (stamp, value)
-        return self.mission is not None and self.mission.measure(stamp, value, self.settings.sensor_timeout)
+        self.readings.append((stamp, value))
+        m, r = self.mission, self.rendezvous
+        if m is None:
+            return False
+        if r is None:
+            return m.measure(stamp, value, self.settings.sensor_timeout)
+        t0 = time.perf_counter()
+        if not m.measure(stamp, value, self.settings.sensor_timeout):
+            return False
+        r.sample_ms.add(1000.0 * (time.perf_counter() - t0))  # the late value's posterior update
+        if r.awaiting is not None:
+            self._progress()
+        return True
 
     def _value_at(self, stamp: float) -> float | None:
-        """A reading taken at or after the pose ``stamp`` that completes a sample (within sensor_timeout), else
-        None: the sample then takes the first later reading (``BoatMission.measure``)."""
-        if self.measured is None or not 0.0 <= self.measured[0] - stamp <= self.settings.sensor_timeout:
-            return None
-        return self.measured[1]
+        """The first reading taken at or after the pose ``stamp`` that completes a sample (within sensor_timeout)
+        among those kept, else None: the sample then takes the first later reading (``BoatMission.measure``)."""
+        timeout = self.settings.sensor_timeout
+        fits = [(t, v) for t, v in self.readings if 0.0 <= t - stamp <= timeout]
+        return min(fits)[1] if fits else None
 
     def _autopilot_at_target(self, m: BoatMission) -> bool:
         if self.arrived is None or m.target is None:
@@ -266,8 +315,7 @@ class BoatPlanner:
                 return self._head_for_the_field(m, xy, cell)
             if self.settings.journal_path:  # also takes over heard cells of a run killed before its first sample
                 m.open_journal(self.settings.journal_path, self.journal_header())
-            m.start(cell, stamp, self._value_at(stamp))
-            self._continue()
+            self._sampled(m, lambda: m.start(cell, stamp, self._value_at(stamp)), stamp)
         elif not self._check_end() and m.reached(*xy, self._autopilot_at_target(m)):
             self._sample_and_continue(m, stamp)
 
@@ -288,11 +336,74 @@ class BoatPlanner:
             self.out.publish_waypoint(entry, None)
 
     def _sample_and_continue(self, m: BoatMission, stamp: float) -> None:
-        m.sample(None, stamp, value=self._value_at(stamp))
+        self._sampled(m, lambda: m.sample(None, stamp, value=self._value_at(stamp)), stamp)
+
+    def _sampled(self, m: BoatMission, sample: Any, stamp: float) -> None:
+        """Take a sample (``sample()``), then finish its step: a measuring boat first waits for its reading."""
+        r = self.rendezvous
+        if r is None:
+            sample()
+            return self._step_done(m)
+        r.timed(r.sample_ms, sample)
+        if m.values[-1] is None:
+            r.awaiting = stamp
+            return self._progress()
+        self._step_done(m)
+
+    def _step_done(self, m: BoatMission) -> None:
+        """The sample is complete: broadcast; at a broadcast instant, sync (a measuring boat: once its teammates'
+        messages are in, ``core.adaptive_boat``); then decide."""
+        t, k, r = m.step_index, m.comm_period, self.rendezvous
+        due = m.broadcast_due(t)
         data = m.broadcast()
         if data is not None:
             self.out.publish_visits(data)
+        if due and r is not None and t // k * k > m.last_instant:
+            r.instant, r.since = t // k * k, self.last_stamp if self.last_stamp is not None else m.stamps[-1]
+            return self._progress()
+        if due:
+            m.at_broadcast_instant()
         self._continue()
+
+    def _progress(self) -> None:
+        """A measuring boat's step goes on as far as its inputs allow: its reading in (or overdue), then its
+        instant's messages in (or overdue), then the sync and the next decision (``core.adaptive_boat``)."""
+        m, r, now = self.mission, self.rendezvous, self.last_stamp
+        if m is None or r is None or not self.planning:
+            return
+        if r.instant is not None and r.since is None:
+            r.since = now  # a resumed instant: the wait starts with the first pose after the restart
+        if r.awaiting is not None:
+            if m.values[-1] is None and not r.reading_overdue(now):
+                return
+            if m.values[-1] is None:
+                r.readings_missed += 1
+                self.out.log("warning", f"no sensor reading for sample {m.step_index} at {m.cell} within "
+                                        f"sensor_timeout {self.settings.sensor_timeout:g} s: it goes on without a value")
+            r.awaiting = None
+            return self._step_done(m)
+        if r.instant is None:
+            return
+        missing = r.missing()
+        if missing and not r.instant_overdue(now):
+            return
+        if missing:
+            r.instants_cut += 1
+            self.out.log("warning", f"broadcast instant {r.instant}: no message from boat(s) {sorted(missing)} within "
+                                    f"adaptive_sync_wait {r.sync_wait:g} s; syncing without (theirs count as late)")
+        r.timed(r.instant_ms, m.at_broadcast_instant)
+        r.synced()
+        for msg in r.release():
+            self._hear_now(msg)
+        self._continue()
+
+    def _resume_step(self, step: str) -> None:
+        """A resumed mission goes on where it was cut (``Rendezvous.resumed``): else it decides."""
+        if step == "broadcast":
+            return self._step_done(self.mission)
+        if step:
+            return self._progress()
+        self._decide()
 
     def _continue(self) -> None:
         self.out.publish_path(False)
@@ -313,6 +424,7 @@ class BoatPlanner:
         assert self.mission is not None
         self.mission.finish(reason)
         self.out.log("info", f"mission done ({reason}): {len(self.mission.visited)} samples")
+        self._leave_posterior()
         self.out.publish_path(True)
         self.out.publish_status()
 
@@ -326,13 +438,40 @@ class BoatPlanner:
         self.out.publish_waypoint(target, here)
         self.out.publish_status()
 
+    def _leave_posterior(self) -> None:
+        """A measuring boat with a journal leaves the posterior it last planned on beside it (fleet outputs)."""
+        m, path = self.mission, self.settings.journal_path
+        if self.rendezvous is None or m is None or not path:
+            return
+        try:
+            write_posterior(posterior_path(path), m.brain)
+        except OSError as exc:
+            self.out.log("warning", f"final posterior not written to {posterior_path(path)}: {exc.strerror or exc}")
+
     # --- teammates --------------------------------------------------------------------------------------------
     def hear(self, visit: VisitMessage) -> bool:
-        """A teammate's message: heard (True), or kept until the first map makes a mission (False)."""
+        """A teammate's message: heard (True), or kept until the first map makes a mission (False). A measuring
+        boat holds a message of an instant beyond its next sync until that sync (``core.adaptive_boat``)."""
         if self.mission is None:
             self.pending.append(visit)
             return False
+        r = self.rendezvous
+        if r is not None and not r.admit(visit):
+            return True
+        self._hear_now(visit)
+        if r is not None and r.instant is not None:
+            self._progress()
+        return True
+
+    def _hear_now(self, visit: VisitMessage) -> None:
+        assert self.mission is not None
         heard = self.mission.hear(visit)
+        if self.rendezvous is not None and not heard.ignored:
+            self.rendezvous.heard(visit)
+            if visit.value_exponent not in (None, self.mission.brain.exponent, *self._odd_quanta):
+                self._odd_quanta.add(visit.value_exponent)  # said once per quantum
+                self.out.log("warning", f"visits_in: boat {visit.sender} quantises values to 2^{visit.value_exponent}, "
+                                        f"this boat to 2^{self.mission.brain.exponent}: the fleet's posteriors differ")
         where = f"visits_in: boat {visit.sender} seq {visit.seq}"
         if heard.ignored == "unknown sender":
             self.refused["visits"] += 1
@@ -344,7 +483,6 @@ class BoatPlanner:
             self.refused["cells"] += len(heard.bad)
             self.out.log("warning", f"{where}: {len(heard.bad)} cell(s) outside the map or not navigable ignored, "
                                     f"first {heard.bad[0]}")
-        return True
 
     # --- status -----------------------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
@@ -355,6 +493,8 @@ class BoatPlanner:
             st["state"] = "paused"
         st.update(name=s.name, horizon=s.horizon, map_version=self.map_version, refused=dict(self.refused),
                   lifecycle="active" if self.active else "inactive")
+        if self.rendezvous is not None:
+            st["posterior"] = self.rendezvous.status()
         return st
 
     def health(self, pose_topic: str) -> tuple[str, str, dict[str, Any]]:
@@ -365,6 +505,11 @@ class BoatPlanner:
                   "decisions": st["decisions"], "decisions_cut": st["decisions_cut"],
                   **{f"refused_{k}": v for k, v in st["refused"].items()},
                   **{f"decision_ms_{k}": "" if v is None else v for k, v in st["decision_ms"].items()}}
+        post = st.get("posterior")
+        if post is not None:  # the posterior's update cost next to the decision's (core/adaptive_boat.py)
+            values.update(posterior_observations=post["observations"], posterior_waiting=post["waiting"],
+                          **{f"posterior_{kind}_ms_{k}": "" if v is None else v
+                             for kind in ("sample", "instant") for k, v in post[f"{kind}_ms"].items()})
         m = self.mission
         if st["state"] == "failed":
             return "error", f"failed: {st['reason']}", values

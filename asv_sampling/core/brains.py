@@ -128,6 +128,9 @@ def make_brain(
         base = method[len(PREFIX):]
         inner = make_brain(base, grid, i, roster, policy, opts, belief=belief, memo=memo)
         sync = opts.adaptive.sync
+        # with the radios off a team model has no instants, so its synced boats keep the prior: deliberate (a boat
+        # learning alone predicts its teammates on a posterior they do not hold: -5 to -7 % truth reward, 3 boats,
+        # 40², H 80, gauss_a and reef x 4 seeds, shifted and correct priors; docs/ARCHITECTURE.md, posterior)
         synced = sync == "instant" or (sync == "auto" and base in MODELLED and n > 1)
         post_memo = memo.setdefault("posterior", {}) if memo is not None else None
         return AdaptiveBrain(inner, grid, opts.adaptive, synced=synced, memo=post_memo)

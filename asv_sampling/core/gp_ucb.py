@@ -141,6 +141,26 @@ class GPUCBBrain:
             if msg.target is not None:
                 self._incoming[msg.sender] = msg.target
 
+    def replay(self, events) -> None:
+        """Rebuild the GP from a journal's events in order (a resumed planner; ``AdaptiveBrain.replay``'s events).
+
+        Teammates' targets and the hysteresis memory are not journaled: a resumed boat picks its target afresh
+        and learns its teammates' claims at the next instant."""
+        self.posterior = Posterior(self.grid, self.settings.posterior, zero_prior=True)
+        self.posterior.variance()
+        self._heard, self._seen, self.target = [], set(), None
+        for ev in events:
+            if ev[0] == "step":
+                self.sample((int(ev[1][0]), int(ev[1][1])), int(ev[2]))
+            elif ev[0] == "message":
+                self.hear_all(ev[2], [ev[1]])
+            elif ev[0] == "own":
+                self.measure((int(ev[1][0]), int(ev[1][1])), ev[1][2])
+            elif ev[0] == "heard":
+                self._heard.extend((int(r), int(c), float(v)) for r, c, v in ev[1])
+            elif ev[0] == "instant":
+                self.at_broadcast_instant()
+
     def at_broadcast_instant(self) -> None:
         self._absorb(sorted(self._heard))
         self._heard = []

@@ -11,8 +11,10 @@ Format (JSON lines, append-only):
 - sample: ``{"kind": "sample", "cell": [r, c], "t": stamp_s, "mission_time": s, "decisions": n,
   "heading": h, "rng": <bit_generator.state after the draws so far>, "gained": belief score collected,
   "value": the boat's measurement current at the sample (null: none)}``
-- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...]}``  (cells:
-  only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's posterior)
+- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...], "msg": B64}``
+  (cells: only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's
+  posterior; msg, optional: the message itself (wire bytes, base64), so a resumed boat hears it again in place:
+  a team model's teammate reports, ``core.mission.BoatMission.resume``)
 - value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
   sample itself: the sensor's first reading at or after the pose that completed the sample)
 - broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
@@ -27,6 +29,7 @@ replays its posterior from them exactly as it was built.
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 from dataclasses import dataclass, field, replace
@@ -65,7 +68,8 @@ class JournalState:
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
     broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
     broadcast_t: int | None = None  # path index of the last broadcast instant (None: not recorded)
-    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...]), ("instant", t)
+    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...], message bytes or
+    # None), ("instant", t)
     events: list[tuple] = field(default_factory=list)
 
     def last_broadcast_t(self, comm_period: int) -> int:
@@ -149,11 +153,14 @@ class Journal:
     def record_value(self, index: int, value: float) -> None:
         self._write({"kind": "value", "index": int(index), "value": float(value)})
 
-    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None) -> None:
+    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None,
+                     msg: bytes | None = None) -> None:
         rec: dict[str, Any] = {
             "kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
         if obs:
             rec["obs"] = [[int(r), int(c), float(v)] for r, c, v in obs]
+        if msg is not None:
+            rec["msg"] = base64.b64encode(msg).decode("ascii")
         self._write(rec)
 
     def record_instant(self, t: int) -> None:
@@ -261,15 +268,17 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                     if cell not in heard_set:
                         heard_set.add(cell)
                         state.heard.append(cell)
-                if rec.get("obs"):
-                    state.events.append(("heard", [(int(r), int(c), float(v)) for r, c, v in rec["obs"]]))
+                obs = [(int(r), int(c), float(v)) for r, c, v in rec.get("obs") or ()]
+                msg = base64.b64decode(rec["msg"], validate=True) if rec.get("msg") is not None else None
+                if obs or msg is not None:
+                    state.events.append(("heard", obs, msg))
             elif kind == "instant":
                 state.events.append(("instant", int(rec["t"])))
             else:
                 raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
         except JournalError:
             raise
-        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:  # base64's binascii.Error is a ValueError
             raise JournalError(f"{p}: line {n} ({kind}) is malformed: {str(exc)[:160]!r}") from None
     if state is None and good_len > 0:
         raise JournalError(f"{p}: journal has no header line")

@@ -32,7 +32,7 @@ import numpy as np
 
 from .adaptive import message_observations
 from .brains import MethodOptions, make_brain
-from .comms import VisitMessage, encode_visits
+from .comms import VisitMessage, decode_visits, encode_visits
 from .features import Belief
 from .grid import Cell, Grid
 from .journal import Journal, JournalState, read_journal
@@ -112,13 +112,16 @@ class BoatMission:
         self.heard: list[Cell] = []  # in the order first heard (keep_heard)
         self._heard_set: set[Cell] = set()
         self._heard_msgs: set[tuple[int, int]] = set()
-        self._unjournaled: list[tuple[int, int, list[Cell], list]] = []  # heard before a journal was attached
+        self._unjournaled: list[tuple[int, int, list[Cell], list, bytes]] = []  # heard before a journal existed
+        self._replayed: set[Cell] = set()  # heard cells a resume heard again with their message (not as facts)
+        self.resumed_messages: list[VisitMessage] = []  # the teammates' messages a resume heard again
         self.outbox: list[Cell] = []
         self._outvals: dict[Cell, float] = {}  # values of outbox (and forwarded) cells, for brains that share them
         self._forward: list[Cell] = []  # gossip: heard cells to pass on
         self._sent: set[Cell] = set()  # gossip: cells already passed on
         self.seq = 0
         self.last_broadcast_t = 0  # step index of the last broadcast instant used (0: none yet)
+        self.last_instant = 0  # step index of the last broadcast instant synced (at_broadcast_instant; 0: none)
         self.decisions = 0
         self.decision_ms = DecisionTimes()
         self.target: Cell | None = None
@@ -349,6 +352,7 @@ class BoatMission:
     def at_broadcast_instant(self) -> None:
         """After the messages of a broadcast instant: adaptive brains sync their posterior now (journaled)."""
         self.brain.at_broadcast_instant()
+        self.last_instant = max(self.step_index, 0)
         if self.journal is not None and self.shares_values:
             self.journal.record_instant(self.step_index)
 
@@ -381,11 +385,11 @@ class BoatMission:
                 self._heard_set.add(cell)
                 self.heard.append(cell)
                 out.fresh.append(cell)
-        if out.fresh or obs:
+        if out.fresh or obs or msg.step is not None:  # a report (v2+) is news to a team model even without cells
             if self.journal is not None:
-                self.journal.record_heard(msg.sender, msg.seq, out.fresh, obs)
+                self.journal.record_heard(msg.sender, msg.seq, out.fresh, obs, message_bytes(msg))
             else:
-                self._unjournaled.append((msg.sender, msg.seq, out.fresh, obs))
+                self._unjournaled.append((msg.sender, msg.seq, out.fresh, obs, message_bytes(msg)))
         return out
 
     # --- journal and resume ---------------------------------------------------------------------------
@@ -411,8 +415,8 @@ class BoatMission:
         self.journal = journal
         if state is not None:
             self._restore_heard(state)
-        for sender, seq, cells, obs in self._unjournaled:
-            journal.record_heard(sender, seq, cells, obs)
+        for sender, seq, cells, obs, data in self._unjournaled:
+            journal.record_heard(sender, seq, cells, obs, data)
         self._unjournaled.clear()
 
     def resume(self, journal: Journal, state: JournalState) -> None:
@@ -425,8 +429,22 @@ class BoatMission:
         if rng is not None and last.rng is None:
             raise MissionError(f"{journal.path}: last sample record has no RNG state")
         first_seen: set[Cell] = set()
+        # the brain takes its samples and hears its teammates' messages again in the order they happened (an adaptive
+        # brain with its measurements and instants in between), so that a team model predicts its teammates from the
+        # same reports and on the same belief as it did then (journal_events)
+        events = journal_events(state, self.grid)
+        replays = hasattr(self.brain, "replay")
+        if replays:
+            self.brain.replay(events)
+        else:
+            for ev in events:
+                if ev[0] == "step":
+                    self.brain.sample(ev[1], ev[2])
+                elif ev[0] == "message":
+                    self.brain.hear_all(ev[2], [ev[1]])
+        self._replayed = {(int(r), int(c)) for ev in events if ev[0] == "message" for r, c in ev[2]}
+        self.resumed_messages = [ev[1] for ev in events if ev[0] == "message"]  # what was heard, in order
         for rec in state.samples:
-            self.brain.sample(rec.cell, rec.heading)
             # what each sample collected (heard cells paid 0); older journals lack it
             gained = rec.gained if rec.gained is not None else (
                 float(self.grid.scores[rec.cell]) if rec.cell not in first_seen else 0.0)
@@ -446,8 +464,8 @@ class BoatMission:
         self.last_broadcast_t = state.last_broadcast_t(self.comm_period)
         self.outbox = list(self.visited[self.last_broadcast_t + 1 if self.seq > 0 else 0:])
         self.attach_journal(journal, state)
-        if hasattr(self.brain, "replay"):  # an adaptive brain: the same posterior, from the same events in order
-            self.brain.replay(journal_events(state))
+        self.last_instant = max((int(ev[1]) for ev in state.events if ev[0] == "instant"), default=0)
+        if replays:  # an adaptive brain: the values of visits not yet sent go out with them
             for i in range(self.last_broadcast_t + 1 if self.seq > 0 else 0, len(self.visited)):
                 if self.values[i] is not None:
                     self._outvals[self.visited[i]] = float(self.values[i])  # type: ignore[arg-type]
@@ -457,8 +475,9 @@ class BoatMission:
         new = [c for c in state.heard if self.grid.in_bounds(c) and c not in self._heard_set]
         self._heard_set.update(new)
         self.heard.extend(new)
-        if new:
-            self.brain.hear_all(np.array(new, dtype=np.int64).reshape(-1, 2), [])
+        facts = [c for c in new if c not in self._replayed]  # journals without the messages: the cells as facts
+        if facts:
+            self.brain.hear_all(np.array(facts, dtype=np.int64).reshape(-1, 2), [])
         self._heard_msgs |= state.heard_msgs
 
     def journal_header(self, seed: int, policy: Policy | None, greedy: bool, name: str) -> dict[str, Any]:
@@ -523,18 +542,37 @@ class DecisionTimes:
         return {"last": self.last, "mean": self.total / self.count if self.count else None, "max": self.max}
 
 
-def journal_events(state: JournalState) -> list[tuple]:
-    """A journal's measurement events in order, as ``AdaptiveBrain.replay`` takes them."""
+def journal_events(state: JournalState, grid: Grid | None = None) -> list[tuple]:
+    """A journal's events in order, as ``BoatMission.resume`` and ``AdaptiveBrain.replay`` take them:
+    ``("step", cell, heading)`` a sample, ``("own", (r, c, v))`` its measurement, ``("message", msg, cells)`` a
+    teammate's message (cells: its navigable ones in ``grid``) or, from journals without the message,
+    ``("heard", obs)`` its values, ``("instant",)`` a broadcast instant."""
     out: list[tuple] = []
     for ev in state.events:
+        if ev[0] == "sample":
+            rec = state.samples[ev[1]]
+            out.append(("step", rec.cell, rec.heading))
         if ev[0] in ("sample", "value") and ev[2] is not None:
             r, c = state.samples[ev[1]].cell
             out.append(("own", (r, c, float(ev[2]))))
+        elif ev[0] == "heard" and len(ev) > 2 and ev[2] is not None:
+            msg = decode_visits(ev[2])
+            cells = [c for c in msg.cells if grid is None or grid.is_navigable(c)]
+            out.append(("message", msg, np.array(cells, dtype=np.int64).reshape(-1, 2)))
         elif ev[0] == "heard":
             out.append(("heard", ev[1]))
         elif ev[0] == "instant":
             out.append(("instant",))
     return out
+
+
+def message_bytes(msg: VisitMessage) -> bytes:
+    """A decoded message on the wire again (what the journal keeps of a heard message)."""
+    extra: dict[str, Any] = {}
+    if msg.values:
+        extra = {"values": msg.values, "value_exponent": msg.value_exponent if msg.value_exponent is not None else -10}
+    return encode_visits(msg.sender, msg.seq, msg.cells, position=msg.position, target=msg.target, step=msg.step,
+                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down, **extra)
 
 
 def policy_hash(policy: Policy) -> str:

@@ -33,7 +33,7 @@ from .features import Belief
 from .gp_ucb import GPUCBBrain, GPUCBSettings
 from .grid import Grid
 from .lookahead import LookaheadConfig
-from .online import MaximaBrain, PolicyBrain, ShapingBrain, components
+from .online import PaperMaximaBrain, PolicyBrain, ShapingBrain, components
 from .policy import Policy, RandomWalkPolicy
 from .team_model import Roster, TeamModel
 
@@ -139,7 +139,7 @@ def make_brain(
     start, heading = roster.starts[i], roster.headings[i]
     if method == "maxima_paper":
         labels = components(grid)
-        return MaximaBrain(grid, i, start, labels == labels[start])
+        return PaperMaximaBrain(grid, i, start, labels == labels[start])
     if method == "random":
         return PolicyBrain(grid, i, start, np.random.default_rng([roster.seed, i]), RandomWalkPolicy("four"),
                            belief.copy() if belief is not None else Belief(grid))

@@ -328,3 +328,30 @@ def test_the_mission_clock_follows_the_autopilots_speedup_or_is_refused():
     assert fleet_from_dict({"lost_after": 4.5}).lost_after == 4.5
     with pytest.raises(FleetConfigError, match="lost_after"):
         fleet_from_dict({"lost_after": 0})
+
+
+def test_adaptive_planners_from_the_fleet_file_and_the_command_line():
+    """planner.adaptive (or --adaptive) reaches every planner with its settings checked by the planner's own table;
+    a bad setting or a method that cannot learn fails at load, naming the file and field."""
+    from asv_sampling.fleet.processes import fleet_brain_method, planner_parameters
+
+    f = fleet_from_dict({"n_boats": 2, "planner": {"method": "lookahead", "adaptive": True, "adaptive_beta": 1,
+                                                    "adaptive_register": "affine"}})
+    assert fleet_brain_method(f) == "adaptive:lookahead"
+    params = planner_parameters(f, f.boats[1], None)
+    assert (params["adaptive"], params["adaptive_beta"], params["adaptive_register"]) == (True, 1.0, "affine")
+    assert isinstance(params["adaptive_beta"], float)  # ROS refuses an integer for a double parameter
+    g = fleet_from_dict({"n_boats": 2}, overrides={"adaptive": True})
+    assert g.planner["adaptive"] is True and fleet_brain_method(g) == "adaptive:coordinated"
+    assert fleet_brain_method(fleet_from_dict({})) == "coordinated"
+    for planner, needle in (({"adaptive_beta": -1.0}, "'planner.adaptive_beta': must be a finite number >= 0, got -1.0"),
+                            ({"adaptive_bta": 1.0}, "'planner.adaptive_bta': is not a planner parameter"),
+                            ({"adaptive_register": 3}, "'planner.adaptive_register': must be a str, got 3"),
+                            ({"adaptive_value_step": 0.3}, "'planner.adaptive_value_step': must be 0 (auto) or a power"),
+                            ({"method": "gp_ucb", "adaptive": True}, "'planner.adaptive': adaptive: true needs method"),
+                            ({"method": "random", "adaptive": True}, "got method 'random'")):
+        with pytest.raises(FleetConfigError, match=re.escape(needle)) as exc:
+            fleet_from_dict({"planner": planner}, src="f.yaml")
+        assert str(exc.value).startswith("f.yaml")
+    with pytest.raises(FleetConfigError, match=r"^command line: field 'planner.adaptive'"):
+        fleet_from_dict({"planner": {"method": "random"}}, src="f.yaml", overrides={"adaptive": True})

@@ -202,8 +202,9 @@ def test_measurements_are_recorded_with_their_samples_and_survive_a_restart(grid
     assert r.resume_journal(str(path), header) and r.values == [1.5, 2.5, None]
 
 
-def test_cli_method_list_is_the_brains_online_methods():
+def test_cli_method_list_is_the_planners_methods():
     from asv_sampling.cli.fleet_mission import PLANNER_METHODS
     from asv_sampling.core.brains import ONLINE
+    from asv_sampling.nodes.planner_params import METHODS
 
-    assert PLANNER_METHODS == ONLINE
+    assert PLANNER_METHODS == METHODS == (*ONLINE, "gp_ucb")

@@ -4,7 +4,9 @@ Each node is its own process (``python -m asv_sampling.nodes.<name>``) in namesp
 launch file would start them; simulated time comes from ``sim_clock`` (/clock, every node ``use_sim_time:=true``),
 so the built-in default (3 boats, config/fields/demo_bay.npz: 40x40 cells of 5 m, 20 % range, 80 samples,
 2 m/s boats, x10 time) finishes in about a minute of wall time. Outputs in --out: report.json, paths.png,
-rewards.png, bag/ (rosbag2, MCAP unless --storage sqlite3), fleet.json (the resolved description), params/, logs/, journal/.
+rewards.png, bag/ (rosbag2, MCAP unless --storage sqlite3), fleet.json (the resolved description), params/, logs/, journal/;
+with measured values (a truth rehearsal, or real sensors) also the fleet's posterior map: posterior_mean.tif,
+posterior_std.tif (georeferenced fields) and posterior_mean.png, posterior_std.png (``fleet/posterior_outputs.py``).
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from ..fleet.loading import load_fleet
 from ..fleet.model import AUTOPILOTS, FleetConfig, FleetConfigError
 from ..fleet.placement import load_field
 
-# the planner's methods (core/brains.ONLINE), listed here so that --help does not import numba
-PLANNER_METHODS = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping")
+# the planner's methods (nodes/planner_params.METHODS), listed here so that --help does not import numba
+PLANNER_METHODS = ("policy", "coordinated", "lookahead", "maxima", "maxima_paper", "random", "shaping", "gp_ucb")
 
 PROG = "fleet_mission"
 
@@ -48,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=PLANNER_METHODS,
                    help="how the boats decide (planner parameter 'method'; default: the fleet file's planner.method, "
                         "else coordinated; policy is the paper's scheme)")
+    p.add_argument("--adaptive", action="store_true",
+                   help="the boats plan on the posterior: the prior corrected by their measurements (planner "
+                        "'adaptive: true'; methods policy, coordinated, lookahead, maxima); with --truth a rehearsal "
+                        "of a wrong prior")
     p.add_argument("--connections", metavar="C0;C1;...", help="per-boat MAVLink connection strings (boat order)")
     p.add_argument("--loss", type=float, metavar="P", help="comms message loss probability (0..1)")
     p.add_argument("--fail-at", action="append", default=[], metavar="BOAT=SECONDS",
@@ -91,9 +97,9 @@ def warm_planner_kernels(fleet: FleetConfig, log: Callable[[str], None] = print)
     import subprocess
 
     from ..core import kernel_cache
-    from ..fleet.processes import fleet_method
+    from ..fleet.processes import fleet_brain_method
 
-    method = fleet_method(fleet)
+    method = fleet_brain_method(fleet)
     thetas = sorted({b.theta or fleet.theta or "" for b in fleet.boats})
     jobs = [(method, t or None) for t in thetas]
     if kernel_cache.is_warm(jobs):
@@ -109,6 +115,18 @@ def warm_planner_kernels(fleet: FleetConfig, log: Callable[[str], None] = print)
         log(f"{PROG}: warning: warm_cache exited {r.returncode} ({tail[0]}); the planners compile their own")
         return
     log(f"{PROG}: kernels cached in {time.monotonic() - t0:.0f} s")
+
+
+def posterior_line(report: dict) -> str:
+    """The fleet posterior's line for the terminal ('' without measured values)."""
+    post = report.get("posterior")
+    if not post:
+        return ""
+    truth = report.get("truth") or {}
+    rmse = (f", map RMSE {truth['map_rmse']:.4f} (posterior {truth['posterior_rmse']:.4f}, prior "
+            f"{truth['prior_rmse']:.4f})" if "map_rmse" in truth else "")
+    files = ", ".join(post.get("files", [])) or "none"
+    return f"{PROG}: fleet posterior of {post['observations']} measurements{rmse}; maps: {files}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,12 +149,16 @@ def main(argv: list[str] | None = None) -> int:
             "time_scale": args.time_scale,
             "time_limit": args.time_limit,
             "truth": args.truth,
+            "adaptive": args.adaptive or None,
         }
         if args.comm_range is not None and args.comm_range_m is not None:
             raise FleetConfigError("command line: give --comm-range or --comm-range-m, not both")
         fleet = load_fleet(args.config, overrides)
         if args.method:
-            fleet = dataclasses.replace(fleet, planner={**fleet.planner, "method": args.method})
+            from ..fleet.loading import check_planner
+
+            planner = check_planner({**fleet.planner, "method": args.method}, "command line")
+            fleet = dataclasses.replace(fleet, planner=planner)
         grid = load_field(fleet)
         from ..fleet.model import clock_warning
         from ..fleet.placement import time_limit_warning, with_starts
@@ -182,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     from ..fleet.report import summary_line
 
     print(summary_line(report))
+    line = posterior_line(report)
+    if line:
+        print(line)
     print(f"{PROG}: report {out / 'report.json'}")
     if not report["complete"] and not report["interrupted"]:
         print(f"{PROG}: mission not complete: {report['end_reason']}", file=sys.stderr)

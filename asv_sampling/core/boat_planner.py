@@ -347,6 +347,7 @@ class BoatPlanner:
         r.timed(r.sample_ms, sample)
         if m.values[-1] is None:
             r.awaiting = stamp
+            self.out.publish_status()  # the sample is in; the status says the boat waits for its reading
             return self._progress()
         self._step_done(m)
 

@@ -25,7 +25,9 @@ Pure Python (no rclpy), tested without a ROS graph; ``fleet/placement.py`` puts 
           arrival_radius: 1.0, fail_at: {}}   # fail_at: {boat_name: mission seconds}
     mavlink: {base_port: 5760, port_step: 10, speedup: null}   # speedup: the autopilots' own speed (SITL
                                     # --speedup, 1 for real boats); sim.time_scale must equal it (see _tie_clock)
-    planner: {}                     # extra planner parameters, passed through verbatim
+    planner: {}                     # extra planner parameters (nodes/planner_params.py names), passed through;
+                                    # adaptive: true (+ adaptive_* settings) plans on the posterior; the adaptive
+                                    # and gp_ucb ones are checked here (check_planner)
     truth: {field: null, noise_std: 0.0, seed: null}   # rehearsal truth field -> sensor_sim per boat (null: off);
                                     # field: a scoremap file, prior, shifted:DX,DY, perturbed:S or a paper
                                     # distribution (core/truth.py); seed null: the mission seed
@@ -199,7 +201,7 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     (fraction of D_max), ``comm_range_m``, ``comm_period``, ``horizon``, ``seed``, ``start``, ``dock`` ('R,C';
     implies start dock unless ``start`` is given), ``autopilot``, ``connections`` (list or 'C0;C1'),
     ``time_scale``, ``loss``, ``time_limit``, ``fail_at`` ({boat: s}), ``truth`` (a truth spec replacing
-    ``truth.field``).
+    ``truth.field``), ``adaptive`` (True: ``planner.adaptive: true``).
     Raises FleetConfigError naming the file, field and value.
     """
     p = Path(path) if path is not None else default_config_path()
@@ -261,6 +263,9 @@ def fleet_from_dict(
     base_port, port_step, speedup = _mavlink(src, _mapping(src, "mavlink", raw.get("mavlink")))
     sim = _tie_clock(src, sim, speedup, time_scale_given="time_scale" in ov or "time_scale" in (raw.get("sim") or {}))
     planner = _mapping(src, "planner", raw.get("planner"))
+    if ov.get("adaptive"):  # --adaptive
+        planner["adaptive"] = True
+    planner = check_planner(planner, OVERRIDES if ov.get("adaptive") else src)
     truth = _truth(src, src_dir, raw.get("truth"), ov)
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
@@ -311,6 +316,40 @@ def _truth(src: str, src_dir: Path | None, t: Any, ov: Mapping[str, Any]) -> Tru
         seed=None if seed is None else _num(src, "truth.seed", seed, lo=0, integer=True),
     )
 
+
+
+def check_planner(planner: Mapping[str, Any], src: str) -> dict[str, Any]:
+    """The ``planner`` block with its adaptive and gp_ucb parameters checked by the planner's own validators
+    (``nodes/planner_params.py``; integers given for decimals become decimals, as ROS needs) and ``adaptive: true``
+    refused for a method that cannot learn. Why here: a fleet must fail before it starts, naming the file and field,
+    not as a planner exiting 2 mid-launch. Other keys pass through verbatim."""
+    from ..core.adaptive_boat import planner_method
+    from ..core.mission import MissionError
+    from ..nodes.planner_params import ADAPTIVE_PARAMS, SPECS
+    from .processes import FLEET_METHOD
+
+    specs = {sp.name: sp for sp in SPECS}
+    out = dict(planner)
+    for key, value in planner.items():
+        if not str(key).startswith(("adaptive", "gp_ucb")):
+            continue
+        if key not in ADAPTIVE_PARAMS:
+            raise field_error(src, f"planner.{key}", f"is not a planner parameter; known: {', '.join(ADAPTIVE_PARAMS)}")
+        default = specs[key].default
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not type(default):
+            raise field_error(src, f"planner.{key}", f"must be a {type(default).__name__}, got {value!r}")
+        why = specs[key].validator(value) if specs[key].validator is not None else None
+        if why:
+            raise field_error(src, f"planner.{key}", f"{why}, got {value!r}")
+        out[key] = value
+    if out.get("adaptive"):
+        try:
+            planner_method(str(out.get("method", FLEET_METHOD)), True)
+        except MissionError as exc:
+            raise field_error(src, "planner.adaptive", str(exc)) from None
+    return out
 
 
 def _comms(src: str, c: Mapping[str, Any], ov: Mapping[str, Any]) -> CommsConfig:

@@ -209,6 +209,13 @@ def fleet_method(fleet: FleetConfig) -> str:
     return str(fleet.planner.get("method", FLEET_METHOD))
 
 
+def fleet_brain_method(fleet: FleetConfig) -> str:
+    """The method's name as ``run_experiments`` and ``simulate_team`` know it: ``adaptive:METHOD`` when the planners
+    plan on the posterior (``planner.adaptive``), else :func:`fleet_method` (the report and the kernel warm-up)."""
+    method = fleet_method(fleet)
+    return f"adaptive:{method}" if fleet.planner.get("adaptive") and not method.startswith("adaptive:") else method
+
+
 def planner_parameters(fleet: FleetConfig, boat: BoatConfig, journal_dir: str | Path | None) -> dict[str, Any]:
     """The planner's parameters for one boat (names from nodes/planner.py), fleet 'planner' extras last.
 

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from .bag import BagWriter
-from .processes import fleet_method
+from .processes import fleet_brain_method
 from .report import build_report, plot_report, write_report
 
 READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 shared cores, numba warm-up)
@@ -434,7 +434,7 @@ class MissionRecorder(MissionJudge):
             "wall_time_s": wall,
             "mission_wall_s": (time.monotonic() - self.t_clock0) if self.t_clock0 is not None else 0.0,
             "mission_time_s": self.sim_now or 0.0,
-            "method": fleet_method(self.fleet),
+            "method": fleet_brain_method(self.fleet),  # adaptive:METHOD with planner.adaptive (run_experiments' name)
             "seed": self.fleet.seed,
             "horizon": self.fleet.horizon,
             "starts": starts,
@@ -453,12 +453,36 @@ class MissionRecorder(MissionJudge):
 
             t = self.fleet.truth
             truth_info = {"field": t.field, "noise_std": t.noise_std, "seed": truth_seed(self.fleet)}
-        return build_report(self.grid, self.fleet.gamma, boats, self.comms_stats, {**fixed, **dict(extra or {})},
-                            truth=self.truth, truth_info=truth_info)
+        report = build_report(self.grid, self.fleet.gamma, boats, self.comms_stats, {**fixed, **dict(extra or {})},
+                              truth=self.truth, truth_info=truth_info)
+        self._fleet_map = self._posterior(report)
+        return report
+
+    def _posterior(self, report: dict[str, Any]) -> Any:
+        """The fleet's posterior of the measured values: its report section now, its files in :meth:`write`
+        (``fleet/posterior_outputs.py``); a failure must not lose the report."""
+        from ..nodes.planner_params import adaptive_settings
+        from .posterior_outputs import add_posterior
+
+        try:
+            return add_posterior(report, self.grid, fleet_brain_method(self.fleet), adaptive_settings(self.fleet.planner),
+                                 self.truth, [self.boats[b.name].status for b in self.fleet.boats])
+        except Exception as exc:  # noqa: BLE001 - the report comes first
+            self.log(f"warning: fleet posterior not computed: {exc}")
+            return None
 
     def write(self, report: Mapping[str, Any], out_dir: Path) -> None:
         """report.json, then the two plots and, on a georeferenced grid, the GIS exports (samples.geojson/.csv,
-        paths.geojson/.kml); a plotting or export failure must not lose the report."""
+        paths.geojson/.kml), and the fleet's posterior maps (posterior_mean/std .tif/.png); a plotting or export
+        failure must not lose the report."""
+        fleet_map = getattr(self, "_fleet_map", None)
+        if fleet_map is not None and isinstance(report, dict):
+            from .posterior_outputs import write_maps
+
+            try:
+                write_maps(fleet_map, self.grid, report, out_dir)
+            except Exception as exc:  # noqa: BLE001 - the report comes first
+                self.log(f"warning: posterior maps not written: {exc}")
         write_report(report, out_dir)
         try:
             plot_report(self.grid, report, out_dir)

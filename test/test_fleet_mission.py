@@ -321,6 +321,57 @@ def test_truth_field_rehearsal_records_measured_values_in_report_bag_and_exports
     assert len(features) == 26 and all(f["properties"]["value"] is not None for f in features)
 
 
+@pytest.mark.timeout(240)
+def test_an_adaptive_rehearsal_on_a_shifted_truth_is_the_core_simulation(ros_env, tmp_path, theta_file):
+    """`fleet_mission --truth shifted:15,10 --adaptive` with radios in range and no loss: the boats measure the truth,
+    share their values at every broadcast instant and end on ``simulate_team``'s paths for the seed, each with
+    the core boat's posterior (digest); the fleet's posterior map is the core's final map, written as GeoTIFFs in
+    the map frame's CRS and PNGs next to the report."""
+    from asv_sampling.core.adaptive import map_rmse
+    from asv_sampling.core.geodesy import tangent_plane_crs
+    from asv_sampling.core.truth import truth_field
+
+    rasterio = pytest.importorskip("rasterio")
+    spec, noise = "shifted:15,10", 0.05
+    from asv_sampling.core.policy import default_theta_path
+
+    theta = Path(default_theta_path())  # the trained θ: a random one dithers over a few cells, learning or not
+    cfg = _fleet_yaml(tmp_path, theta, n_boats=2, truth={"noise_std": noise}, planner={"method": "coordinated"})
+    r, report = _run(ros_env, tmp_path, "--config", str(cfg), "--truth", spec, "--adaptive", "--comm-range", "1",
+                     "--comm-period", "5", "--horizon", "20", "--seed", "6", "--start", "same", timeout=200)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert report["complete"] and report["method"] == "adaptive:coordinated"
+    grid = load_scoremap(FIELD)
+    truth = truth_field(grid, spec, seed=6)
+    core = simulate_team(grid, "adaptive:coordinated", 2, 20, "same", seed=6, comm_range=1.0, comm_period=5,
+                         policy=load_theta(theta), truth=truth, noise_std=noise, keep_brains=True)
+    prior_only = simulate_team(grid, "coordinated", 2, 20, "same", seed=6, comm_range=1.0, comm_period=5,
+                               policy=load_theta(theta), truth=truth, noise_std=noise)
+    assert any(not np.array_equal(a, b) for a, b in zip(core.paths, prior_only.paths, strict=True))  # it learns
+    post = report["posterior"]
+    for i, b in enumerate(report["boats"]):
+        assert b["visited"] == core.paths[i].tolist(), f"boat{i} path differs from the core"
+        assert post["boats"][b["name"]]["digest"] == f"{core.brains[i].posterior.digest:016x}", f"boat{i} posterior"
+        assert post["boats"][b["name"]]["instants_cut"] == 0 == post["boats"][b["name"]]["readings_missed"]
+    measured = [(c[0], c[1], v) for b in report["boats"] for c, v in zip(b["visited"], b["values"], strict=True)]
+    assert sorted(measured) == sorted(core.observations)  # the very values the core's sensors gave
+    assert report["team"]["messages"] == int(core.messages.sum()) == 8
+    t = report["truth"]
+    assert t["discounted_reward"] == pytest.approx(core.truth_metrics["discounted_reward"], rel=1e-12)
+    assert t["map_rmse"] == pytest.approx(map_rmse(core.final_map, truth), rel=1e-9)
+    assert post["measurements"] == 42 and f"fleet posterior of 42 measurements ({post['observations']} distinct)" in r.stdout
+    out = tmp_path / "out"
+    assert post["files"] == ["posterior_mean.tif", "posterior_std.tif", "posterior_mean.png", "posterior_std.png"]
+    assert all((out / f).stat().st_size > 1000 for f in post["files"])
+    with rasterio.open(out / "posterior_mean.tif") as ds:
+        from pyproj import CRS
+
+        assert CRS.from_wkt(ds.crs.to_wkt()) == CRS.from_proj4(tangent_plane_crs(*grid.geo_origin))
+        assert ds.bounds.left == grid.origin[0] and ds.bounds.top == grid.origin[1] + grid.shape[0] * grid.resolution
+        band = ds.read(1)[::-1]  # north up on disk, row 0 south in the grid
+    assert np.allclose(band[grid.navigable], np.asarray(core.final_map)[grid.navigable], rtol=1e-6)
+
+
 @pytest.mark.timeout(150)
 def test_the_default_fleet_flies_a_users_own_georeferenced_field(ros_env, tmp_path):
     """A new user's first command, `fleet_mission --scoremap my_field.npz --boats 2 --horizon 15 --start

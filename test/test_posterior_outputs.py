@@ -37,7 +37,8 @@ def test_the_fleet_map_of_a_report_is_written_georeferenced_on_the_map_frame(tmp
     fm = add_posterior(report, grid, "adaptive:coordinated", settings, truth, [{}])
     obs = [(r, c, v) for (r, c), v in zip(path, values, strict=True) if v is not None]
     want = fleet_map(grid, obs, settings)
-    assert fm.observations == report["posterior"]["observations"] == len(obs) == len(path) - 1
+    assert fm.observations == report["posterior"]["measurements"] == len(obs) == len(path) - 1
+    assert report["posterior"]["observations"] == want.n  # distinct (cell, value) pairs
     assert fm.posterior.digest == want.digest
     assert report["truth"]["posterior_rmse"] == pytest.approx(map_rmse(want.mean(), truth))
     assert report["truth"]["map_rmse"] == report["truth"]["posterior_rmse"]  # an adaptive method: its posterior

@@ -126,7 +126,8 @@ def posterior_line(report: dict) -> str:
     rmse = (f", map RMSE {truth['map_rmse']:.4f} (posterior {truth['posterior_rmse']:.4f}, prior "
             f"{truth['prior_rmse']:.4f})" if "map_rmse" in truth else "")
     files = ", ".join(post.get("files", [])) or "none"
-    return f"{PROG}: fleet posterior of {post['observations']} measurements{rmse}; maps: {files}"
+    return (f"{PROG}: fleet posterior of {post['measurements']} measurements ({post['observations']} distinct)"
+            f"{rmse}; maps: {files}")
 
 
 def main(argv: list[str] | None = None) -> int:

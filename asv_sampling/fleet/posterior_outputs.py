@@ -86,7 +86,7 @@ def add_posterior(report: dict[str, Any], grid: Grid, method: str, settings: Ada
         if own:
             boats[b["name"]] = {k: own.get(k) for k in ("observations", "digest", "readings_missed", "instants_cut",
                                                          "sample_ms", "instant_ms")}
-    report["posterior"] = {"source": SOURCE, "method": method, **post.summary(), "boats": boats,
+    report["posterior"] = {"source": SOURCE, "method": method, "measurements": len(obs), **post.summary(), "boats": boats,
                            "files": [], "geotiff": ""}
     if truth is not None:
         learns = split_method(method)[0] or method == "gp_ucb"

@@ -41,6 +41,8 @@ mavlink:
   port_step: 10
 planner: {}                       # extra planner parameters, e.g. {method: policy, time_budget: 600.0};
                                   # method: coordinated (fleet default) | policy (the paper's) | lookahead | ...
+                                  # adaptive: true (+ adaptive_* of config/planner.yaml; or --adaptive): plan on
+                                  # the prior corrected by the measurements (policy|coordinated|lookahead|maxima)
 truth:                            # rehearsal: a sensor_sim per boat measures this field on /<boat>/sensor
   field: null                     # null: off | a scoremap file | prior | shifted:DX,DY | perturbed:S | gauss_a ...
   noise_std: 0.0                  # Gaussian measurement noise (truth units), keyed on (seed, boat, cell)

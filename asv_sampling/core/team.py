@@ -43,6 +43,7 @@ from .lookahead import LookaheadConfig
 from .metrics import evaluate_paths
 from .mission import BoatMission
 from .policy import Policy, load_theta
+from .posterior import Posterior
 from .truth import TruthSensor
 
 COMM_STREAM = 0xC0C0
@@ -362,10 +363,16 @@ def team_map(grid: Grid, method: str, observations: list[tuple[int, int, float]]
              settings: AdaptiveSettings | None = None) -> np.ndarray:
     """The map a team ends with: the posterior mean of all its measurements for ``adaptive:*``, their GP
     (constant mean, no prior) for ``gp_ucb``, the prior itself for methods that never learn."""
-    adaptive, _ = split_method(method)
-    if adaptive:
-        return fleet_map(grid, observations, settings).mean()
-    if method == "gp_ucb":
-        gp = GPUCBSettings()
-        return fleet_map(grid, observations, AdaptiveSettings(posterior=gp.posterior), zero_prior=True).mean()
+    if split_method(method)[0] or method == "gp_ucb":
+        return measured_posterior(grid, method, observations, settings).mean()
     return np.where(grid.navigable, grid.scores, 0.0)
+
+
+def measured_posterior(grid: Grid, method: str, observations: Sequence[tuple[int, int, float]],
+                       settings: AdaptiveSettings | None = None) -> Posterior:
+    """One posterior of all a team's measurements (``fleet_map``): on the prior, or for ``gp_ucb`` on no prior
+    with gp_ucb's own GP settings (``settings`` then ignored). Also what a fleet mission maps for a method that
+    never learns (``fleet/posterior_outputs.py``): the prior corrected by what the boats measured."""
+    if method == "gp_ucb":
+        return fleet_map(grid, observations, AdaptiveSettings(posterior=GPUCBSettings().posterior), zero_prior=True)
+    return fleet_map(grid, observations, settings)

@@ -1,6 +1,6 @@
 """The fleet's map at mission end: the posterior of every measurement the boats took, as GeoTIFF and PNG.
 
-Which posterior: the *fleet's*, one posterior of all the boats' measurements (``core.adaptive.fleet_map``: the
+Which posterior: the *fleet's*, one posterior of all the boats' measurements (``core.team.measured_posterior``: the
 values of every boat's samples from its status, quantised, duplicates once, one hyperparameter fit on all of
 them), not one boat's own. Why: once the boats are back every measurement is in one place; a boat's own
 posterior lacks what it never heard (out of range, lost, or after its last instant) and depends on its refit
@@ -30,9 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from ..core.adaptive import AdaptiveSettings, fleet_map, map_rmse, split_method
+from ..core.adaptive import AdaptiveSettings, map_rmse, split_method
 from ..core.grid import Grid
 from ..core.posterior import Posterior
+from ..core.team import measured_posterior
 
 GEOTIFFS = ("posterior_mean.tif", "posterior_std.tif")
 FIGURES = ("posterior_mean.png", "posterior_std.png")
@@ -59,17 +60,6 @@ def report_observations(report: Mapping[str, Any]) -> list[tuple[int, int, float
     return out
 
 
-def fleet_posterior(grid: Grid, method: str, observations: Sequence[tuple[int, int, float]],
-                    settings: AdaptiveSettings) -> Posterior:
-    """The fleet's posterior (module docstring): gp_ucb's has no prior (a constant mean, its own fit)."""
-    if method == "gp_ucb":
-        from ..core.gp_ucb import GPUCBSettings
-
-        gp = AdaptiveSettings(posterior=GPUCBSettings().posterior, value_exponent=settings.value_exponent)
-        return fleet_map(grid, observations, gp, zero_prior=True)
-    return fleet_map(grid, observations, settings)
-
-
 def add_posterior(report: dict[str, Any], grid: Grid, method: str, settings: AdaptiveSettings,
                   truth: Grid | None, statuses: Sequence[Mapping[str, Any]]) -> FleetMap | None:
     """Put the ``posterior`` section (and, in a rehearsal, the map RMSEs under ``truth``) into ``report``; returns
@@ -77,7 +67,7 @@ def add_posterior(report: dict[str, Any], grid: Grid, method: str, settings: Ada
     obs = report_observations(report)
     if not obs:
         return None
-    post = fleet_posterior(grid, method, obs, settings)
+    post = measured_posterior(grid, method, obs, settings)
     mean = np.where(grid.navigable, post.mean(), 0.0)
     std = np.where(grid.navigable, post.std(), 0.0)
     boats = {}

@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 # --- field checks ------------------------------------------------------------------------------------------------
 _TOP_KEYS = {
     "field", "field_options", "geo_origin", "n_boats", "horizon", "seed", "gamma", "start", "theta", "autopilot",
-    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock",
+    "time_limit", "comms", "sim", "mavlink", "planner", "boats", "lost_after", "truth", "dock", "signing",
 }
 _BOAT_KEYS = {"name", "start", "theta", "autopilot", "connection"}
 
@@ -207,9 +207,11 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     p = Path(path) if path is not None else default_config_path()
     src = str(p)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise FleetConfigError(f"{src}: cannot read fleet file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise FleetConfigError(f"{src}: not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -266,6 +268,9 @@ def fleet_from_dict(
     if ov.get("adaptive"):  # --adaptive
         planner["adaptive"] = True
     planner = check_planner(planner, OVERRIDES if ov.get("adaptive") else src)
+    signing = raw.get("signing", True)  # YAML reads on / off as true / false
+    if not isinstance(signing, bool):
+        raise field_error(src, "signing", f"must be on or off, got {signing!r}")
     truth = _truth(src, src_dir, raw.get("truth"), ov)
     boats = _boats(src, src_dir, raw, ov, default_ap)
     unknown_fail = sorted(set(sim.fail_at) - {b.name for b in boats})
@@ -277,7 +282,7 @@ def fleet_from_dict(
         field=field_path, field_options=field_options, boats=boats, horizon=horizon, seed=seed, gamma=gamma,
         start=start, dock=dock, theta=theta, time_limit=time_limit, geo_origin=geo_origin, comms=comms, sim=sim,
         mavlink_base_port=base_port, mavlink_port_step=port_step, mavlink_speedup=speedup, lost_after=lost_after,
-        planner=planner, truth=truth, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
+        planner=planner, truth=truth, signing=signing, source=src, field_source=OVERRIDES if "scoremap" in ov else src,
         start_source=OVERRIDES if ("start" in ov or "dock" in ov) else src,
     )
 

@@ -45,7 +45,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from asv_sampling.core.grid import Cell
+import numpy as np
+
+from asv_sampling.core.comms import VisitMessage, decode_visits, encode_visits
+from asv_sampling.core.grid import Cell, Grid
 
 FORMAT = 1
 _MATCH_KEYS = ("boat", "seed", "grid_shape", "theta_hash")
@@ -343,3 +346,36 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, float):
         return float(obj)
     return obj
+
+
+def journal_events(state: JournalState, grid: Grid | None = None) -> list[tuple]:
+    """A journal's events in order, as ``BoatMission.resume`` and ``AdaptiveBrain.replay`` take them:
+    ``("step", cell, heading)`` a sample, ``("own", (r, c, v))`` its measurement, ``("message", msg, cells)`` a
+    teammate's message (cells: its navigable ones in ``grid``) or, from journals without the message,
+    ``("heard", obs)`` its values, ``("instant",)`` a broadcast instant."""
+    out: list[tuple] = []
+    for ev in state.events:
+        if ev[0] == "sample":
+            rec = state.samples[ev[1]]
+            out.append(("step", rec.cell, rec.heading))
+        if ev[0] in ("sample", "value") and ev[2] is not None:
+            r, c = state.samples[ev[1]].cell
+            out.append(("own", (r, c, float(ev[2]))))
+        elif ev[0] == "heard" and len(ev) > 2 and ev[2] is not None:
+            msg = decode_visits(ev[2])
+            cells = [c for c in msg.cells if grid is None or grid.is_navigable(c)]
+            out.append(("message", msg, np.array(cells, dtype=np.int64).reshape(-1, 2)))
+        elif ev[0] == "heard":
+            out.append(("heard", ev[1]))
+        elif ev[0] == "instant":
+            out.append(("instant",))
+    return out
+
+
+def message_bytes(msg: VisitMessage) -> bytes:
+    """A decoded message on the wire again (what the journal keeps of a heard message)."""
+    extra: dict[str, Any] = {}
+    if msg.values:
+        extra = {"values": msg.values, "value_exponent": msg.value_exponent if msg.value_exponent is not None else -10}
+    return encode_visits(msg.sender, msg.seq, msg.cells, position=msg.position, target=msg.target, step=msg.step,
+                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down, **extra)

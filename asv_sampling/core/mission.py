@@ -32,10 +32,10 @@ import numpy as np
 
 from .adaptive import message_observations
 from .brains import MethodOptions, make_brain
-from .comms import VisitMessage, decode_visits, encode_visits
+from .comms import VisitMessage, encode_visits
 from .features import Belief
 from .grid import Cell, Grid
-from .journal import Journal, JournalState, read_journal
+from .journal import Journal, JournalState, journal_events, message_bytes, read_journal
 from .online import PolicyBrain
 from .policy import Policy
 from .team_model import Roster
@@ -540,39 +540,6 @@ class DecisionTimes:
 
     def summary(self) -> dict[str, float | None]:
         return {"last": self.last, "mean": self.total / self.count if self.count else None, "max": self.max}
-
-
-def journal_events(state: JournalState, grid: Grid | None = None) -> list[tuple]:
-    """A journal's events in order, as ``BoatMission.resume`` and ``AdaptiveBrain.replay`` take them:
-    ``("step", cell, heading)`` a sample, ``("own", (r, c, v))`` its measurement, ``("message", msg, cells)`` a
-    teammate's message (cells: its navigable ones in ``grid``) or, from journals without the message,
-    ``("heard", obs)`` its values, ``("instant",)`` a broadcast instant."""
-    out: list[tuple] = []
-    for ev in state.events:
-        if ev[0] == "sample":
-            rec = state.samples[ev[1]]
-            out.append(("step", rec.cell, rec.heading))
-        if ev[0] in ("sample", "value") and ev[2] is not None:
-            r, c = state.samples[ev[1]].cell
-            out.append(("own", (r, c, float(ev[2]))))
-        elif ev[0] == "heard" and len(ev) > 2 and ev[2] is not None:
-            msg = decode_visits(ev[2])
-            cells = [c for c in msg.cells if grid is None or grid.is_navigable(c)]
-            out.append(("message", msg, np.array(cells, dtype=np.int64).reshape(-1, 2)))
-        elif ev[0] == "heard":
-            out.append(("heard", ev[1]))
-        elif ev[0] == "instant":
-            out.append(("instant",))
-    return out
-
-
-def message_bytes(msg: VisitMessage) -> bytes:
-    """A decoded message on the wire again (what the journal keeps of a heard message)."""
-    extra: dict[str, Any] = {}
-    if msg.values:
-        extra = {"values": msg.values, "value_exponent": msg.value_exponent if msg.value_exponent is not None else -10}
-    return encode_visits(msg.sender, msg.seq, msg.cells, position=msg.position, target=msg.target, step=msg.step,
-                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down, **extra)
 
 
 def policy_hash(policy: Policy) -> str:

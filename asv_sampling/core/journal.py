@@ -20,8 +20,10 @@ Format (JSON lines, append-only):
   clock when the sample was journaled}``. ``t`` is the ROS time of the pose that completed the sample (UTC epoch
   seconds on a real boat, the boat's simulated seconds in a rehearsal), ``mission_time`` = ``t`` minus the start
   sample's ``t``. ``wall`` is absent in journals written before it existed (read as None).
-- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...]}``  (cells:
-  only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's posterior)
+- heard: ``{"kind": "heard", "sender": b, "seq": s, "cells": [[r, c], ...], "obs": [[r, c, v], ...], "msg": B64}``
+  (cells: only those new to this boat; obs, optional: every value the message carried, for an adaptive boat's
+  posterior; msg, optional: the message itself (wire bytes, base64), so a resumed boat hears it again in place:
+  a team model's teammate reports, ``core.mission.BoatMission.resume``)
 - value: ``{"kind": "value", "index": i, "value": v}``  (the measurement of sample ``i`` when it arrived after the
   sample itself: the sensor's first reading at or after the pose that completed the sample)
 - broadcast: ``{"kind": "broadcast", "seq": s, "t": i}``  (written when own visits message ``s`` is published at
@@ -36,13 +38,17 @@ replays its posterior from them exactly as it was built.
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from asv_sampling.core.grid import Cell
+import numpy as np
+
+from asv_sampling.core.comms import VisitMessage, decode_visits, encode_visits
+from asv_sampling.core.grid import Cell, Grid
 
 FORMAT = 1
 _MATCH_KEYS = ("boat", "seed", "grid_shape", "theta_hash")
@@ -75,7 +81,8 @@ class JournalState:
     heard_msgs: set[tuple[int, int]] = field(default_factory=set)  # (sender, seq)
     broadcasts: int = 0  # own visit messages published (their seqs are 0 .. broadcasts - 1)
     broadcast_t: int | None = None  # path index of the last broadcast instant (None: not recorded)
-    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...]), ("instant", t)
+    # in order: ("sample", i, value at the time), ("value", i, v), ("heard", [(r, c, v), ...], message bytes or
+    # None), ("instant", t)
     events: list[tuple] = field(default_factory=list)
 
     def last_broadcast_t(self, comm_period: int) -> int:
@@ -161,11 +168,14 @@ class Journal:
     def record_value(self, index: int, value: float) -> None:
         self._write({"kind": "value", "index": int(index), "value": float(value)})
 
-    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None) -> None:
+    def record_heard(self, sender: int, seq: int, cells: list[Cell], obs: list | None = None,
+                     msg: bytes | None = None) -> None:
         rec: dict[str, Any] = {
             "kind": "heard", "sender": int(sender), "seq": int(seq), "cells": [[int(r), int(c)] for r, c in cells]}
         if obs:
             rec["obs"] = [[int(r), int(c), float(v)] for r, c, v in obs]
+        if msg is not None:
+            rec["msg"] = base64.b64encode(msg).decode("ascii")
         self._write(rec)
 
     def record_instant(self, t: int) -> None:
@@ -274,15 +284,17 @@ def read_journal(path: str | os.PathLike) -> tuple[JournalState | None, int]:
                     if cell not in heard_set:
                         heard_set.add(cell)
                         state.heard.append(cell)
-                if rec.get("obs"):
-                    state.events.append(("heard", [(int(r), int(c), float(v)) for r, c, v in rec["obs"]]))
+                obs = [(int(r), int(c), float(v)) for r, c, v in rec.get("obs") or ()]
+                msg = base64.b64decode(rec["msg"], validate=True) if rec.get("msg") is not None else None
+                if obs or msg is not None:
+                    state.events.append(("heard", obs, msg))
             elif kind == "instant":
                 state.events.append(("instant", int(rec["t"])))
             else:
                 raise JournalError(f"{p}: line {n} has unknown kind {kind!r}")
         except JournalError:
             raise
-        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:  # base64's binascii.Error is a ValueError
             raise JournalError(f"{p}: line {n} ({kind}) is malformed: {str(exc)[:160]!r}") from None
     if state is None and good_len > 0:
         raise JournalError(f"{p}: journal has no header line")
@@ -334,3 +346,36 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, float):
         return float(obj)
     return obj
+
+
+def journal_events(state: JournalState, grid: Grid | None = None) -> list[tuple]:
+    """A journal's events in order, as ``BoatMission.resume`` and ``AdaptiveBrain.replay`` take them:
+    ``("step", cell, heading)`` a sample, ``("own", (r, c, v))`` its measurement, ``("message", msg, cells)`` a
+    teammate's message (cells: its navigable ones in ``grid``) or, from journals without the message,
+    ``("heard", obs)`` its values, ``("instant",)`` a broadcast instant."""
+    out: list[tuple] = []
+    for ev in state.events:
+        if ev[0] == "sample":
+            rec = state.samples[ev[1]]
+            out.append(("step", rec.cell, rec.heading))
+        if ev[0] in ("sample", "value") and ev[2] is not None:
+            r, c = state.samples[ev[1]].cell
+            out.append(("own", (r, c, float(ev[2]))))
+        elif ev[0] == "heard" and len(ev) > 2 and ev[2] is not None:
+            msg = decode_visits(ev[2])
+            cells = [c for c in msg.cells if grid is None or grid.is_navigable(c)]
+            out.append(("message", msg, np.array(cells, dtype=np.int64).reshape(-1, 2)))
+        elif ev[0] == "heard":
+            out.append(("heard", ev[1]))
+        elif ev[0] == "instant":
+            out.append(("instant",))
+    return out
+
+
+def message_bytes(msg: VisitMessage) -> bytes:
+    """A decoded message on the wire again (what the journal keeps of a heard message)."""
+    extra: dict[str, Any] = {}
+    if msg.values:
+        extra = {"values": msg.values, "value_exponent": msg.value_exponent if msg.value_exponent is not None else -10}
+    return encode_visits(msg.sender, msg.seq, msg.cells, position=msg.position, target=msg.target, step=msg.step,
+                         heading=msg.heading, decisions=msg.decisions, intents=msg.intents, down=msg.down, **extra)

@@ -1,21 +1,19 @@
 """One boat's mission: start, decide, sample, hear, broadcast, resume, status — the one copy of that logic.
 
 Why here, in the pure core: the team simulator (``core.team.simulate_team``) and the ROS planner node drive the
-*same* :class:`BoatMission`, so a ROS mission reproduces the simulation step for step by construction, not by
-keeping two copies in step. The driver owns time and transport only:
+*same* :class:`BoatMission`, so a ROS mission reproduces the simulation by construction. The driver owns time and
+transport only:
 
-- the simulator calls ``start`` at t = 0, then each step ``decide`` and (the move is instantaneous) ``sample``;
-  at broadcast instants it collects ``broadcast(t)`` of every boat, gates them through its channel and hands
-  each boat its inbox with ``hear_all``;
+- the simulator calls ``start`` at t = 0, then each step ``decide`` and ``sample``; at broadcast instants it gates
+  every boat's ``broadcast(t)`` through its channel and hands each boat its inbox with ``hear_all``;
 - the planner node calls ``start`` at the first pose in a navigable cell, ``decide`` to get the next waypoint,
   ``sample`` when a pose satisfies ``reached``, ``broadcast`` after each sample and ``hear`` for each message
   from ``visits_in``; with a journal attached every sample, heard message and broadcast is on disk (fsync)
   before the mission acts on it, and ``resume`` rebuilds the mission from it after a crash.
 
-Broadcast schedule: instants are the step indices t > 0 with t % k == 0 (k = ``comm_period``); a boat says
-something at an instant when it has new cells (or extras): one message, the next ``seq``. A boat that was
-stopped between a sample and its broadcast (a crash) broadcasts at its next chance: the rule is "an instant
-passed since the last broadcast", not "t is an instant".
+Broadcast schedule: instants are the steps t > 0 with t % k == 0 (k = ``comm_period``); a boat with new cells (or
+extras) says one message there, the next ``seq``; one stopped between a sample and its broadcast (a crash) says
+it at its next chance (the rule: "an instant passed since the last broadcast").
 
 What a broadcast carries: by default the cells sampled since the last one (an *increment*: the paper's scheme).
 With ``cumulative`` (a real radio, ``docs/DEPLOY.md`` section 4) all of the boat's own distinct cells (``max_cells``:
@@ -40,7 +38,7 @@ from .brains import MethodOptions, make_brain
 from .comms import VisitMessage, encode_visits
 from .features import Belief
 from .grid import Cell, Grid
-from .journal import Journal, JournalState, read_journal
+from .journal import Journal, JournalState, journal_events, message_bytes, read_journal
 from .online import PolicyBrain
 from .policy import Policy
 from .team_model import Roster
@@ -92,21 +90,10 @@ class BoatMission:
     UTC clock, stamped on every journaled sample (``wall``) for a merge of the boats' own records.
     """
 
-    def __init__(
-        self,
-        grid: Grid,
-        brain: Brain,
-        *,
-        comm_period: int = 10,
-        horizon: int | None = None,
-        n_boats: int = 0,
-        gossip: bool = False,
-        keep_heard: bool = True,
-        arrival_radius: float = 1.0,
-        cumulative: bool = False,
-        max_cells: int = MAX_CELLS,
-        wall_clock: Callable[[], float] = time.time,
-    ) -> None:
+    def __init__(self, grid: Grid, brain: Brain, *, comm_period: int = 10, horizon: int | None = None,
+                 n_boats: int = 0, gossip: bool = False, keep_heard: bool = True, arrival_radius: float = 1.0,
+                 cumulative: bool = False, max_cells: int = MAX_CELLS,
+                 wall_clock: Callable[[], float] = time.time) -> None:
         self.grid = grid
         self.brain = brain
         self.index = int(brain.index)
@@ -129,13 +116,16 @@ class BoatMission:
         self.heard: list[Cell] = []  # in the order first heard (keep_heard)
         self._heard_set: set[Cell] = set()
         self._heard_msgs: set[tuple[int, int]] = set()
-        self._unjournaled: list[tuple[int, int, list[Cell], list]] = []  # heard before a journal was attached
+        self._unjournaled: list[tuple[int, int, list[Cell], list, bytes]] = []  # heard before a journal existed
+        self._replayed: set[Cell] = set()  # heard cells a resume heard again with their message (not as facts)
+        self.resumed_messages: list[VisitMessage] = []  # the teammates' messages a resume heard again
         self.outbox: list[Cell] = []
         self._outvals: dict[Cell, float] = {}  # values of outbox (and forwarded) cells, for brains that share them
         self._forward: list[Cell] = []  # gossip: heard cells to pass on
         self._sent: set[Cell] = set()  # gossip: cells already passed on
         self.seq = 0
         self.last_broadcast_t = 0  # step index of the last broadcast instant used (0: none yet)
+        self.last_instant = 0  # step index of the last broadcast instant synced (at_broadcast_instant; 0: none)
         self.decisions = 0
         self.decision_ms = DecisionTimes()
         self.target: Cell | None = None
@@ -384,6 +374,7 @@ class BoatMission:
     def at_broadcast_instant(self) -> None:
         """After the messages of a broadcast instant: adaptive brains sync their posterior now (journaled)."""
         self.brain.at_broadcast_instant()
+        self.last_instant = max(self.step_index, 0)
         if self.journal is not None and self.shares_values:
             self.journal.record_instant(self.step_index)
 
@@ -416,11 +407,11 @@ class BoatMission:
                 self._heard_set.add(cell)
                 self.heard.append(cell)
                 out.fresh.append(cell)
-        if out.fresh or obs:
+        if out.fresh or obs or msg.step is not None:  # a report (v2+) is news to a team model even without cells
             if self.journal is not None:
-                self.journal.record_heard(msg.sender, msg.seq, out.fresh, obs)
+                self.journal.record_heard(msg.sender, msg.seq, out.fresh, obs, message_bytes(msg))
             else:
-                self._unjournaled.append((msg.sender, msg.seq, out.fresh, obs))
+                self._unjournaled.append((msg.sender, msg.seq, out.fresh, obs, message_bytes(msg)))
         return out
 
     # --- journal and resume ---------------------------------------------------------------------------
@@ -446,8 +437,8 @@ class BoatMission:
         self.journal = journal
         if state is not None:
             self._restore_heard(state)
-        for sender, seq, cells, obs in self._unjournaled:
-            journal.record_heard(sender, seq, cells, obs)
+        for sender, seq, cells, obs, data in self._unjournaled:
+            journal.record_heard(sender, seq, cells, obs, data)
         self._unjournaled.clear()
 
     def resume(self, journal: Journal, state: JournalState) -> None:
@@ -460,8 +451,22 @@ class BoatMission:
         if rng is not None and last.rng is None:
             raise MissionError(f"{journal.path}: last sample record has no RNG state")
         first_seen: set[Cell] = set()
+        # the brain takes its samples and hears its teammates' messages again in the order they happened (an adaptive
+        # brain with its measurements and instants in between), so that a team model predicts its teammates from the
+        # same reports and on the same belief as it did then (journal_events)
+        events = journal_events(state, self.grid)
+        replays = hasattr(self.brain, "replay")
+        if replays:
+            self.brain.replay(events)
+        else:
+            for ev in events:
+                if ev[0] == "step":
+                    self.brain.sample(ev[1], ev[2])
+                elif ev[0] == "message":
+                    self.brain.hear_all(ev[2], [ev[1]])
+        self._replayed = {(int(r), int(c)) for ev in events if ev[0] == "message" for r, c in ev[2]}
+        self.resumed_messages = [ev[1] for ev in events if ev[0] == "message"]  # what was heard, in order
         for rec in state.samples:
-            self.brain.sample(rec.cell, rec.heading)
             # what each sample collected (heard cells paid 0); older journals lack it
             gained = rec.gained if rec.gained is not None else (
                 float(self.grid.scores[rec.cell]) if rec.cell not in first_seen else 0.0)
@@ -481,8 +486,8 @@ class BoatMission:
         self.last_broadcast_t = state.last_broadcast_t(self.comm_period)
         self.outbox = list(self.visited[self.last_broadcast_t + 1 if self.seq > 0 else 0:])
         self.attach_journal(journal, state)
-        if hasattr(self.brain, "replay"):  # an adaptive brain: the same posterior, from the same events in order
-            self.brain.replay(journal_events(state))
+        self.last_instant = max((int(ev[1]) for ev in state.events if ev[0] == "instant"), default=0)
+        if replays:  # an adaptive brain: the values of visits not yet sent go out with them
             for i in range(self.last_broadcast_t + 1 if self.seq > 0 else 0, len(self.visited)):
                 if self.values[i] is not None:
                     self._outvals[self.visited[i]] = float(self.values[i])  # type: ignore[arg-type]
@@ -492,8 +497,9 @@ class BoatMission:
         new = [c for c in state.heard if self.grid.in_bounds(c) and c not in self._heard_set]
         self._heard_set.update(new)
         self.heard.extend(new)
-        if new:
-            self.brain.hear_all(np.array(new, dtype=np.int64).reshape(-1, 2), [])
+        facts = [c for c in new if c not in self._replayed]  # journals without the messages: the cells as facts
+        if facts:
+            self.brain.hear_all(np.array(facts, dtype=np.int64).reshape(-1, 2), [])
         self._heard_msgs |= state.heard_msgs
 
     def journal_header(self, seed: int, policy: Policy | None, greedy: bool, name: str) -> dict[str, Any]:
@@ -558,20 +564,6 @@ class DecisionTimes:
 
     def summary(self) -> dict[str, float | None]:
         return {"last": self.last, "mean": self.total / self.count if self.count else None, "max": self.max}
-
-
-def journal_events(state: JournalState) -> list[tuple]:
-    """A journal's measurement events in order, as ``AdaptiveBrain.replay`` takes them."""
-    out: list[tuple] = []
-    for ev in state.events:
-        if ev[0] in ("sample", "value") and ev[2] is not None:
-            r, c = state.samples[ev[1]].cell
-            out.append(("own", (r, c, float(ev[2]))))
-        elif ev[0] == "heard":
-            out.append(("heard", ev[1]))
-        elif ev[0] == "instant":
-            out.append(("instant",))
-    return out
 
 
 def policy_hash(policy: Policy) -> str:

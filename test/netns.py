@@ -433,3 +433,27 @@ def radio_profile(path: str | Path, *, max_message_size: int | None = 1400, peer
         "  </rtps></participant>\n"
         "</profiles>\n")
     return path
+
+
+def module_fixtures(hosts: Sequence[str]):
+    """The two fixtures a namespace test module needs: ``testbed`` (one :class:`Testbed` of ``hosts`` for the module,
+    skipped with the reason where namespaces cannot be made) and ``bed`` (it, every fault cleared and every process
+    stopped after each test). Use: ``testbed, bed = netns.module_fixtures(HOSTS)`` at module level."""
+    import pytest  # here, not at the top: benchmarks import this module without pytest
+
+    @pytest.fixture(scope="module")
+    def testbed():
+        reason = unavailable_reason()
+        if reason:
+            pytest.skip(reason)
+        with Testbed(hosts) as tb:
+            yield tb
+
+    @pytest.fixture
+    def bed(testbed):
+        yield testbed
+        testbed.stop_processes()
+        for h in hosts:
+            testbed.clear_faults(h)
+
+    return testbed, bed

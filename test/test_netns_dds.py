@@ -29,22 +29,7 @@ from dds_peer import Peer, go_when_matched, latencies_ms, seqs, start_pair  # no
 HOSTS = ("b0", "b1", "b2", "shore")
 
 
-@pytest.fixture(scope="module")
-def testbed():
-    reason = netns.unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    with netns.Testbed(HOSTS) as tb:
-        yield tb
-
-
-@pytest.fixture
-def bed(testbed):
-    """The module's testbed, every fault cleared and every process stopped after the test."""
-    yield testbed
-    testbed.stop_processes()
-    for h in HOSTS:
-        testbed.clear_faults(h)
+testbed, bed = netns.module_fixtures(HOSTS)
 
 
 @pytest.fixture

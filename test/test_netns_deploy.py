@@ -47,25 +47,11 @@ from asv_sampling.core.scoremaps import load_scoremap  # noqa: E402
 
 HOSTS = ("b0", "b1", "b2", "shore")
 BOATS = ("boat0", "boat1", "boat2")
-TIME_SCALE = 4.0
-LOSS = 1 - 0.8**2  # 20 % on each boat's interface: a frame between two boats crosses two of them  # mission seconds per wall second on every boat's own clock
+TIME_SCALE = 4.0  # mission seconds per wall second on every boat's own clock
+LOSS = 1 - 0.8**2  # 20 % on each boat's interface: a frame between two boats crosses two of them
 
 
-@pytest.fixture(scope="module")
-def testbed():
-    reason = netns.unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    with netns.Testbed(HOSTS) as tb:
-        yield tb
-
-
-@pytest.fixture
-def bed(testbed):
-    yield testbed
-    testbed.stop_processes()
-    for h in HOSTS:
-        testbed.clear_faults(h)
+testbed, bed = netns.module_fixtures(HOSTS)
 
 
 class Deployment:

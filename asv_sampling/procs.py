@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -88,3 +89,22 @@ def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
         except subprocess.TimeoutExpired:
             continue
     return proc.poll()
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout: float = 10.0) -> list[int | None]:
+    """SIGINT all of them at once, in the given order (what must freeze first goes first), then wait up to
+    ``timeout`` for all together; one still running after that goes through :func:`stop_process`. Why together: a
+    fleet's processes shut down in parallel, so stopping them one by one would cost each one's full wait in turn."""
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                proc.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    for proc in procs:
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            stop_process(proc, timeout=1.0)
+    return [proc.returncode for proc in procs]

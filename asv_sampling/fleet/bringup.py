@@ -16,7 +16,6 @@ continues its journal, the recorder appends to ``status.jsonl`` and starts ``bag
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import threading
 import time
@@ -24,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..procs import ros_env, spawn_module, stop_process
+from ..procs import ros_env, spawn_module, stop_process, stop_processes
 from .model import FleetConfig
 from .network import apply_env, local_env, write_profile
 from .processes import ProcessSpec
@@ -112,15 +111,4 @@ class ComputerRunner:
     def _stop_all(self, main: _Child | None) -> None:
         """SIGINT every process still running (the main one first), then wait; escalate if needed."""
         order = ([main] if main is not None else []) + [c for c in self.children if c is not main]
-        for c in order:
-            if c.proc.poll() is None:
-                try:
-                    c.proc.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + 15.0
-        for c in order:
-            try:
-                c.proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                stop_process(c.proc, timeout=1.0)
+        stop_processes([c.proc for c in order], timeout=15.0)

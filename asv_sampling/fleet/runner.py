@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..procs import ros_env, spawn_module, stop_process
+from ..procs import ros_env, spawn_module, stop_process, stop_processes
 from .bag import DEFAULT_STORAGE, BagWriter
 from .model import FleetConfig
 from .placement import with_starts
@@ -170,23 +170,8 @@ class MissionRunner:
 
     def _stop_all(self) -> dict[str, int | None]:
         """SIGINT every process (sim_clock first, so the mission freezes), then wait; escalate if needed."""
-        import signal
-
-        codes: dict[str, int | None] = {}
-        for r in self.running:
-            if r.proc.poll() is None:
-                try:
-                    r.proc.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + 10.0
-        for r in self.running:
-            try:
-                r.proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                stop_process(r.proc, timeout=1.0)
-            codes[r.spec.key] = r.proc.returncode
-        return codes
+        codes = stop_processes([r.proc for r in self.running], timeout=10.0)
+        return {r.spec.key: code for r, code in zip(self.running, codes, strict=True)}
 
     # --- phases ----------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:

@@ -86,3 +86,15 @@ def test_fleet_file_mutated_bytes(folder, data):
     path = folder / "bytes.yaml"
     path.write_bytes(data.draw(mutated_bytes(yaml.safe_dump(FLEET_DOC).encode())))
     _check(path)
+
+
+@pytest.mark.parametrize("text,message", [
+    ("n_boats: " + "[" * 3000 + "1" + "]" * 3000 + "\n", "maximum recursion depth"),  # was a RecursionError
+    ("n_boats: 1" + "0" * 5000 + "\n", r"Exceeds the limit \(4300 digits\)"),  # was Python's int-limit ValueError
+    ("n_boats: [1, 2\n", "at line 2: expected"),
+])
+def test_a_fleet_file_yaml_cannot_hold_is_a_fleet_config_error(folder, text, message):
+    path = folder / "unusable.yaml"
+    path.write_text(text)
+    with pytest.raises(FleetConfigError, match=rf"unusable\.yaml: invalid YAML.*{message}"):
+        load_fleet(path, {})

@@ -35,6 +35,7 @@ from .actions import ACTION_SET_CODES, ACTION_SETS, FOUR_DIRECTIONS, HEADING_DC,
 from .actions import step as action_step
 from .features import Belief, FeatureLayout, ring_features, rotation_table
 from .grid import Cell
+from .yamldoc import YamlError, parse_yaml
 
 PARAMETRIZATIONS = ("per_action", "rotation_shared")
 THETA_FORMAT_VERSION = 1
@@ -388,11 +389,9 @@ def load_theta(path: str | Path | None = None) -> Policy:
     except UnicodeDecodeError as exc:
         raise ThetaError(f"{src}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ThetaError(f"{src}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    except (ValueError, RecursionError) as exc:  # an integer of 4300+ digits; nesting deeper than the stack
-        raise ThetaError(f"{src}: not usable YAML: {str(exc)[:120]}") from None
+        doc = parse_yaml(text)
+    except YamlError as exc:
+        raise ThetaError(f"{src}: {'not valid' if exc.syntax else 'not usable'} YAML{exc.where()}: {exc.problem}") from None
     if not isinstance(doc, dict):
         raise ThetaError(f"{src}: expected a YAML mapping at top level, got {type(doc).__name__}")
     for name in _REQUIRED:

@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
+from ..core.yamldoc import YamlError, parse_yaml
 from ..nodes.topics import boat_name_error
 from ..paths import share_path
 from .model import (
@@ -218,11 +219,9 @@ def load_fleet(path: str | Path | None = None, overrides: Mapping[str, Any] | No
     except UnicodeDecodeError as exc:
         raise FleetConfigError(f"{src}: not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise FleetConfigError(f"{src}: invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        raw = parse_yaml(text)
+    except YamlError as exc:
+        raise FleetConfigError(f"{src}: invalid YAML{exc.where()}: {exc.problem}") from None
     if raw is None:
         raw = {}
     if not isinstance(raw, Mapping):

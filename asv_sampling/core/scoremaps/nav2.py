@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..grid import Grid
+from ..yamldoc import YamlError, parse_yaml
 from .arrays import ARRAY_EXTENSIONS, load_npz
 from .expressions import BandExpression
 from .images import load_image, name_bands
@@ -95,15 +96,16 @@ def load_nav2_yaml(
     mapping ``{file: ..., expression: ..., clip_negative: ...}``. Without ``scores`` every free cell
     scores 1 (a uniform prior). Relative paths resolve against the YAML's folder.
     """
-    import yaml
 
     p = Path(path)
     require_file(p, "map YAML")
     src = str(p)
     try:
-        doc = yaml.safe_load(p.read_text())
-    except (yaml.YAMLError, ValueError, RecursionError) as exc:  # also bad UTF-8, a 4300+-digit integer, deep nesting
-        raise LoaderError(f"{src}: not valid YAML ({str(exc).splitlines()[0][:160]})") from None
+        doc = parse_yaml(p.read_text(encoding="utf-8"))
+    except YamlError as exc:
+        raise LoaderError(f"{src}: not valid YAML ({exc.problem}{exc.where()})") from None
+    except UnicodeDecodeError as exc:
+        raise LoaderError(f"{src}: not valid YAML (not UTF-8 text: byte {exc.start}: {exc.reason})") from None
     if not isinstance(doc, dict):
         raise LoaderError(f"{src}: must be a YAML mapping of map_server keys, got {type(doc).__name__}")
     unknown = sorted(str(k) for k in doc if k not in NAV2_KEYS + YAML_EXTRA_KEYS)

@@ -161,6 +161,7 @@ def test_three_boats_on_a_lossy_slow_radio_complete_as_simulated_and_the_shore_m
                      boats=[{"name": "boat0"}, {"name": "boat1"}, {"name": "boat2", "autopilot": "mavlink-sim"}])
     for h in HOSTS[:3]:
         bed.set_loss(h, 20, "both")  # each boat's interface: 36 % of the frames between two boats are lost
+        bed.set_rate(h, 20)  # kbit/s each way
     before, t0 = _link_bytes(bed), time.monotonic()
     for i, offset in enumerate((0.0, 3.0, -3.0)):  # boat1's clock 3 s ahead, boat2's 3 s behind
         dep.start(BOATS[i], "--clock-offset", offset)
@@ -172,12 +173,6 @@ def test_three_boats_on_a_lossy_slow_radio_complete_as_simulated_and_the_shore_m
     dep.wait("every boat's radio matched with its teammates",
              lambda: all(_radio(dep, b).get("readers", 0) >= 3 for b in BOATS), 200)
     matched, at_match = time.monotonic() - t0, _link_bytes(bed)
-    # The 20 kbit/s limit goes on once the fleet has matched: discovery's burst (~2.1 kB/s per boat) nearly fills a
-    # 20 kbit/s link, and with 36 % loss between boats it matched in 66-68 s in most runs but took over 200 s in one of
-    # seven (a test that fails 1 in 7 fails CI). What discovery costs on the radio is measured by
-    # benchmarks/bench_netns_dds.py and docs/DEPLOY.md; the mission below runs on the slow lossy link.
-    for h in HOSTS[:3]:
-        bed.set_rate(h, 20)  # kbit/s each way
     local = yaml.safe_load(dep.fleet.read_text())["network"]["local_domain_id"]["shore"]
     operator = dep.bed.popen("shore", [sys.executable, "-c", TRIGGER, "/fleet/start"],
                              {**dep.env, "ROS_DOMAIN_ID": str(local)}, stdout=subprocess.PIPE, text=True)

@@ -33,12 +33,16 @@ from eval_coordination import HELD_OUT_SEED, bathy_field, mog_field, theta  # no
 from asv_sampling.core.baselines.bound import upper_bound  # noqa: E402
 from asv_sampling.core.baselines.lagrangian import lagrangian_bound  # noqa: E402
 from asv_sampling.core.baselines.optimum import exact_optimum, model_size  # noqa: E402
+from asv_sampling.core.baselines.plan_search import SearchedTeam, search_team  # noqa: E402
 from asv_sampling.core.fields import mixture_of_gaussians  # noqa: E402
 from asv_sampling.core.grid import Grid  # noqa: E402
-from asv_sampling.core.team import resolve_starts, simulate_team  # noqa: E402
+from asv_sampling.core.team import TeamResult, resolve_starts, simulate_team  # noqa: E402
 
 HORIZON = 400
 TEAMS = ("lookahead", "sequential", "coordinated", "maxima")
+SEARCH_SEEDS = ("lookahead", "sequential", "coordinated")  # the plans the offline search starts from
+SEARCH_ITERATIONS = 80_000  # about 2 minutes of CPU at 64² x 400 with 2 boats
+SEARCH_TEMPERATURE = 0.003
 EXACT_SIZES = ((6, 10, 2), (8, 16, 2), (8, 24, 3), (10, 30, 2))  # (side, H, boats)
 
 
@@ -53,10 +57,26 @@ def measured(fn, *args, **kw):
     return out, wall, cpu, peak
 
 
-def team_rewards(grid: Grid, boats: int, horizon: int) -> dict[str, float]:
+def team_runs(grid: Grid, boats: int, horizon: int) -> dict[str, TeamResult]:
     """The project's teams from the shared start (shipped θ, 20 % range, period 10, seed 0)."""
-    return {m: float(simulate_team(grid, m, boats, horizon, "same", seed=0, policy=theta(), comm_range=0.2,
-                                   comm_period=10).metrics["discounted_reward"]) for m in TEAMS}
+    return {m: simulate_team(grid, m, boats, horizon, "same", seed=0, policy=theta(), comm_range=0.2, comm_period=10)
+            for m in TEAMS}
+
+
+def rewards_of(runs: dict[str, TeamResult]) -> dict[str, float]:
+    return {m: float(r.metrics["discounted_reward"]) for m, r in runs.items()}
+
+
+def searched(grid: Grid, runs: dict[str, TeamResult], args) -> SearchedTeam:
+    """The best team found offline (baselines.plan_search) from the teams' plans, seed 0."""
+    return search_team(grid, [runs[m].paths for m in SEARCH_SEEDS], iterations=args.search_iterations, seed=0,
+                       temperature=args.search_temperature)
+
+
+def search_note(found: SearchedTeam, best: float) -> str:
+    return (f"searched {found.reward:.2f} ({found.reward / best - 1:+.2%} over the best team; from "
+            f"{SEARCH_SEEDS[found.best_seed]}, {found.iterations} iterations, {found.accepted} accepted, "
+            f"{found.cpu_s:.1f} s CPU)")
 
 
 def tight(args, record: dict) -> None:
@@ -66,21 +86,28 @@ def tight(args, record: dict) -> None:
         for f in (int(x) for x in args.fields.split(",")):
             grid = mog_field(f) if fam == "mog" else bathy_field(f)
             starts = resolve_starts(grid, "same", args.boats)
-            teams = team_rewards(grid, args.boats, HORIZON)
+            runs = team_runs(grid, args.boats, HORIZON)
+            teams = rewards_of(runs)
             best_m = max(teams, key=teams.get)
+            best = teams[best_m]
+            found = searched(grid, runs, args)
             relax = upper_bound(grid, starts, HORIZON)
             lag, wall, cpu, peak = measured(lagrangian_bound, grid, starts, HORIZON)
-            best = teams[best_m]
             ratios.setdefault(fam, []).append(lag.bound / best)
+            ratios.setdefault(fam + " searched", []).append(lag.bound / found.reward)
             print(f"{fam} field {f}: teams " + ", ".join(f"{m} {v:.2f}" for m, v in teams.items())
+                  + f", {search_note(found, best)}"
                   + f" | assignment bound {relax:.2f} ({relax / best:.3f} x best), Lagrangian {lag.lagrangian:.2f} "
-                  f"({lag.lagrangian / best:.3f} x best {best_m}), {lag.evaluations} evaluations, {wall:.1f} s wall, "
-                  f"{cpu:.1f} s CPU, {peak:.0f} MiB", flush=True)
+                  f"({lag.lagrangian / best:.3f} x best {best_m}, {lag.bound / found.reward:.3f} x searched), "
+                  f"{lag.evaluations} evaluations, {wall:.1f} s wall, {cpu:.1f} s CPU, {peak:.0f} MiB", flush=True)
             record.setdefault("tight", []).append(dict(family=fam, field=f, teams=teams, relaxation=relax,
                                                        lagrangian=lag.lagrangian, history=lag.history, wall_s=wall,
-                                                       cpu_s=cpu, peak_mib=peak))
+                                                       cpu_s=cpu, peak_mib=peak, searched=found.reward,
+                                                       search_iterations=found.iterations,
+                                                       search_cpu_s=found.cpu_s))
     for fam, r in ratios.items():
-        print(f"{fam}: bound / best team found, mean {np.mean(r):.3f} (max {np.max(r):.3f}; target <= 1.05)")
+        who = "the searched team" if fam.endswith(" searched") else "best team found"
+        print(f"{fam.split()[0]}: bound / {who}, mean {np.mean(r):.3f} (max {np.max(r):.3f}; target <= 1.05)")
 
 
 def scale(args, record: dict) -> None:
@@ -109,20 +136,24 @@ def exact(args, record: dict) -> None:
             starts = resolve_starts(grid, "same", k)
             relax = upper_bound(grid, starts, horizon)
             lag = lagrangian_bound(grid, starts, horizon)
-            teams = team_rewards(grid, k, horizon)
+            runs = team_runs(grid, k, horizon)
+            teams = rewards_of(runs)
             best_m = max(teams, key=teams.get)
+            found = searched(grid, runs, args)
             opt, wall, cpu, peak = measured(exact_optimum, grid, starts, horizon, time_limit=args.exact_limit)
-            ok = lag.bound >= opt.value - 1e-9 and relax >= opt.value - 1e-9
+            ok = lag.bound >= max(opt.value, found.reward) - 1e-9 and relax >= opt.value - 1e-9
             print(f"{n}x{n}, H={horizon}, {k} boats, seed {seed}: {model_size(grid, starts, horizon)} variables, "
                   f"{opt.status}, optimum {opt.value:.4f} (dual {opt.dual_bound:.4f}, gap {opt.mip_gap:.2%}), "
                   f"{wall:.1f} s wall, {peak:.0f} MiB | Lagrangian {lag.lagrangian:.4f} "
                   f"({lag.lagrangian / opt.value:.3f} x), assignment {relax:.4f} ({relax / opt.value:.3f} x), "
-                  f"best team {best_m} {teams[best_m]:.4f} ({teams[best_m] / opt.value:.3f} x) "
-                  f"[{'valid' if ok else 'BOUND BELOW A TEAM'}]", flush=True)
+                  f"best team {best_m} {teams[best_m]:.4f} ({teams[best_m] / opt.value:.3f} x), searched "
+                  f"{found.reward:.4f} ({found.reward / opt.value:.3f} x; {found.iterations} iterations, "
+                  f"{found.cpu_s:.1f} s CPU) [{'valid' if ok else 'BOUND BELOW A TEAM'}]", flush=True)
             record.setdefault("exact", []).append(dict(size=n, horizon=horizon, boats=k, seed=seed,
                                                        status=opt.status, value=opt.value, dual=opt.dual_bound,
                                                        gap=opt.mip_gap, wall_s=wall, peak_mib=peak,
-                                                       lagrangian=lag.lagrangian, relaxation=relax, teams=teams))
+                                                       lagrangian=lag.lagrangian, relaxation=relax, teams=teams,
+                                                       searched=found.reward))
 
 
 def main() -> int:
@@ -136,6 +167,10 @@ def main() -> int:
     ap.add_argument("--exact-limit", type=float, default=120.0, help="HiGHS wall-clock limit per instance (s)")
     ap.add_argument("--exact-sizes", type=int, default=len(EXACT_SIZES), help="the first N sizes of EXACT_SIZES")
     ap.add_argument("--exact-seeds", type=int, default=2)
+    ap.add_argument("--search-iterations", type=int, default=SEARCH_ITERATIONS,
+                    help="neighbourhoods of the offline team search (baselines.plan_search) per instance")
+    ap.add_argument("--search-temperature", type=float, default=SEARCH_TEMPERATURE,
+                    help="its starting annealing temperature, relative to the seed team's reward")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     record: dict = {}

@@ -5,27 +5,38 @@ to them; the online teams (``lookahead`` & co.) decide step by step under a mode
 on small instances, and the MILP (``baselines.optimum``) cannot run at 64² x 400. This module takes one or more
 teams' paths and improves them offline, so that ``optimum in [searched reward, bound]`` is an honest bracket.
 
-Method (large-neighbourhood search, hill climbing with a seeded random choice of neighbourhoods). Each step picks
-a boat i and a window of its walk and re-optimises the window with the rest of the team fixed:
+Method (large-neighbourhood search with a seeded random choice of neighbourhoods; why: a window of one walk can be
+re-planned *exactly* for its marginal value by a small dynamic programme, while the whole team problem is the
+9-million-variable MILP). Each step picks a boat i and a window of its walk and re-plans the window with the
+rest of the team fixed:
 
 - every cell c gets ``e(c)``, the earliest index at which the rest of the team (the other boats, and boat i
   outside the window) enters it; entering c at index t inside the window then adds ``v(c) (gamma**t -
   gamma**e(c))`` when t < e(c) and nothing otherwise: the exact *marginal* team gain of that single entry;
 - a longest-path dynamic programme over the time-expanded grid (moves of the action set, or a wait, which enters
-  nothing) finds the window's best walk for these gains, O(window x cells x moves). Three shapes: both ends fixed
-  (L = 8..30 steps: the rest of the walk is untouched), an open end at the horizon (re-route the tail, up to 150
-  steps: "go to another hotspot"), and a *splice* that reaches the window's end cell in fewer or more steps than
-  before, shifting the rest of the walk earlier (the freed steps become an open tail) or later (its end is cut);
+  nothing; only the cells a walk of that length between those ends can touch) finds the window's best walk for
+  these gains, O(window x cells x moves). Three shapes: both ends fixed (8..30 steps: the rest of the walk is
+  untouched), an open end at the horizon (re-route the tail, 10..60 steps), and a *splice* that reaches the
+  window's end cell in fewer or more steps than before (6..40 steps, +-50 %), shifting the rest of the walk earlier
+  (the freed steps at the end become an open tail, planned too) or later (its end is cut);
 - the programme may count a cell twice inside the window (a walk cannot remember where it has been), so a few
   rounds re-solve it with a price on every cell entered more than once (a Lagrangian repair of the window);
 - every candidate team is scored exactly (the first-visit rule of ``metrics.evaluate_paths``: time-major, then
-  boat index; a wait is not an entry) and accepted only if it pays more. The inner loop uses a compiled copy of
-  that rule for speed (microseconds a team); the result's reward is ``evaluate_paths`` of the final team, and
-  both are checked to agree (tests, and :func:`search_team` raises if they ever differ).
+  boat index; a wait is not an entry). The inner loop uses a compiled copy of that rule for speed (microseconds a
+  team); the result's reward is ``evaluate_paths`` of the final team, and :func:`search_team` raises if the two
+  ever differ (and the tests compare them).
 
-Several seed teams may be given (``lookahead``, ``sequential``, ``coordinated`` ...): each is searched with an
-equal share of the iterations and the best result is returned. Deterministic for a given ``seed`` and
-``iterations``; ``time_limit`` (s) is an extra cap that makes the result depend on the machine's speed.
+Acceptance: a hill climb (the default: ``temperature=0``): a team is kept only if it pays more. After a
+hill-climbing scout of every seed team (``SCOUT_SHARE`` of the budget, equal shares) the leader gets the rest.
+Optionally annealed: a worse team is accepted with probability exp(change / T) and the programme's cell values are
+jittered by a share ``NOISE x T`` so that it proposes other fills, T falling linearly from ``temperature`` (relative
+to the seed's reward) to 0; the best team seen is returned. Tuned on held-out MoG fields 2 and 3 (not the
+benchmark's 5-7; 40 000 windows from lookahead): the hill climb gained +2.9 % and +2.5 %, annealing from 3e-5 the
+same, from 3e-4 +2.8 / +2.2 %, from 1e-3 and 3e-3 less (+2.2 %, +0.7 % on field 2: the team drifts away and
+does not come back in time).
+
+Deterministic for a given ``seed`` and ``iterations``; ``time_limit`` (s) is an extra cap that makes the result
+depend on the machine's speed.
 """
 
 from __future__ import annotations

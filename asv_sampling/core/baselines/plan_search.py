@@ -63,7 +63,7 @@ LONG_REPAIR_ROUNDS = 10  # the same for windows above 40 steps (they loop more)
 REPAIR_STEP = 0.5  # price added per round on a twice-entered cell, x its discounted value at the first entry
 NOISE = 100.0  # annealing: cell-value jitter (a share of v) per unit of relative temperature
 SCOUT_SHARE = 0.25  # of the iterations: a hill climb of every seed team before the best one is annealed
-SHAPE_WEIGHTS = (0.6, 0.1, 0.3, 0.0)  # fixed, open tail, splice, team re-plan
+SHAPE_WEIGHTS = (0.6, 0.1, 0.3)  # fixed, open tail, splice
 
 
 @dataclass
@@ -177,7 +177,7 @@ class _Search:
         self.e = np.empty(m, dtype=np.int64)
         self.zero = np.zeros(m)
         self.loc = np.full(m, -1, dtype=np.int64)
-        span = self.h + 1
+        span = min(self.h, max(FIXED_WINDOW[1], OPEN_WINDOW[1], SPLICE_WINDOW[1] * 3 // 2)) + 1
         self.val = np.empty((span + 1, m))
         self.back = np.empty((span + 1, m), dtype=np.int64)
         self.walk = np.empty(span + 1, dtype=np.int64)
@@ -264,7 +264,7 @@ class _Search:
         if h < 2:
             return False
         boat = int(rng.integers(self.k))
-        shape = int(rng.choice(4, p=SHAPE_WEIGHTS))
+        shape = int(rng.choice(3, p=SHAPE_WEIGHTS))
         old = self.paths[boat]
         cands: list[np.ndarray] = []
         if shape == 0:  # both ends fixed: the rest of the walk is untouched
@@ -280,8 +280,6 @@ class _Search:
                 new = old.copy()
                 new[h - steps:] = walk
                 cands.append(new)
-        elif shape == 3:  # team re-plan: every boat's tail from t1, one after the other, judged as a whole
-            return self._replan(boat, int(rng.integers(0, h // 2)))
         else:  # splice: reach old[t2] in d steps instead of t2 - t1; the rest of the walk shifts
             seg = int(rng.integers(SPLICE_WINDOW[0], min(SPLICE_WINDOW[1], h) + 1))
             t1 = int(rng.integers(0, h - seg + 1))
@@ -306,28 +304,6 @@ class _Search:
                     alt[h - free:] = tail
                     cands.append(alt)
         return self._accept_best(boat, cands)
-
-    def _replan(self, boat: int, t1: int) -> bool:
-        """Re-plan the tails of all boats from t1 (``boat`` first, the others against it), each tail the best
-        exact-scored candidate of its programme; kept only if the whole team pays more. A move that coordinate
-        descent on one boat cannot make: two boats trading hotspots."""
-        trial = self.paths.copy()
-        steps = self.h - t1
-        for b in [boat] + [x for x in range(self.k) if x != boat]:
-            best, best_r = trial[b].copy(), -np.inf
-            for walk in self._solve(trial, b, t1, steps, self.h + 1, None):
-                cand = trial.copy()
-                cand[b, t1:] = walk
-                r = _team_reward(cand, self.v, self.w, self.first)
-                if r > best_r:
-                    best, best_r = cand[b].copy(), r
-            trial[b] = best
-        r = _team_reward(trial, self.v, self.w, self.first)
-        if r > self.best_reward + 1e-12 * max(1.0, abs(self.reward)):
-            self.paths, self.reward = trial, r
-            self.best_reward, self.best_paths = r, trial.copy()
-            return True
-        return False
 
 
 def _check_paths(grid: Grid, graph: TimeGraph, team: Sequence[np.ndarray], which: str, moves: str,

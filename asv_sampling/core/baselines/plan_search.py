@@ -19,8 +19,10 @@ rest of the team fixed:
   untouched), an open end at the horizon (re-route the tail, 10..60 steps), and a *splice* that reaches the
   window's end cell in fewer or more steps than before (6..40 steps, +-50 %), shifting the rest of the walk earlier
   (the freed steps at the end become an open tail, planned too) or later (its end is cut);
-- the programme may count a cell twice inside the window (a walk cannot remember where it has been), so a few
-  rounds re-solve it with a price on every cell entered more than once (a Lagrangian repair of the window);
+- the programme may count a cell twice inside the window (a walk cannot remember where it has been). Two
+  remedies: its state carries the direction of the last move, so a walk never steps straight back (shuttling
+  between two cells would otherwise pay at every step), and a few repair rounds re-solve it charging every
+  re-entry of a cell the last walk entered twice what its first entry paid (a Lagrangian repair of the window);
 - every candidate team is scored exactly (the first-visit rule of ``metrics.evaluate_paths``: time-major, then
   boat index; a wait is not an entry). The inner loop uses a compiled copy of that rule for speed (microseconds a
   team); the result's reward is ``evaluate_paths`` of the final team, and :func:`search_team` raises if the two
@@ -51,16 +53,16 @@ from numba import njit
 from ..grid import Grid
 from ..metrics import evaluate_paths
 from . import BaselineError, check_gamma
-from .lagrangian import TimeGraph
+from .lagrangian import MOVES, TimeGraph
 
 NEVER = np.iinfo(np.int64).max // 4  # "no entry" index
 DEFAULT_ITERATIONS = 20_000
 FIXED_WINDOW = (8, 30)  # steps of a window with both ends fixed
 OPEN_WINDOW = (10, 60)  # steps of a re-routed tail
 SPLICE_WINDOW = (6, 40)  # steps of a spliced segment
-REPAIR_ROUNDS = 3  # re-solves of a window with prices on cells it entered twice
+REPAIR_ROUNDS = 4  # re-solves of a window, charging re-entries of the cells the last walk entered twice
 LONG_REPAIR_ROUNDS = 10  # the same for windows above 40 steps (they loop more)
-REPAIR_STEP = 0.5  # price added per round on a twice-entered cell, x its discounted value at the first entry
+REPAIR_STEP = 1.0  # the charge on a re-entry, x what the walk's first entry of that cell paid
 NOISE = 100.0  # annealing: cell-value jitter (a share of v) per unit of relative temperature
 SCOUT_SHARE = 0.25  # of the iterations: a hill climb of every seed team before the best one is annealed
 SHAPE_WEIGHTS = (0.6, 0.1, 0.3)  # fixed, open tail, splice
@@ -117,52 +119,91 @@ def _rest_entries(paths: np.ndarray, boat: int, t1: int, t2: int, e: np.ndarray)
 
 
 @njit(cache=True)
-def _window_dp(ids: np.ndarray, loc: np.ndarray, nbr: np.ndarray, deg: np.ndarray, v: np.ndarray, w: np.ndarray,
-               e: np.ndarray, price: np.ndarray, src: int, t1: int, steps: int, waits: bool, val: np.ndarray,
+def _window_dp(ids: np.ndarray, loc: np.ndarray, nbr: np.ndarray, deg: np.ndarray, ndir: np.ndarray,
+               opposite: np.ndarray, v: np.ndarray, w: np.ndarray, e: np.ndarray, price: np.ndarray,
+               late: np.ndarray, src: int, t1: int, steps: int, waits: bool, val: np.ndarray,
                back: np.ndarray) -> None:
     """Forward longest paths from ``src`` (compact id) at index t1 over the cells ``ids`` (``loc``: compact id ->
-    position in ids, -1 outside): val[s, j] = the best gain of s steps ending at ids[j], back[s, j] = the
-    predecessor's position. Entering c at t pays v (w[t] - w[e]) - price[c] when t < e[c], 0 - price[c] after."""
+    position in ids, -1 outside), the state being (cell, direction of the last move; D = none yet): a walk never
+    steps straight back (waits keep the direction), so it cannot pay twice by shuttling between two cells.
+    val[s, j, d] = the best gain of s steps ending at ids[j] having last moved in d; back[s, j, d] = the previous
+    state as position * (D + 1) + direction. Entering c at step s (index t = t1 + s) pays v (w[t] - w[e]) when
+    t < e[c], less ``price[c]`` and ``late[s, c]`` (the repair's charge on entering c again after an earlier entry)."""
     n = len(ids)
-    val[0, :n] = -np.inf
-    val[0, loc[src]] = 0.0
+    nd = val.shape[2]
+    none = nd - 1
+    val[0, :n, :] = -np.inf
+    val[0, loc[src], none] = 0.0
+    # per cell of the previous step: its best and second-best direction states (a move may use any but one)
+    b1 = np.empty(n)
+    b2 = np.empty(n)
+    d1 = np.empty(n, dtype=np.int64)
+    d2 = np.empty(n, dtype=np.int64)
     for s in range(1, steps + 1):
         t = t1 + s
         wt = w[t]
         for j in range(n):
+            x1, x2, y1, y2 = -np.inf, -np.inf, -1, -1
+            for d in range(nd):
+                x = val[s - 1, j, d]
+                if x > x1:
+                    x2, y2 = x1, y1
+                    x1, y1 = x, d
+                elif x > x2:
+                    x2, y2 = x, d
+            b1[j], b2[j], d1[j], d2[j] = x1, x2, y1, y2
+        for j in range(n):
             c = ids[j]
-            best = -np.inf
-            arg = -1
+            for d in range(nd):
+                val[s, j, d] = -np.inf
+                back[s, j, d] = -1
             if waits or deg[c] == 0:
-                best = val[s - 1, j]
-                arg = j
+                for d in range(nd):
+                    x = val[s - 1, j, d]
+                    if x > -np.inf:
+                        val[s, j, d] = x
+                        back[s, j, d] = j * nd + d
             ec = e[c]
-            g = -price[c]
+            g = -price[c] - late[s, c]
             if t < ec:
                 g += v[c] * (wt - (w[ec] if ec < len(w) else 0.0))
             for kk in range(deg[c]):
                 p = loc[nbr[c, kk]]
                 if p < 0:
                     continue
-                x = val[s - 1, p]
-                if x > -np.inf and x + g > best:
-                    best = x + g
-                    arg = p
-            val[s, j] = best
-            back[s, j] = arg
+                k = opposite[ndir[c, kk]]  # the direction of the move p -> c
+                # p's state entered from c (direction opposite[k]) would step straight back: the next best
+                x, dp = (b1[p], d1[p]) if d1[p] != opposite[k] else (b2[p], d2[p])
+                if x > -np.inf and x + g > val[s, j, k]:
+                    val[s, j, k] = x + g
+                    back[s, j, k] = p * nd + dp
 
 
 @njit(cache=True)
 def _backtrack(ids: np.ndarray, back: np.ndarray, end: int, steps: int, out: np.ndarray) -> None:
-    """out[0..steps] = the walk (compact ids) ending at position ``end`` of ids after ``steps`` steps."""
-    j = end
+    """out[0..steps] = the walk (compact ids) ending at state ``end`` (position * (D + 1) + direction)."""
+    nd = back.shape[2]
+    state = end
     for s in range(steps, -1, -1):
-        out[s] = ids[j]
+        out[s] = ids[state // nd]
         if s > 0:
-            j = back[s, j]
+            state = back[s, state // nd, state % nd]
 
 
 # --- the search --------------------------------------------------------------------------------------------------
+def _directions(graph: TimeGraph) -> tuple[np.ndarray, np.ndarray]:
+    """Per neighbour slot the direction index of the move c -> nbr[c, k] (an index of the move set), and each
+    direction's opposite."""
+    dirs = [tuple(x) for x in MOVES["four" if graph.nbr.shape[1] == 4 else "eight"]]
+    ndir = np.full(graph.nbr.shape, -1, dtype=np.int64)
+    for c in range(len(graph.deg)):
+        for k in range(graph.deg[c]):
+            d = graph.cells[graph.nbr[c, k]] - graph.cells[c]
+            ndir[c, k] = dirs.index((int(d[0]), int(d[1])))
+    opposite = np.array([dirs.index((-dr, -dc)) for dr, dc in dirs], dtype=np.int64)
+    return ndir, opposite
+
+
 class _Search:
     """One hill climb from one seed team (compact ids), with preallocated tables."""
 
@@ -178,8 +219,11 @@ class _Search:
         self.zero = np.zeros(m)
         self.loc = np.full(m, -1, dtype=np.int64)
         span = min(self.h, max(FIXED_WINDOW[1], OPEN_WINDOW[1], SPLICE_WINDOW[1] * 3 // 2)) + 1
-        self.val = np.empty((span + 1, m))
-        self.back = np.empty((span + 1, m), dtype=np.int64)
+        self.ndir, self.opposite = _directions(graph)
+        nd = len(self.opposite) + 1
+        self.val = np.empty((span + 1, m, nd))
+        self.late = np.zeros((span + 1, m))
+        self.back = np.empty((span + 1, m, nd), dtype=np.int64)
         self.walk = np.empty(span + 1, dtype=np.int64)
         self.reward = _team_reward(self.paths, v, w, self.first)
         self.best_reward, self.best_paths = self.reward, self.paths.copy()
@@ -199,15 +243,17 @@ class _Search:
         price = self.zero.copy()
         if self.noise > 0.0:  # annealing: jitter the cell values so the programme proposes other fills
             price[ids] = self.noise * self.v[ids] * self.w[t1] * self.rng.uniform(-1.0, 1.0, n)
+        charged: list[np.ndarray] = []
         out: list[np.ndarray] = []
         for _ in range(REPAIR_ROUNDS if steps <= 40 else LONG_REPAIR_ROUNDS):
-            _window_dp(ids, self.loc, self.g.nbr, self.g.deg, self.v, self.w, self.e, price, src, t1, steps,
-                       self.waits, self.val, self.back)
-            row = self.val[steps, :n]
-            last = int(np.argmax(row)) if end is None else int(self.loc[end])
+            _window_dp(ids, self.loc, self.g.nbr, self.g.deg, self.ndir, self.opposite, self.v, self.w, self.e,
+                       price, self.late, src, t1, steps, self.waits, self.val, self.back)
+            nd = self.val.shape[2]
+            row = self.val[steps, :n].ravel() if end is None else self.val[steps, int(self.loc[end])]
+            last = int(np.argmax(row))
             if not np.isfinite(row[last]):
                 break
-            _backtrack(ids, self.back, last, steps, self.walk)
+            _backtrack(ids, self.back, last if end is None else int(self.loc[end]) * nd + last, steps, self.walk)
             walk = self.walk[: steps + 1].copy()
             out.append(walk)
             moved = np.flatnonzero(np.r_[False, walk[1:] != walk[:-1]])
@@ -215,7 +261,12 @@ class _Search:
             twice = counts > 1
             if not twice.any():
                 break
-            price[cells[twice]] += REPAIR_STEP * self.v[cells[twice]] * self.w[t1 + moved[first[twice]]]
+            # re-entering a cell after the walk's first entry is charged what that first entry paid (at most)
+            for c, s1 in zip(cells[twice], moved[first[twice]], strict=True):
+                self.late[s1 + 1: steps + 1, c] += REPAIR_STEP * self.v[c] * self.w[t1 + s1]
+            charged.append(cells[twice])
+        for cells in charged:
+            self.late[:, cells] = 0.0
         self.loc[ids] = -1
         return out
 

@@ -272,6 +272,9 @@ def main() -> int:
         timing(la, 60, 3)
         if args.timing_only:
             return 0
+    if args.trials < args.fields:
+        print(f"note: {args.trials} trials use only fields {args.field_offset}-{args.field_offset + args.trials - 1} "
+              f"of the {args.fields} asked (trial t runs on field offset + t % fields)", file=sys.stderr, flush=True)
     families = args.families.split(",")
     boats = [int(x) for x in args.boats.split(",")]
     only = set(args.methods.split(",")) if args.methods else None
@@ -299,8 +302,9 @@ def main() -> int:
             if (n + 1) % 50 == 0:
                 print(f"  {n + 1}/{len(tasks)} trials, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     res = {k: [v[t] for t in sorted(v)] for k, v in res.items()}
-    print(f"\n{len(tasks)} runs in {time.time() - t0:.0f} s; H={HORIZON}, {args.trials} trials over {args.fields} fields "
-          "per family; mean ± SE of the discounted team reward")
+    used = min(args.trials, args.fields)  # trial t runs on field offset + t % fields: fewer trials, fewer fields
+    print(f"\n{len(tasks)} runs in {time.time() - t0:.0f} s; H={HORIZON}, {args.trials} trials over {used} fields "
+          f"({args.field_offset}-{args.field_offset + used - 1}) per family; mean ± SE of the discounted team reward")
     for fam in families:
         for sc in args.scenarios.split(","):
             for k in boats:

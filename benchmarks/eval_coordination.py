@@ -34,7 +34,13 @@ which decides the modelled teammates of lower index too) and per sample (the hig
 
     .venv/bin/python benchmarks/eval_coordination.py [--trials 10] [--fields 5] [--workers 2]
         [--scenarios shared,corners,loss,failure,maxima] [--families mog,bathy] [--boats 1,2,3] [--timing]
-        [--depth D --rollouts R --branches B] [--field-offset N] [--json FILE]
+        [--depth D --rollouts R --branches B] [--field-offset N] [--json FILE] [--ray ADDRESS]
+
+``--ray auto|ray://HOST:10001|HOST:PORT|local`` runs the trials as Ray tasks (``runner.map_on_ray``, as
+``run_experiments --ray``) instead of the local process pool, which stays the default: the 40-field evaluation
+(692 s on 2 workers) spread over a cluster. The figures are those of the pool for the same arguments
+(``test/test_experiments_ray.py``); every node needs this package at the same version. Ray is the optional extra
+``requirements-ray.txt``; without it, or with no cluster at the address, ``--ray`` is a one-line error (exit 2).
 """
 
 from __future__ import annotations
@@ -45,7 +51,6 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from functools import lru_cache
 
 import numpy as np
 
@@ -57,6 +62,7 @@ from asv_sampling.core.policy import load_theta
 from asv_sampling.core.team import resolve_starts, simulate_team
 from asv_sampling.experiments.families import FAMILIES as ALL_FAMILIES
 from asv_sampling.experiments.families import HELD_OUT, HELD_OUT_SEED, family_field
+from asv_sampling.experiments.runner import ExperimentError, map_on_ray
 
 SIZE = 64
 HORIZON = 400
@@ -80,14 +86,22 @@ def bathy_field(f: int) -> Grid:
 FAMILIES = tuple(ALL_FAMILIES)  # experiments/families.py: mog, bathy and the held-out plumes, fronts, gp, ...
 
 
-@lru_cache(maxsize=64)
+# Per-process caches as plain dicts, not functools.lru_cache: run as a script, run_trial is a function of __main__
+# that Ray pickles by value with what it calls, and an lru_cache wrapper would go by name, which no Ray worker finds.
+_FIELDS: dict[tuple[str, int], Grid] = {}
+_THETA: list = []
+
+
 def field(family: str, f: int) -> Grid:
-    return family_field(family, SIZE, f)
+    if (family, f) not in _FIELDS:
+        _FIELDS[family, f] = family_field(family, SIZE, f)
+    return _FIELDS[family, f]
 
 
-@lru_cache(maxsize=1)
 def theta():
-    return load_theta(None)
+    if not _THETA:
+        _THETA.append(load_theta(None))
+    return _THETA[0]
 
 
 def run_trial(task: tuple) -> tuple:
@@ -104,6 +118,19 @@ def run_trial(task: tuple) -> tuple:
     res = simulate_team(grid, method, k, HORIZON, starts, seed=seed, policy=theta(),
                         lookahead=LookaheadConfig(**la), **kw)
     return task, float(res.metrics["discounted_reward"]), time.process_time() - t0, int(res.total_bytes)
+
+
+def run_all(tasks: list[tuple], workers: int, ray_address: str | None, progress) -> list[tuple]:
+    """Every task's :func:`run_trial`, in task order, on the local pool or on Ray (the same figures: a task's seed
+    is in the task, never the worker's)."""
+    if ray_address is not None:
+        return map_on_ray(run_trial, tasks, ray_address, workers, on_done=progress)
+    out = []
+    with ProcessPoolExecutor(workers) as ex:
+        for r in ex.map(run_trial, tasks, chunksize=1):
+            out.append(r)
+            progress()
+    return out
 
 
 def mean_se(x: list[float]) -> tuple[float, float]:
@@ -247,6 +274,10 @@ def main() -> int:
     ap.add_argument("--field-offset", type=int, default=0,
                     help="use fields OFFSET.. (a fresh set: the lookahead settings were chosen on fields 0-4)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ray", default=None, metavar="ADDRESS",
+                    help="run the trials on a Ray cluster instead of the local pool: auto, ray://HOST:10001, "
+                         "HOST:PORT, or local (a fresh local instance of --workers CPUs); needs the optional ray "
+                         "extra (requirements-ray.txt); the figures are those of the local pool")
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--families", default="mog,bathy",
                     help=f"comma list from {','.join(FAMILIES)} (held out of all tuning: {','.join(HELD_OUT)})")
@@ -291,13 +322,21 @@ def main() -> int:
     res: dict = {}
     cpu: dict = {}
     t0 = time.time()
-    with ProcessPoolExecutor(args.workers) as ex:
-        for n, (task, val, sec, _) in enumerate(ex.map(run_trial, tasks, chunksize=1)):
+    done = [0]
+
+    def progress() -> None:
+        done[0] += 1
+        if done[0] % 50 == 0:
+            print(f"  {done[0]}/{len(tasks)} trials, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+
+    try:
+        for task, val, sec, _ in run_all(tasks, args.workers, args.ray, progress):
             key = task[0], task[3], task[4], task[5]
             res.setdefault(key, {})[task[2]] = val
             cpu[key] = cpu.get(key, 0.0) + sec
-            if (n + 1) % 50 == 0:
-                print(f"  {n + 1}/{len(tasks)} trials, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    except ExperimentError as exc:
+        print(f"eval_coordination: error: {exc}", file=sys.stderr)
+        return 2
     res = {k: [v[t] for t in sorted(v)] for k, v in res.items()}
     print(f"\n{len(tasks)} runs in {time.time() - t0:.0f} s; H={HORIZON}, {args.trials} trials over {args.fields} fields "
           "per family; mean ± SE of the discounted team reward")

@@ -7,7 +7,7 @@ initializer; on Ray one object in the cluster's store), not per trial; each work
 bounds.
 
 Ray (``ray_address``; the optional extra ``requirements-ray.txt``): each trial is one Ray task running
-:func:`run_trial` on a worker of the cluster at that address (``auto``: the cluster this machine belongs to,
+:func:`run_trial` on a worker of the cluster at that address (:func:`map_on_ray`) (``auto``: the cluster this machine belongs to,
 ``ray://HOST:10001``: a remote one, ``local``: a fresh local instance with ``workers`` CPUs; an already
 initialised Ray connection is used as it is). Every node of the cluster needs this package at the same version
 (its workers import ``asv_sampling``) and the θ file at the same path.
@@ -19,7 +19,7 @@ import json
 import math
 import os
 import zlib
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -137,7 +137,10 @@ def run_trials(
     bar = tqdm(total=n, desc=desc, disable=not progress, unit="trial", dynamic_ncols=True)
     try:
         if ray_address is not None:
-            _run_on_ray(trials, grids, ray_address, workers, results, bar)
+            import uuid
+
+            results[:] = map_on_ray(run_trial_with, trials, ray_address, workers,
+                                    common=(uuid.uuid4().hex, grids), on_done=lambda: bar.update(1))
         elif workers == 1 or n <= 1:
             _init_worker(grids)
             for i, t in enumerate(trials):
@@ -161,16 +164,24 @@ def run_trials(
     return [r for r in results if r is not None]
 
 
-def _run_on_ray(trials: Sequence[Trial], grids: dict[str, Grid], address: str, workers: int,
-                results: list[dict[str, Any] | None], bar: Any) -> None:
-    """One Ray task per trial on the cluster at ``address``; results land in ``results`` in trial order."""
+def map_on_ray(fn: Callable[..., Any], tasks: Sequence[Any], address: str, workers: int,
+               common: Sequence[Any] = (), on_done: Callable[[], None] | None = None) -> list[Any]:
+    """``[fn(*common, task) for task in tasks]``, one Ray task each on the cluster at ``address``, in task order.
+
+    The one place for Ray here (the trial runner and ``benchmarks/eval_coordination.py`` both map on it): each
+    of ``common`` goes into the cluster's object store once, not once per task; ``on_done`` is called as each
+    task finishes (a progress bar). ``address``: ``auto``, ``ray://HOST:10001``, a GCS ``HOST:PORT``, or
+    ``local`` (a fresh local instance with ``workers`` CPUs); an already initialised Ray connection is used as it
+    is. Ray missing or the cluster unreachable is an :class:`ExperimentError` (one line, no traceback).
+    """
     try:
         import ray
     except ImportError:
         raise ExperimentError("--ray needs the optional ray package: pip install -r requirements-ray.txt") from None
-    import uuid
 
     if not ray.is_initialized():
+        if address not in ("auto", "local"):
+            _check_reachable(address)
         try:
             if address == "local":
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
@@ -178,16 +189,32 @@ def _run_on_ray(trials: Sequence[Trial], grids: dict[str, Grid], address: str, w
                 ray.init(address=address, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise ExperimentError(f"--ray {address}: cannot connect: {exc}") from None
-    task = ray.remote(num_cpus=1)(run_trial_with)
-    token = uuid.uuid4().hex
-    grids_ref = ray.put(grids)
-    index = {task.remote(token, grids_ref, t): i for i, t in enumerate(trials)}
+    remote = ray.remote(num_cpus=1)(fn)
+    refs_common = [ray.put(c) for c in common]
+    index = {remote.remote(*refs_common, t): i for i, t in enumerate(tasks)}
+    results: list[Any] = [None] * len(tasks)
     refs = list(index)
     while refs:
         ready, refs = ray.wait(refs, num_returns=min(len(refs), 16), timeout=1.0)
         for ref in ready:
             results[index[ref]] = ray.get(ref)
-            bar.update(1)
+            if on_done is not None:
+                on_done()
+    return results
+
+
+def _check_reachable(address: str) -> None:
+    """A clear error at once for a cluster address nobody answers at (Ray itself retries for 30 s to minutes)."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ExperimentError(f"--ray {address}: expected auto, local, ray://HOST:PORT or HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5.0).close()
+    except OSError as exc:
+        raise ExperimentError(f"--ray {address}: cannot connect: nothing answers at {host}:{port} "
+                              f"({exc.strerror or exc})") from None
 
 
 # ---- aggregation ------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from asv_sampling.mavlink.boat_sim import MODE_GUIDED, MODE_HOLD, MODE_MANUAL, BoatSimConfig, BoatSimServer
-from asv_sampling.mavlink.client import MavlinkClient, ModeChangeRefused
+from asv_sampling.mavlink.client import ConnectionFailed, MavlinkClient, ModeChangeRefused
 from asv_sampling.mavlink.protocol import mavlink
 from asv_sampling.mavlink.signing_setup import SigningSetupError, install_signing
 from asv_sampling.mavlink.sim_signing import NEW_STREAM_WINDOW, SimSigning, signing_timestamp_now
@@ -129,4 +129,29 @@ def test_a_captured_signed_command_replayed_is_refused() -> None:
             wait_until(lambda: srv.signing.counts.old_timestamp == 1, 5.0, "the replay refused")
             assert srv.sim.mode == MODE_MANUAL
     finally:
+        srv.stop()
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("vehicle_key", [None, OTHER], ids=["vehicle-without-key", "vehicle-with-another-key"])
+def test_a_refused_link_says_which_signature_fault_it_is(tmp_path, vehicle_key) -> None:
+    """A client holding a key hears nothing from a vehicle that does not sign, or signs with another key; the
+    two faults have two different fixes, so they are counted apart and the connection error names the right one."""
+    srv = BoatSimServer(cfg(signing_key=vehicle_key), tcp_port=0).start()
+    key_file = tmp_path / "boat0.key"
+    key_file.write_bytes(KEY)
+    client = MavlinkClient(srv.connection_string, signing_key_file=str(key_file))
+    try:
+        with pytest.raises(ConnectionFailed) as err:
+            client.connect(3.0)
+        st = client.state()
+        assert not st.link_up and st.signature_refused == st.bad_signatures + st.unsigned_refused > 0
+        if vehicle_key is None:
+            assert st.unsigned_refused > 0 and st.bad_signatures == 0
+            assert "unsigned messages refused: the vehicle does not sign" in str(err.value)
+        else:
+            assert st.bad_signatures > 0 and st.unsigned_refused == 0
+            assert "signed with another key refused" in str(err.value)
+    finally:
+        client.close(hold=False)
         srv.stop()

@@ -258,7 +258,8 @@ class GuidedMission:
             "reached": ts.reached, "reached_by": ts.reached_by, "stuck": ts.stuck, "target_resends": ts.resends,
             "last_resend": ts.last_resend, "wp_radius": st.wp_radius, "loit_radius": st.loit_radius,
             "mission": over, "end_action": o.end_action, "end_action_done": end_done,
-            "active": self._driving, "signed": self.client.signed, "signature_refused": st.bad_signatures,
+            "active": self._driving, "signed": self.client.signed, "signature_refused": st.signature_refused,
+            "bad_signatures": st.bad_signatures, "unsigned_refused": st.unsigned_refused,
             "arming_refused": self.options.require_signing and not self.client.signed,
         }
 

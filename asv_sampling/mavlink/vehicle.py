@@ -72,8 +72,14 @@ class VehicleState:
     wp_radius: float | None = None  # the autopilot's WP_RADIUS (PARAM_VALUE)
     loit_radius: float | None = None  # the autopilot's LOIT_RADIUS (PARAM_VALUE)
     reconnects: int = 0
-    bad_signatures: int = 0
+    bad_signatures: int = 0  # signed, but not with our key (or altered): a wrong key, or a forger
+    unsigned_refused: int = 0  # not signed at all while we hold a key: the vehicle has no key (SETUP_SIGNING)
     junk_bytes: int = 0
+
+    @property
+    def signature_refused(self) -> int:
+        """Every message the signature check dropped, both kinds."""
+        return self.bad_signatures + self.unsigned_refused
 
     @property
     def mode_name(self) -> str:
@@ -267,7 +273,12 @@ class Vehicle:
         with self.cond:
             st = self._state
             if "signature" in reason.lower():
-                self._state = replace(st, bad_signatures=st.bad_signatures + 1)
+                # the frame itself says which: MAVLink 2 (0xFD) with the signed flag in its incompat byte
+                data = bytes(getattr(msg, "data", b""))
+                if len(data) > 2 and data[0] == 0xFD and data[2] & 0x01:
+                    self._state = replace(st, bad_signatures=st.bad_signatures + 1)
+                else:
+                    self._state = replace(st, unsigned_refused=st.unsigned_refused + 1)
             else:
                 self._state = replace(st, junk_bytes=st.junk_bytes + len(getattr(msg, "data", b"")))
 

@@ -108,7 +108,7 @@ SPECS = (
 )
 DIAG_KEYS = ("link_up", "mode", "armed", "fix_type", "position_valid", "ekf_ok", "ready", "target",
              "distance_to_target", "reached", "stuck", "waypoints_refused", "reconnects", "mission", "end_action_done",
-             "signed", "signature_refused", "arming_refused")
+             "signed", "signature_refused", "bad_signatures", "unsigned_refused", "arming_refused")
 MAVLINK_LOG = logging.getLogger("asv_sampling.mavlink")
 
 

@@ -89,6 +89,15 @@ def test_merging_a_fleet_missions_journals_gives_its_report(ros_env, tmp_path, g
     for f in EXPORTS:  # the GIS files are byte for byte fleet_mission's
         assert (tmp_path / "merged" / f).read_bytes() == (mission / f).read_bytes(), f
     assert (tmp_path / "merged" / "paths.png").stat().st_size > 1000
+    # the fleet's posterior map of the measured values: the one fleet_mission wrote, GeoTIFFs byte for byte
+    assert want["posterior"]["measurements"] == sum(len(b["values"]) for b in want["boats"]) == 33
+    assert want["posterior"]["files"]
+    assert {**got["posterior"], "boats": None} == {**want["posterior"], "boats": None}
+    for f in ("posterior_mean.tif", "posterior_std.tif"):
+        assert (tmp_path / "merged" / f).read_bytes() == (mission / f).read_bytes(), f
+    assert (tmp_path / "merged" / "posterior_mean.png").stat().st_size > 1000
+    for key in ("map_rmse", "posterior_rmse", "prior_rmse"):
+        assert got["truth"][key] == want["truth"][key], key
     assert (tmp_path / "merged" / "rewards.png").stat().st_size > 1000
     # the headline: credit by the journals' clock, checked against the core
     states = [read_journal(mission / "journal" / f"boat{i}.journal")[0] for i in range(3)]

@@ -5,7 +5,8 @@
 Each DIR is one boat's folder (``fleet_mission --config FLEET.yaml --boat N --out DIR``) or a whole
 ``fleet_mission --out DIR`` (every boat's journal in one ``journal/``). OUT gets what fleet_mission writes:
 report.json, paths.png, rewards.png and, on a georeferenced field, samples.geojson, samples.csv, paths.geojson,
-paths.kml — built by the same code (``fleet/report.py``). docs/REPORTS.md says what is read from where and how
+paths.kml — built by the same code (``fleet/report.py``) — and, where the boats measured values, the fleet's
+posterior map (posterior_mean/std .tif and .png, ``fleet/posterior_outputs.py``). docs/REPORTS.md says what is read from where and how
 the reward is credited when the boats were not in lock-step.
 
 Exit codes: 0 every roster boat's records present and finished; 1 a report was written but boats are missing or
@@ -27,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Merge the boats' own records (journal/, status.jsonl, report_boat.json) into one mission "
-                    "report: report.json, paths.png, rewards.png and GIS exports, as fleet_mission writes them.",
+                    "report: report.json, paths.png, rewards.png, GIS exports and the posterior map of the measured values, as "
+                    "fleet_mission writes them.",
         epilog="A boat of the roster without records is reported as missing (exit code 1), never dropped.",
     )
     p.add_argument("dirs", nargs="+", metavar="DIR", help="a boat's folder (or a whole fleet_mission --out folder)")
@@ -47,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.metrics import MetricsError
     from ..fleet.merge import MergeError, check_one_fleet, fleet_description, merge_report, read_records
     from ..fleet.model import FleetConfigError
-    from ..fleet.placement import load_field
+    from ..fleet.placement import load_field, load_truth
+    from ..fleet.posterior_outputs import fleet_posterior
     from ..fleet.report import summary_line, write_outputs
 
     def warn(line: str) -> None:
@@ -64,8 +67,11 @@ def main(argv: list[str] | None = None) -> int:
         grid = load_field(fleet)
         check_one_fleet(records, fleet, grid, fleet_id)
         report = merge_report(fleet, grid, records, clock_tolerance=args.clock_tolerance)
+        by_index = {r.index: r for r in records}
+        statuses = [by_index[i].status if i in by_index else None for i in range(len(fleet.boats))]
+        fleet_map = fleet_posterior(report, fleet, grid, load_truth(fleet, grid), statuses, log=warn)
         out.mkdir(parents=True, exist_ok=True)
-        write_outputs(report, grid, out, log=warn)
+        write_outputs(report, grid, out, log=warn, fleet_map=fleet_map)
     except (MergeError, FleetConfigError, MetricsError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

@@ -88,6 +88,21 @@ def add_posterior(report: dict[str, Any], grid: Grid, method: str, settings: Ada
     return FleetMap(post, mean, std, len(obs))
 
 
+def fleet_posterior(report: dict[str, Any], fleet: Any, grid: Grid, truth: Grid | None,
+                    statuses: Sequence[Mapping[str, Any] | None], log: Any = print) -> FleetMap | None:
+    """:func:`add_posterior` with the fleet file's method and adaptive settings, for fleet_mission's recorder and
+    fleet_report alike (so both write the same map); a failure is a warning line and None: the report comes first."""
+    from ..nodes.planner_params import adaptive_settings
+    from .processes import fleet_brain_method
+
+    try:
+        return add_posterior(report, grid, fleet_brain_method(fleet), adaptive_settings(fleet.planner), truth,
+                             statuses)
+    except Exception as exc:  # noqa: BLE001 - the report comes first
+        log(f"warning: fleet posterior not computed: {exc}")
+        return None
+
+
 def write_maps(fleet_map: FleetMap, grid: Grid, report: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """The GeoTIFFs (georeferenced fields) and PNGs of :func:`add_posterior`'s map; their names go into
     ``report['posterior']['files']``, and ``report['posterior']['geotiff']`` says why there are none."""

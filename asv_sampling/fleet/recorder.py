@@ -37,7 +37,7 @@ from typing import Any
 
 from .bag import BagWriter
 from .processes import fleet_brain_method
-from .report import build_report, plot_report, write_report
+from .report import build_report, write_outputs
 
 READY_TIMEOUT = 90.0  # wall seconds for every process to come up and match (2 shared cores, numba warm-up)
 FINAL_SETTLE = 1.5  # wall seconds to collect the last status / comms stats after the mission ended
@@ -460,39 +460,12 @@ class MissionRecorder(MissionJudge):
         return report
 
     def _posterior(self, report: dict[str, Any]) -> Any:
-        """The fleet's posterior of the measured values: its report section now, its files in :meth:`write`
-        (``fleet/posterior_outputs.py``); a failure must not lose the report."""
-        from ..nodes.planner_params import adaptive_settings
-        from .posterior_outputs import add_posterior
+        """The fleet's posterior of the measured values: its report section now, its files in :meth:`write`."""
+        from .posterior_outputs import fleet_posterior
 
-        try:
-            return add_posterior(report, self.grid, fleet_brain_method(self.fleet), adaptive_settings(self.fleet.planner),
-                                 self.truth, [self.boats[b.name].status for b in self.fleet.boats])
-        except Exception as exc:  # noqa: BLE001 - the report comes first
-            self.log(f"warning: fleet posterior not computed: {exc}")
-            return None
+        return fleet_posterior(report, self.fleet, self.grid, self.truth,
+                               [self.boats[b.name].status for b in self.fleet.boats], log=self.log)
 
     def write(self, report: Mapping[str, Any], out_dir: Path) -> None:
-        """report.json, then the two plots and, on a georeferenced grid, the GIS exports (samples.geojson/.csv,
-        paths.geojson/.kml), and the fleet's posterior maps (posterior_mean/std .tif/.png); a plotting or export
-        failure must not lose the report."""
-        fleet_map = getattr(self, "_fleet_map", None)
-        if fleet_map is not None and isinstance(report, dict):
-            from .posterior_outputs import write_maps
-
-            try:
-                write_maps(fleet_map, self.grid, report, out_dir)
-            except Exception as exc:  # noqa: BLE001 - the report comes first
-                self.log(f"warning: posterior maps not written: {exc}")
-        write_report(report, out_dir)
-        try:
-            plot_report(self.grid, report, out_dir)
-        except Exception as exc:  # noqa: BLE001 - the report is already on disk
-            self.log(f"warning: plots not written: {exc}")
-        if self.grid.geo_origin is not None:
-            from ..core.exports import ExportError, write_exports
-
-            try:
-                write_exports(report, self.grid, out_dir)
-            except (ExportError, OSError) as exc:
-                self.log(f"warning: GIS exports not written: {exc}")
+        """Everything :func:`fleet.report.write_outputs` writes, the fleet's posterior maps included."""
+        write_outputs(report, self.grid, out_dir, log=self.log, fleet_map=getattr(self, "_fleet_map", None))

@@ -198,9 +198,18 @@ def build_report(
 
 
 def write_outputs(report: Mapping[str, Any], grid: Grid, out_dir: str | Path,
-                  log: Callable[[str], None] = print) -> None:
-    """report.json, then the two plots and, on a georeferenced grid, the GIS exports (samples.geojson/.csv,
-    paths.geojson/.kml); a plotting or export failure must not lose the report (a warning line instead)."""
+                  log: Callable[[str], None] = print, fleet_map: Any = None) -> None:
+    """The fleet's posterior maps (``fleet_map``, from ``posterior_outputs.fleet_posterior``; their file names go
+    into the report), report.json, then the two plots and, on a georeferenced grid, the GIS exports
+    (samples.geojson/.csv, paths.geojson/.kml); a map, plotting or export failure must not lose the report (a
+    warning line instead)."""
+    if fleet_map is not None and isinstance(report, dict):
+        from .posterior_outputs import write_maps
+
+        try:
+            write_maps(fleet_map, grid, report, out_dir)
+        except Exception as exc:  # noqa: BLE001 - the report comes first
+            log(f"warning: posterior maps not written: {exc}")
     write_report(report, out_dir)
     try:
         plot_report(grid, report, out_dir)

@@ -41,7 +41,7 @@ from asv_sampling.core.team import TeamResult, resolve_starts, simulate_team  # 
 HORIZON = 400
 TEAMS = ("lookahead", "sequential", "coordinated", "maxima")
 SEARCH_SEEDS = ("lookahead", "sequential", "coordinated")  # the plans the offline search starts from
-SEARCH_ITERATIONS = 50_000  # about 2-3 minutes of CPU at 64² x 400 with 2 boats
+SEARCH_ITERATIONS = 40_000  # about 2-4 minutes of CPU at 64² x 400 with 2 boats
 SEARCH_TEMPERATURE = 0.0  # a hill climb (plan_search's docstring: annealing did not help on fields 2, 3)
 EXACT_SIZES = ((6, 10, 2), (8, 16, 2), (8, 24, 3), (10, 30, 2))  # (side, H, boats)
 

@@ -91,7 +91,7 @@ def test_search_approaches_the_milp_optimum_and_stays_under_the_bound():
         assert opt.status == "optimal"
         assert res.reward <= opt.value + 1e-9  # a feasible team: never above the optimum
         assert res.reward <= lag.bound
-        assert res.reward >= 0.95 * opt.value, (seed, res.reward, opt.value)
+        assert res.reward >= 0.98 * opt.value, (seed, res.reward, opt.value)
         assert res.reward >= 1.1 * max(res.seed_rewards)
 
 
@@ -132,3 +132,20 @@ def test_search_refuses_bad_input_naming_the_argument():
     for kw, msg in cases:
         with pytest.raises(BaselineError, match=msg):
             search_team(grid, **kw)
+
+
+def test_the_exchange_moves_a_team_no_single_boat_window_can_improve(monkeypatch):
+    """Two boats from one dock, each one's walk the best answer to the other's (lookahead's team on this field,
+    0.957 of the optimum): only the compound exchange (two boats trading cells) improves it."""
+    from asv_sampling.core.baselines import plan_search
+
+    rng = np.random.default_rng([880_008, 21, 6, 0])  # the first 6x6 instance of bench_bound.py --parts exact
+    grid = Grid(mixture_of_gaussians((6, 6), rng, n_components=3, width_range=(0.05, 0.3)))
+    team = [np.array([[2, 2], [1, 2], [1, 3], [1, 4], [1, 5], [0, 5], [0, 4], [0, 3], [0, 2], [0, 1], [1, 1]]),
+            np.array([[2, 2], [2, 3], [2, 4], [2, 5], [3, 5], [4, 5], [5, 5], [5, 4], [5, 3], [5, 2], [5, 1]])]
+    monkeypatch.setattr(plan_search, "SHAPE_WEIGHTS", (0.6, 0.1, 0.3, 0.0))
+    alone = search_team(grid, [team], iterations=1500, seed=0)
+    monkeypatch.undo()
+    both = search_team(grid, [team], iterations=1500, seed=0)
+    assert alone.reward == pytest.approx(alone.seed_rewards[0], rel=1e-12)  # an equilibrium of single windows
+    assert both.reward > 1.03 * both.seed_rewards[0]

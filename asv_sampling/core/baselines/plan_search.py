@@ -15,10 +15,16 @@ rest of the team fixed:
   gamma**e(c))`` when t < e(c) and nothing otherwise: the exact *marginal* team gain of that single entry;
 - a longest-path dynamic programme over the time-expanded grid (moves of the action set, or a wait, which enters
   nothing; only the cells a walk of that length between those ends can touch) finds the window's best walk for
-  these gains, O(window x cells x moves). Three shapes: both ends fixed (8..30 steps: the rest of the walk is
+  these gains, O(window x cells x moves). Three shapes of window: both ends fixed (8..30 steps: the rest of the walk is
   untouched), an open end at the horizon (re-route the tail, 10..60 steps), and a *splice* that reaches the
   window's end cell in fewer or more steps than before (6..40 steps, +-50 %), shifting the rest of the walk earlier
   (the freed steps at the end become an open tail, planned too) or later (its end is cut);
+- a compound *exchange* for what no single boat's window can do (two boats trading hotspots: each one's walk is
+  already the best answer to the other's): boat i re-plans a window barred from the cells it enters there now,
+  every other boat re-plans the same indices against that, then boat i again, unbarred; the three together are
+  kept if the team pays more. On the 6x6 instances of ``bench_bound.py --parts exact`` lookahead is such an
+  equilibrium (0.957 of the optimum) and the single-boat windows could not move it; with the exchange the search
+  reached 0.998 and 1.000 of the optimum;
 - the programme may count a cell twice inside the window (a walk cannot remember where it has been). Two
   remedies: its state carries the direction of the last move, so a walk never steps straight back (shuttling
   between two cells would otherwise pay at every step), and a few repair rounds re-solve it charging every
@@ -65,7 +71,8 @@ LONG_REPAIR_ROUNDS = 10  # the same for windows above 40 steps (they loop more)
 REPAIR_STEP = 1.0  # the charge on a re-entry, x what the walk's first entry of that cell paid
 NOISE = 100.0  # annealing: cell-value jitter (a share of v) per unit of relative temperature
 SCOUT_SHARE = 0.25  # of the iterations: a hill climb of every seed team before the best one is annealed
-SHAPE_WEIGHTS = (0.6, 0.1, 0.3)  # fixed, open tail, splice
+SHAPE_WEIGHTS = (0.5, 0.1, 0.3, 0.1)  # fixed, open tail, splice, exchange
+FORBID = 1e3  # the exchange's bar on a cell: a price of FORBID x its value
 
 
 @dataclass
@@ -230,7 +237,8 @@ class _Search:
         self.temperature = 0.0
         self.noise = 0.0
 
-    def _solve(self, paths: np.ndarray, boat: int, t1: int, steps: int, t2: int, end: int | None) -> list[np.ndarray]:
+    def _solve(self, paths: np.ndarray, boat: int, t1: int, steps: int, t2: int, end: int | None,
+               forbid: np.ndarray | None = None) -> list[np.ndarray]:
         """Candidate walks for boat's indices t1..t1 + steps (ending at ``end``, or anywhere when None), the rest
         judged without boat's indices in (t1, t2); each repair round prices the cells the last walk entered twice."""
         _rest_entries(paths, boat, t1, t2, self.e)
@@ -243,6 +251,8 @@ class _Search:
         price = self.zero.copy()
         if self.noise > 0.0:  # annealing: jitter the cell values so the programme proposes other fills
             price[ids] = self.noise * self.v[ids] * self.w[t1] * self.rng.uniform(-1.0, 1.0, n)
+        if forbid is not None:
+            price[forbid] += FORBID * self.v[forbid]
         charged: list[np.ndarray] = []
         out: list[np.ndarray] = []
         for _ in range(REPAIR_ROUNDS if steps <= 40 else LONG_REPAIR_ROUNDS):
@@ -269,6 +279,45 @@ class _Search:
             self.late[:, cells] = 0.0
         self.loc[ids] = -1
         return out
+
+    def _window(self, paths: np.ndarray, boat: int, t1: int, t2: int, forbid: np.ndarray | None = None) -> None:
+        """Re-plan boat's indices t1..t2 in ``paths`` in place (fixed ends, or an open end at the horizon): the
+        exactly best-scoring candidate of the programme, kept even if worse (a step of a compound move)."""
+        end = None if t2 == self.h else int(paths[boat, t2])
+        best, best_r = None, -np.inf
+        for walk in self._solve(paths, boat, t1, t2 - t1, t2 if end is not None else self.h + 1, end, forbid):
+            cand = paths[boat].copy()
+            cand[t1: t2 + 1] = walk
+            trial = paths.copy()
+            trial[boat] = cand
+            r = _team_reward(trial, self.v, self.w, self.first)
+            if r > best_r:
+                best, best_r = cand, r
+        if best is not None:
+            paths[boat] = best
+
+    def _exchange(self, boat: int, t1: int, steps: int) -> bool:
+        """A compound move one boat's window cannot make (two boats trading hotspots): ``boat`` re-plans its window
+        barred from the cells it enters there now, every other boat then re-plans the same indices, then ``boat``
+        again, unbarred; kept if the team pays more (a window that reaches the horizon has an open end)."""
+        t2 = t1 + steps if t1 + steps < self.h or self.rng.random() < 0.5 else self.h
+        trial = self.paths.copy()
+        seg = trial[boat, t1: t2 + 1]
+        taken = np.unique(seg[1:][seg[1:] != seg[:-1]])
+        self._window(trial, boat, t1, t2, forbid=taken)
+        for b in range(self.k):
+            if b != boat:
+                self._window(trial, b, t1, t2)
+        self._window(trial, boat, t1, t2)
+        return self._accept_best_team(trial)
+
+    def _accept_best_team(self, trial: np.ndarray) -> bool:
+        r = _team_reward(trial, self.v, self.w, self.first)
+        if r > self.best_reward + 1e-12 * max(1.0, abs(self.best_reward)):
+            self.paths, self.reward = trial, r
+            self.best_reward, self.best_paths = r, trial.copy()
+            return True
+        return False
 
     def _box(self, src: int, end: int, steps: int, open_end: bool) -> np.ndarray:
         """Compact ids of the cells a window can touch: within ``steps`` moves of src, and for a fixed end, on a
@@ -315,7 +364,7 @@ class _Search:
         if h < 2:
             return False
         boat = int(rng.integers(self.k))
-        shape = int(rng.choice(3, p=SHAPE_WEIGHTS))
+        shape = int(rng.choice(len(SHAPE_WEIGHTS), p=SHAPE_WEIGHTS))
         old = self.paths[boat]
         cands: list[np.ndarray] = []
         if shape == 0:  # both ends fixed: the rest of the walk is untouched
@@ -331,6 +380,9 @@ class _Search:
                 new = old.copy()
                 new[h - steps:] = walk
                 cands.append(new)
+        elif shape == 3:  # exchange: boat leaves the cells it takes in a window, the others re-plan, boat again
+            steps = int(rng.integers(min(FIXED_WINDOW[0], h), min(FIXED_WINDOW[1], h) + 1))
+            return self._exchange(boat, int(rng.integers(0, h - steps + 1)), steps)
         else:  # splice: reach old[t2] in d steps instead of t2 - t1; the rest of the walk shifts
             seg = int(rng.integers(SPLICE_WINDOW[0], min(SPLICE_WINDOW[1], h) + 1))
             t1 = int(rng.integers(0, h - seg + 1))

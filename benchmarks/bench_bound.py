@@ -6,14 +6,16 @@ Three parts, each printing figures and ratios:
   reef survey with land; HELD_OUT_SEED), every boat from one shared start (the cell nearest the centre), H = 400:
   the assignment bound (``baselines.bound``), the Lagrangian bound (``baselines.lagrangian``) and the teams the
   project has (``lookahead``, ``sequential``, ``coordinated``, ``maxima``; the best is "the best team found"), with
-  bound / best team;
+  bound / best team, and the team searched offline from their plans (``baselines.plan_search``: a feasible team,
+  so the optimum lies between it and the bound), with bound / searched, its iterations and CPU time;
 - ``scale``: the Lagrangian bound's wall time, process CPU and peak memory (tracemalloc: the numpy tables) at
   64², 128² with 2 and 3 boats;
 - ``exact``: the MILP (``baselines.optimum``, HiGHS) on small mixtures of Gaussians: its status, value, gap, wall
-  time and peak memory, against both bounds (which must be >= it).
+  time and peak memory, against both bounds (which must be >= it) and the searched team (searched / optimum).
 
     .venv/bin/python benchmarks/bench_bound.py [--parts tight,scale,exact] [--fields 5,6] [--boats 2]
-        [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 120] [--exact-sizes 4] [--exact-seeds 2] [--json FILE]
+        [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 120] [--exact-sizes 4] [--exact-seeds 2]
+        [--search-iterations 40000] [--search-temperature 0] [--json FILE]
 """
 
 from __future__ import annotations

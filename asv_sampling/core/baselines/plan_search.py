@@ -38,10 +38,10 @@ Acceptance: a hill climb (the default: ``temperature=0``): a team is kept only i
 hill-climbing scout of every seed team (``SCOUT_SHARE`` of the budget, equal shares) the leader gets the rest.
 Optionally annealed: a worse team is accepted with probability exp(change / T) and the programme's cell values are
 jittered by a share ``NOISE x T`` so that it proposes other fills, T falling linearly from ``temperature`` (relative
-to the seed's reward) to 0; the best team seen is returned. Tuned on held-out MoG fields 2 and 3 (not the
-benchmark's 5-7; 40 000 windows from lookahead): the hill climb gained +2.9 % and +2.5 %, annealing from 3e-5 the
-same, from 3e-4 +2.8 / +2.2 %, from 1e-3 and 3e-3 less (+2.2 %, +0.7 % on field 2: the team drifts away and
-does not come back in time).
+to the seed's reward) to 0; the best team seen is returned. Chosen on held-out MoG fields 2 and 3 (not the
+benchmark's 5-7; 40 000 windows from lookahead, an earlier version of the windows without the exchange): the hill
+climb gained +2.9 % and +2.5 %, annealing from 3e-5 the same, from 3e-4 +2.8 / +2.2 %, from 1e-3 and 3e-3 less
+(+2.2 %, +0.7 % on field 2: the team drifts away and does not come back in time).
 
 Deterministic for a given ``seed`` and ``iterations``; ``time_limit`` (s) is an extra cap that makes the result
 depend on the machine's speed.

@@ -76,6 +76,11 @@ def test_search_is_deterministic_for_a_seed_and_keeps_a_good_seed_team():
     assert again.reward >= a.reward - 1e-12 and again.seed_rewards[0] == pytest.approx(a.reward, rel=1e-12)
     zero = search_team(grid, seeds, iterations=0)
     assert zero.iterations == 0 and zero.reward == pytest.approx(zero.seed_rewards[0], rel=1e-12)
+    for horizon in (0, 1, 2, 5):  # short horizons: every window shape clipped to the walk
+        waiting = [np.array([starts[0]] * (horizon + 1))] * 2
+        short = search_team(grid, [waiting], iterations=100)
+        assert_feasible(grid, short.paths, starts, horizon)
+        assert short.reward > short.seed_rewards[0] or horizon == 0
 
 
 def test_search_approaches_the_milp_optimum_and_stays_under_the_bound():

@@ -361,7 +361,7 @@ class _Search:
     def step(self) -> bool:
         """One neighbourhood (a seeded random boat, shape and window): True if the team improved."""
         rng, h = self.rng, self.h
-        if h < 2:
+        if h < 1:
             return False
         boat = int(rng.integers(self.k))
         shape = int(rng.choice(len(SHAPE_WEIGHTS), p=SHAPE_WEIGHTS))
@@ -384,7 +384,7 @@ class _Search:
             steps = int(rng.integers(min(FIXED_WINDOW[0], h), min(FIXED_WINDOW[1], h) + 1))
             return self._exchange(boat, int(rng.integers(0, h - steps + 1)), steps)
         else:  # splice: reach old[t2] in d steps instead of t2 - t1; the rest of the walk shifts
-            seg = int(rng.integers(SPLICE_WINDOW[0], min(SPLICE_WINDOW[1], h) + 1))
+            seg = int(rng.integers(min(SPLICE_WINDOW[0], h), min(SPLICE_WINDOW[1], h) + 1))
             t1 = int(rng.integers(0, h - seg + 1))
             t2 = t1 + seg
             d = int(rng.integers(max(1, seg - seg // 2), seg + seg // 2 + 1))

@@ -73,11 +73,13 @@ def tight(args, record: dict) -> None:
             best = teams[best_m]
             ratios.setdefault(fam, []).append(lag.bound / best)
             print(f"{fam} field {f}: teams " + ", ".join(f"{m} {v:.2f}" for m, v in teams.items())
-                  + f" | assignment bound {relax:.2f} ({relax / best:.3f} x best), Lagrangian {lag.lagrangian:.2f} "
+                  + f" | assignment bound {relax:.2f} ({relax / best:.3f} x best), plain LP {lag.plain:.2f} "
+                  f"({lag.plain / best:.3f} x), Lagrangian {lag.lagrangian:.2f} "
                   f"({lag.lagrangian / best:.3f} x best {best_m}), {lag.evaluations} evaluations, {wall:.1f} s wall, "
                   f"{cpu:.1f} s CPU, {peak:.0f} MiB", flush=True)
             record.setdefault("tight", []).append(dict(family=fam, field=f, teams=teams, relaxation=relax,
-                                                       lagrangian=lag.lagrangian, history=lag.history, wall_s=wall,
+                                                       plain=lag.plain, lagrangian=lag.lagrangian,
+                                                       history=lag.history, wall_s=wall,
                                                        cpu_s=cpu, peak_mib=peak))
     for fam, r in ratios.items():
         print(f"{fam}: bound / best team found, mean {np.mean(r):.3f} (max {np.max(r):.3f}; target <= 1.05)")
@@ -91,10 +93,11 @@ def scale(args, record: dict) -> None:
         for k in (int(x) for x in args.scale_boats.split(",")):
             starts = resolve_starts(grid, "same", k)
             lag, wall, cpu, peak = measured(lagrangian_bound, grid, starts, HORIZON)
-            print(f"{n}x{n}, {k} boats: Lagrangian {lag.lagrangian:.2f} vs assignment {lag.relaxation:.2f} "
+            print(f"{n}x{n}, {k} boats: Lagrangian {lag.lagrangian:.2f} (plain LP {lag.plain:.2f}) "
+                  f"vs assignment {lag.relaxation:.2f} "
                   f"({lag.lagrangian / lag.relaxation:.3f}), {lag.evaluations} evaluations, {wall:.1f} s wall, "
                   f"{cpu:.1f} s CPU, peak {peak:.0f} MiB traced", flush=True)
-            record.setdefault("scale", []).append(dict(size=n, boats=k, lagrangian=lag.lagrangian,
+            record.setdefault("scale", []).append(dict(size=n, boats=k, lagrangian=lag.lagrangian, plain=lag.plain,
                                                        relaxation=lag.relaxation, wall_s=wall, cpu_s=cpu,
                                                        peak_mib=peak, evaluations=lag.evaluations))
 
@@ -116,13 +119,15 @@ def exact(args, record: dict) -> None:
             print(f"{n}x{n}, H={horizon}, {k} boats, seed {seed}: {model_size(grid, starts, horizon)} variables, "
                   f"{opt.status}, optimum {opt.value:.4f} (dual {opt.dual_bound:.4f}, gap {opt.mip_gap:.2%}), "
                   f"{wall:.1f} s wall, {peak:.0f} MiB | Lagrangian {lag.lagrangian:.4f} "
-                  f"({lag.lagrangian / opt.value:.3f} x), assignment {relax:.4f} ({relax / opt.value:.3f} x), "
+                  f"({lag.lagrangian / opt.value:.3f} x; plain LP {lag.plain / opt.value:.3f} x), "
+                  f"assignment {relax:.4f} ({relax / opt.value:.3f} x), "
                   f"best team {best_m} {teams[best_m]:.4f} ({teams[best_m] / opt.value:.3f} x) "
                   f"[{'valid' if ok else 'BOUND BELOW A TEAM'}]", flush=True)
             record.setdefault("exact", []).append(dict(size=n, horizon=horizon, boats=k, seed=seed,
                                                        status=opt.status, value=opt.value, dual=opt.dual_bound,
                                                        gap=opt.mip_gap, wall_s=wall, peak_mib=peak,
-                                                       lagrangian=lag.lagrangian, relaxation=relax, teams=teams))
+                                                       lagrangian=lag.lagrangian, plain=lag.plain, relaxation=relax,
+                                                       teams=teams))
 
 
 def main() -> int:

@@ -11,7 +11,7 @@ import pytest
 from asv_sampling.core.baselines import BaselineError
 from asv_sampling.core.baselines.bound import bound_curve, bound_curves, upper_bound
 from asv_sampling.core.baselines.darp import plan_darp
-from asv_sampling.core.baselines.lagrangian import lagrangian_bound
+from asv_sampling.core.baselines.lagrangian import _Problem, lagrangian_bound
 from asv_sampling.core.baselines.lawnmower import lawnmower_strips, plan_lawnmower
 from asv_sampling.core.baselines.optimum import exact_optimum
 from asv_sampling.core.baselines.smoothing import segment_clear, smooth_path
@@ -301,6 +301,9 @@ def test_optimum_equals_brute_force_and_the_bound_covers_it():
         waiting = exact_optimum(grid, starts, horizon, 0.9, time_limit=20)  # waits allowed: never worse
         assert waiting.status == "optimal" and waiting.value >= best - 1e-9
         assert lag.bound >= waiting.value - 1e-12
+        assert lag.lagrangian <= lag.plain  # the memory programme only tightens the plain LP
+        plain = lagrangian_bound(grid, starts, horizon, 0.9, memory=False)
+        assert plain.lagrangian == lag.plain and plain.bound >= waiting.value - 1e-12
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -320,6 +323,7 @@ def test_lagrangian_bound_is_valid_and_tighter_than_the_assignment_bound(seed):
     assert opt.value <= opt.dual_bound + 1e-9 and opt.status in ("optimal", "time_limit")
     assert lag.bound >= opt.value - 1e-12  # a team (the optimum when HiGHS proved it) never beats the bound
     assert lag.lagrangian <= lag.relaxation * (1 + 1e-9) and lag.bound <= lag.relaxation * (1 + 1e-8)
+    assert lag.lagrangian <= lag.plain
     teams = [[random_walk(grid, s, horizon, rng) for s in starts] for _ in range(30)]
     teams.append(plan_darp(grid, starts, horizon, seed=seed))
     for paths in teams:
@@ -341,6 +345,88 @@ def test_lagrangian_bound_covers_diagonal_walks_with_eight_moves():
             team.append(np.array(p))
         assert first_visit_curve(grid, team, 0.95)[-1] <= lag.bound + 1e-12
     assert np.isinf(lag.relaxation)  # the assignment bound counts four-connected moves: not used here
+
+
+def relaxed_walk_value(prob: _Problem, start: int, lam: np.ndarray, memory: bool) -> float:
+    """Brute force over every walk (waits included) of the relaxed subproblem: collect max(0, gamma**t v - lam) at
+    each entry, except (``memory``) on stepping straight back to the cell the walk came from."""
+    g = prob.graph
+    wait = g.nbr.shape[1]
+    best = -np.inf
+    for seq in itertools.product(range(wait + 1), repeat=prob.horizon):
+        c, prev, total = start, -1, 0.0
+        for t, k in enumerate(seq, 1):
+            if k == wait:
+                continue
+            if k >= g.deg[c]:
+                break
+            d = int(g.nbr[c, k])
+            if not (memory and d == prev):
+                total += max(0.0, prob.w[t] * prob.v[d] - lam[d])
+            prev, c = c, d
+        else:
+            best = max(best, total)
+    return best
+
+
+def team_paths(grid: Grid, start, horizon: int, kings: bool = False) -> list[np.ndarray]:
+    """Every path with waits (and diagonal steps when ``kings``)."""
+    steps = [(0, 0)] + list(MOVES) + ([(1, 1), (1, -1), (-1, 1), (-1, -1)] if kings else [])
+    out = []
+    for seq in itertools.product(steps, repeat=horizon):
+        path = [tuple(start)]
+        for dr, dc in seq:
+            cell = (path[-1][0] + dr, path[-1][1] + dc)
+            if not grid.is_navigable(cell):
+                break
+            path.append(cell)
+        if len(path) == horizon + 1:
+            out.append(np.array(path))
+    return out
+
+
+@pytest.mark.parametrize("moves", ["four", "eight"])
+def test_memory_programme_is_exact_and_valid_for_every_multiplier(moves):
+    """The memory programme equals a brute force over the relaxed walks, never exceeds the plain one, and for
+    every multiplier vector tried (zero, random, large, the search's) its L stays above the best team."""
+    rng = np.random.default_rng(5 if moves == "four" else 6)
+    grid = _tiny(3)
+    start, horizon, gamma = (2, 1), 3 if moves == "eight" else 4, 0.9
+    prob = _Problem(grid, [start, start], horizon, gamma, moves, True)
+    s = int(prob.graph.index[start])
+    paths = team_paths(grid, start, 3, kings=moves == "eight")
+    short = _Problem(grid, [start, start], 3, gamma, moves, True)
+    best_team = max(first_visit_curve(grid, [a, b], gamma)[-1] for a, b in itertools.product(paths, repeat=2))
+    searched = lagrangian_bound(grid, [start, start], 3, gamma, moves=moves).multipliers
+    lams = [np.zeros(prob.m), rng.random(prob.m) * 0.3, rng.random(prob.m) * 2.0, np.full(prob.m, 0.05)]
+    for lam in lams:
+        mem, grad = prob.memory(lam)
+        assert mem == pytest.approx(prob.const + lam.sum() + 2 * relaxed_walk_value(prob, s, lam, True))
+        assert prob.hard(lam) == pytest.approx(prob.const + lam.sum() + 2 * relaxed_walk_value(prob, s, lam, False))
+        assert mem <= prob.hard(lam) + 1e-12
+        assert grad.max() <= 1.0 and np.allclose(grad, np.round(grad))  # 1 - 2 x (collections of the walk)
+    for lam in lams[1:] + [searched]:
+        assert short.memory(lam)[0] >= best_team - 1e-12
+
+
+@pytest.mark.timeout(300)
+def test_lagrangian_bound_covers_every_project_team():
+    """The project's own teams (the shipped θ, one shared start) never beat the memory bound; nor the plain LP."""
+    from asv_sampling.core.brains import ONLINE, REFERENCES
+    from asv_sampling.core.policy import load_theta
+    from asv_sampling.core.team import simulate_team
+
+    grid = Grid(mixture_of_gaussians((10, 10), np.random.default_rng(12), n_components=3))
+    horizon, theta = 14, load_theta(None)
+    lag = lagrangian_bound(grid, [(5, 5), (5, 5)], horizon, 0.99, moves="eight")  # heading3 moves diagonally too
+    four = lagrangian_bound(grid, [(5, 5), (5, 5)], horizon, 0.99)
+    assert lag.lagrangian <= lag.plain
+    for method in ONLINE + REFERENCES:
+        run = simulate_team(grid, method, 2, horizon, [(5, 5), (5, 5)], seed=1, policy=theta)
+        reward = run.metrics["discounted_reward"]
+        assert reward <= lag.bound + 1e-12
+        if (np.abs(np.diff(np.asarray(run.paths), axis=1)).sum(axis=2) <= 1).all():  # four-connected steps
+            assert reward <= four.bound + 1e-12
 
 
 def test_lagrangian_and_optimum_refuse_bad_input():

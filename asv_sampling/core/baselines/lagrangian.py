@@ -1,4 +1,4 @@
-"""A Lagrangian upper bound on the discounted team reward: the LP relaxation of the time-expanded first-visit problem.
+"""A Lagrangian upper bound on the discounted team reward: the time-expanded first-visit LP, tightened below it.
 
 The problem (metrics.py): K boats walk from their start cells over the navigable grid for H steps; a cell pays
 ``gamma**t * v(c)`` at the first index t any boat enters it. Exact form on the time-expanded graph: boat i collects
@@ -16,18 +16,31 @@ paths (a finished offline plan waits, a failed boat stays), so the bound covers 
 walk step diagonally as well: a valid bound for the heading-constrained action set (its moves are a subset).
 Start cells pay at t = 0 whatever the team does: they are a constant and drop out of the programme.
 
-Finding a good lam: L is convex and piecewise linear. We minimise smoothed versions ``L_tau`` (the max in the
-programme and in each collection replaced by tau * log-sum-exp, which only *raises* every value, so ``L_tau >= L``)
-with L-BFGS-B over lam >= 0 for a decreasing sequence of tau, the gradient coming from a forward pass of the soft
-policy's occupancies; then L itself (hard max) is evaluated at each tau's minimiser and the smallest value kept.
-The reported bound is ``min(L, relaxation)`` with ``relaxation`` the assignment bound of ``baselines.bound``
-(both valid), times ``1 + 1e-9`` against rounding.
+**The memory programme** (``memory=True``, the default) tightens the subproblem below the LP: a walk collects
+nothing when it steps straight back to the cell it came from (c -> d -> c, with or without waits at d). No real
+boat collects there (it was at c two moves before, so c is already taken), so every feasible team is still a
+feasible choice of walks and every lam still gives a valid bound; at each lam it is <= the plain ``P_i``. The state
+is (cell, the move it came by), so one evaluation costs about the plain one times the moves (an exact DP again).
+On the MoG fields the plain LP's argmax walks get ~40 % of their value from such returns (a fluid share of a boat
+bouncing between two high cells collects them again and again, so a hotspot costs it a fraction of the boat's
+time); longer cycles (4-24 moves, looping within a hotspot) remain after it, and remembering the last 3 moves
+(every 4-cycle) gained < 0.1 % more there at 25 x the cost, so it is not offered.
 
-Why this relaxation, and what it cannot do (docs/EXPERIMENTS.md, "Upper bounds"): the LP lets a boat split into
-fractional walks that each collect a share of every cell they pass, and come back later for another share; so the
-fluid boat never pays for the travel between hotspots, which is what real teams lose most. On held-out 64 x 64
-fields it is a few per cent below the assignment bound, not more; the exact optimum (``baselines.optimum``) shows
-the remaining gap on small instances.
+Finding a good lam: L is convex and piecewise linear. We minimise smoothed versions ``L_tau`` of the plain
+programme (the max in the programme and in each collection replaced by tau * log-sum-exp, which only *raises* every
+value, so ``L_tau >= L``) with L-BFGS-B over lam >= 0 for a decreasing sequence of tau, the gradient coming from a
+forward pass of the soft policy's occupancies; then L itself (hard max) is evaluated at each tau's minimiser and the
+smallest value kept (``plain``). From there, projected subgradient steps on the memory programme's L (Polyak steps
+towards 10 % below the best value, halved after ``subgradient_patience`` steps without progress; the subgradient is
+1 - the argmax walks' collections per cell), keeping the smallest value seen (``lagrangian``). The reported bound is
+``min(lagrangian, relaxation)`` with ``relaxation`` the assignment bound of ``baselines.bound`` (both valid), times
+``1 + 1e-9`` against rounding.
+
+Why this relaxation, and what it cannot do (docs/EXPERIMENTS.md, "Upper bounds"): even with the memory, the
+relaxation lets a boat split into fractional walks that each collect a share of every cell they pass and loop back
+later for another share; so the fluid boat pays little for the travel between hotspots, which is what real teams
+lose most. A walk that collects each cell once (elementary: an orienteering problem per boat) would close most of
+what remains on MoG fields; the exact optimum (``baselines.optimum``) shows the remaining gap on small instances.
 """
 
 from __future__ import annotations
@@ -62,6 +75,7 @@ class TimeGraph:
     index: np.ndarray  # (H, W) -> compact id, -1 off water
     nbr: np.ndarray
     deg: np.ndarray
+    rev: np.ndarray  # rev[k, j]: the slot of k among the successors of nbr[k, j] (the way back)
 
     @staticmethod
     def build(navigable: np.ndarray, moves: str = "four") -> TimeGraph:
@@ -82,7 +96,13 @@ class TimeGraph:
             k = np.flatnonzero(ok)
             nbr[k, deg[k]] = index[r[k], c[k]]
             deg[k] += 1
-        return TimeGraph(cells, index, nbr, deg)
+        rev = np.full_like(nbr, -1)
+        own = np.arange(len(cells))
+        for j in range(len(dirs)):
+            has = nbr[:, j] >= 0
+            back = nbr[np.maximum(nbr[:, j], 0)] == own[:, None]  # the move sets are symmetric: one slot matches
+            rev[has, j] = np.argmax(back[has], axis=1)
+        return TimeGraph(cells, index, nbr, deg, rev)
 
 
 # --- the programmes (numba) --------------------------------------------------------------------------------------
@@ -110,6 +130,75 @@ def _hard_py(nbr, deg, v, lam, w, horizon, waits):
         a, a2 = a2, a
         b, b2 = b2, b
     return a
+
+
+def _memory_py(nbr, deg, rev, v, lam, w, horizon, waits, start, choice):
+    """The programme with a one-move memory: a walk collects nothing when it steps straight back to the cell it
+    came from (c -> d -> c, waits in between or not), which no real boat collects either (it was there).
+
+    State (c, j): at c, having come from ``nbr[c, j]``; the start has no previous cell (``vs``). Values exclude
+    the collection at c itself. Returns V_0(start); ``choice[t, c, j]`` / ``choice[t, start, D]`` = the move
+    taken (its slot, or STAY) for the argmax walk."""
+    m, dmax = nbr.shape
+    val = np.zeros((m, dmax))
+    nxt = np.empty((m, dmax))
+    vs = 0.0
+    for t in range(horizon - 1, -1, -1):
+        wt = w[t + 1]
+        best = vs if (waits or deg[start] == 0) else -1e300
+        arg = STAY
+        for k in range(deg[start]):
+            d = nbr[start, k]
+            r = wt * v[d] - lam[d]
+            x = val[d, rev[start, k]] + (r if r > 0.0 else 0.0)
+            if x > best:
+                best = x
+                arg = k
+        vs = best
+        choice[t, start, dmax] = arg
+        for c in prange(m):
+            b1 = -1e300
+            b2 = -1e300
+            k1 = STAY
+            k2 = STAY
+            for k in range(deg[c]):
+                d = nbr[c, k]
+                r = wt * v[d] - lam[d]
+                x = val[d, rev[c, k]] + (r if r > 0.0 else 0.0)
+                if x > b1:
+                    b2, k2 = b1, k1
+                    b1, k1 = x, k
+                elif x > b2:
+                    b2, k2 = x, k
+            for j in range(deg[c]):
+                best = val[c, j] if waits else -1e300
+                arg = STAY
+                x = val[nbr[c, j], rev[c, j]]  # straight back: nothing collected
+                if x > best:
+                    best = x
+                    arg = j
+                alt, ka = (b2, k2) if k1 == j else (b1, k1)
+                if alt > best:
+                    best = alt
+                    arg = ka
+                nxt[c, j] = best
+                choice[t, c, j] = arg
+        val, nxt = nxt, val
+    return vs
+
+
+def _memory_walk_py(nbr, rev, v, lam, w, horizon, start, choice, weight, counts):
+    """Follow ``choice`` from the start, adding ``weight`` to ``counts`` of each cell the walk collects."""
+    dmax = nbr.shape[1]
+    c, j = start, dmax
+    for t in range(horizon):
+        k = choice[t, c, j]
+        if k == STAY:
+            continue
+        d = nbr[c, k]
+        if k != j and w[t + 1] * v[d] - lam[d] > 0.0:
+            counts[d] += weight
+        c, j = d, rev[c, k]
 
 
 @njit(cache=True)
@@ -201,6 +290,8 @@ def _variants(fn):
 _HARD = _variants(_hard_py)
 _SOFT_BACKWARD = _variants(_soft_backward_py)
 _SOFT_FORWARD = _variants(_soft_forward_py)
+_MEMORY = _variants(_memory_py)
+_memory_walk = njit(cache=True)(_memory_walk_py)
 PARALLEL_MIN = 2_000_000  # (H + 1) x cells from which the threaded kernels are used
 
 
@@ -212,6 +303,7 @@ class LagrangianBound:
     bound: float
     lagrangian: float
     relaxation: float
+    plain: float  # the plain LP's best L (no memory), before the memory programme's subgradient steps
     evaluations: int
     wall_s: float
     history: list[tuple[float, float, float]] = field(default_factory=list)  # (tau, smoothed L, hard L)
@@ -231,11 +323,25 @@ class _Problem:
         self.horizon, self.waits = int(horizon), bool(waits)
         self.m = len(self.v)
         self.par = int((self.horizon + 1) * self.m >= PARALLEL_MIN)
+        self.choice: np.ndarray | None = None  # the memory programme's moves, (H, cells, moves + 1) int8
 
     def hard(self, lam: np.ndarray) -> float:
         g = self.graph
         a = _HARD[self.par](g.nbr, g.deg, self.v, lam, self.w, self.horizon, self.waits)
         return self.const + float(lam.sum()) + sum(k * float(a[s]) for s, k in self.groups.items())
+
+    def memory(self, lam: np.ndarray) -> tuple[float, np.ndarray]:
+        """L(lam) with the one-move memory (<= ``hard``), and a subgradient from the argmax walks."""
+        g = self.graph
+        if self.choice is None:
+            self.choice = np.empty((max(self.horizon, 1), self.m, g.nbr.shape[1] + 1), dtype=np.int8)
+        val = self.const + float(lam.sum())
+        counts = np.zeros(self.m)
+        for s, k in self.groups.items():
+            val += k * float(_MEMORY[self.par](g.nbr, g.deg, g.rev, self.v, lam, self.w, self.horizon, self.waits,
+                                               s, self.choice))
+            _memory_walk(g.nbr, g.rev, self.v, lam, self.w, self.horizon, s, self.choice, float(k), counts)
+        return val, 1.0 - counts
 
     def soft(self, lam: np.ndarray, tau: float, sa: np.ndarray, sb: np.ndarray) -> tuple[float, np.ndarray]:
         g = self.graph
@@ -278,6 +384,33 @@ def _assignment_prices(prob: _Problem, reach: np.ndarray, boats: int) -> np.ndar
     return lam
 
 
+def _subgradient(prob: _Problem, lam: np.ndarray, steps: int, patience: int, deadline: float | None
+                 ) -> tuple[float, np.ndarray, int]:
+    """Projected subgradient steps on the memory programme's L (every iterate a valid bound): Polyak steps towards
+    a target 10 % below the best value found, their length halved after ``patience`` steps without a new best.
+    Returns the best value, its multipliers and the evaluations made."""
+    val, grad = prob.memory(lam)
+    best, best_lam = val, lam.copy()
+    alpha, since, evals = 1.0, 0, 1
+    for _ in range(int(steps)):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        grad[(lam <= 0.0) & (grad > 0.0)] = 0.0  # the projection onto lam >= 0
+        norm2 = float(grad @ grad)
+        if norm2 == 0.0:  # 0 is a subgradient: lam is optimal
+            break
+        lam = np.maximum(lam - alpha * (val - 0.9 * best) / norm2 * grad, 0.0)
+        val, grad = prob.memory(lam)
+        evals += 1
+        if val < best:
+            best, best_lam, since = val, lam.copy(), 0
+        else:
+            since += 1
+            if since >= patience:
+                alpha, since = alpha / 2.0, 0
+    return best, best_lam, evals
+
+
 def lagrangian_bound(
     grid: Grid,
     starts: Sequence[Cell],
@@ -288,13 +421,19 @@ def lagrangian_bound(
     waits: bool = True,
     taus: Sequence[float] = DEFAULT_TAUS,
     evaluations_per_tau: int = 60,
+    memory: bool = True,
+    subgradient_steps: int = 600,
+    subgradient_patience: int = 10,
     time_limit: float | None = None,
 ) -> LagrangianBound:
-    """The Lagrangian (LP) upper bound on any team's discounted reward from ``starts`` over ``horizon`` steps.
+    """The Lagrangian upper bound on any team's discounted reward from ``starts`` over ``horizon`` steps.
 
     ``taus``: smoothing temperatures relative to the largest value (module docstring), each given at most
-    ``evaluations_per_tau`` smoothed evaluations; ``time_limit`` (s) stops the search early (the bound stays valid:
-    it is the best hard L seen). Memory: two (H + 1) x cells float64 tables for the smoothed programme.
+    ``evaluations_per_tau`` smoothed evaluations of the plain programme; then, with ``memory``, up to
+    ``subgradient_steps`` evaluations of the memory programme; ``memory=False`` gives the plain LP bound.
+    ``time_limit`` (s) stops either phase early (the bound stays valid: it is the best L seen). Memory: two
+    (H + 1) x cells float64 tables for the smoothed programme, an (H, cells, moves + 1) int8 table of the memory
+    programme's moves.
     """
     t0 = time.perf_counter()
     cells = validate_starts(grid, starts, horizon, "lagrangian_bound")
@@ -325,7 +464,12 @@ def lagrangian_bound(
             history.append((float(tau_rel), float(res.fun), hard))
             if hard < best_val:
                 best_val, best_lam = hard, lam.copy()
+    plain = best_val
+    if memory and vmax > 0.0 and horizon > 0:
+        deadline = None if time_limit is None else t0 + time_limit
+        best_val, best_lam, n = _subgradient(prob, best_lam, subgradient_steps, subgradient_patience, deadline)
+        evals += n
     lag = best_val * (1.0 + SAFETY)
     return LagrangianBound(bound=min(lag, relaxation * (1.0 + SAFETY)), lagrangian=lag, relaxation=relaxation,
-                           evaluations=evals, wall_s=time.perf_counter() - t0, history=history,
-                           multipliers=best_lam)
+                           plain=plain * (1.0 + SAFETY), evaluations=evals, wall_s=time.perf_counter() - t0,
+                           history=history, multipliers=best_lam)

@@ -387,10 +387,10 @@ def _assignment_prices(prob: _Problem, reach: np.ndarray, boats: int) -> np.ndar
 def _subgradient(prob: _Problem, lam: np.ndarray, steps: int, patience: int, deadline: float | None
                  ) -> tuple[float, np.ndarray, int]:
     """Projected subgradient steps on the memory programme's L (every iterate a valid bound): Polyak steps towards
-    a target 10 % below the best value found, their length halved after ``patience`` steps without a new best.
-    Returns the best value, its multipliers and the evaluations made."""
+    a target 10 % below the best value found; after ``patience`` steps without a new best, back to the best point
+    with half the step. Returns the best value, its multipliers and the evaluations made."""
     val, grad = prob.memory(lam)
-    best, best_lam = val, lam.copy()
+    best, best_lam, best_grad = val, lam.copy(), grad.copy()
     alpha, since, evals = 1.0, 0, 1
     for _ in range(int(steps)):
         if deadline is not None and time.perf_counter() > deadline:
@@ -403,11 +403,12 @@ def _subgradient(prob: _Problem, lam: np.ndarray, steps: int, patience: int, dea
         val, grad = prob.memory(lam)
         evals += 1
         if val < best:
-            best, best_lam, since = val, lam.copy(), 0
+            best, best_lam, best_grad, since = val, lam.copy(), grad.copy(), 0
         else:
             since += 1
             if since >= patience:
                 alpha, since = alpha / 2.0, 0
+                lam, val, grad = best_lam.copy(), best, best_grad.copy()
     return best, best_lam, evals
 
 
@@ -423,7 +424,7 @@ def lagrangian_bound(
     evaluations_per_tau: int = 60,
     memory: bool = True,
     subgradient_steps: int = 600,
-    subgradient_patience: int = 10,
+    subgradient_patience: int = 20,
     time_limit: float | None = None,
 ) -> LagrangianBound:
     """The Lagrangian upper bound on any team's discounted reward from ``starts`` over ``horizon`` steps.

@@ -13,8 +13,8 @@ depend on which boat takes a cell, so any decomposition of the flow into K walks
 - maximise ``sum gamma**t v(c) z[c, t]`` plus the start cells' values (collected at t = 0 by any team).
 
 That is exactly the reward of ``metrics.evaluate_paths`` for the decomposed walks (lower index first changes who
-collects, not the total). The LP relaxation of this model is the Lagrangian bound of ``baselines.lagrangian``
-(the same coupling), so it is weak and the branch and bound works hard: use it on tiny grids and short horizons
+collects, not the total). The LP relaxation of this model is the plain Lagrangian bound of
+``baselines.lagrangian`` (the same coupling; its memory programme is tighter), so it is weak and the branch and bound works hard: use it on tiny grids and short horizons
 only. ``time_limit`` stops HiGHS early; then the result is the best team found, HiGHS's dual bound, and the gap.
 """
 

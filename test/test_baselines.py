@@ -149,13 +149,14 @@ def test_bound_equals_brute_force_optimum_for_one_boat():
         assert bound <= best * 1.5  # a relaxation, yet not a vacuous one
 
 
-def all_paths(grid: Grid, start, horizon: int) -> list[np.ndarray]:
+def all_paths(grid: Grid, start, horizon: int, waits: bool = False, kings: bool = False) -> list[np.ndarray]:
+    """Every path of four-connected moves (with waits, and diagonal moves when ``kings``)."""
+    steps = ([(0, 0)] if waits else []) + list(MOVES) + ([(1, 1), (1, -1), (-1, 1), (-1, -1)] if kings else [])
     out = []
-    for moves in itertools.product(range(4), repeat=horizon):
-        cell = tuple(start)
-        path = [cell]
-        for m in moves:
-            cell = (cell[0] + MOVES[m][0], cell[1] + MOVES[m][1])
+    for seq in itertools.product(steps, repeat=horizon):
+        path = [tuple(start)]
+        for dr, dc in seq:
+            cell = (path[-1][0] + dr, path[-1][1] + dc)
             if not grid.is_navigable(cell):
                 break
             path.append(cell)
@@ -369,22 +370,6 @@ def relaxed_walk_value(prob: _Problem, start: int, lam: np.ndarray, memory: bool
     return best
 
 
-def team_paths(grid: Grid, start, horizon: int, kings: bool = False) -> list[np.ndarray]:
-    """Every path with waits (and diagonal steps when ``kings``)."""
-    steps = [(0, 0)] + list(MOVES) + ([(1, 1), (1, -1), (-1, 1), (-1, -1)] if kings else [])
-    out = []
-    for seq in itertools.product(steps, repeat=horizon):
-        path = [tuple(start)]
-        for dr, dc in seq:
-            cell = (path[-1][0] + dr, path[-1][1] + dc)
-            if not grid.is_navigable(cell):
-                break
-            path.append(cell)
-        if len(path) == horizon + 1:
-            out.append(np.array(path))
-    return out
-
-
 @pytest.mark.parametrize("moves", ["four", "eight"])
 def test_memory_programme_is_exact_and_valid_for_every_multiplier(moves):
     """The memory programme equals a brute force over the relaxed walks, never exceeds the plain one, and for
@@ -394,7 +379,7 @@ def test_memory_programme_is_exact_and_valid_for_every_multiplier(moves):
     start, horizon, gamma = (2, 1), 3 if moves == "eight" else 4, 0.9
     prob = _Problem(grid, [start, start], horizon, gamma, moves, True)
     s = int(prob.graph.index[start])
-    paths = team_paths(grid, start, 3, kings=moves == "eight")
+    paths = all_paths(grid, start, 3, waits=True, kings=moves == "eight")
     short = _Problem(grid, [start, start], 3, gamma, moves, True)
     best_team = max(first_visit_curve(grid, [a, b], gamma)[-1] for a, b in itertools.product(paths, repeat=2))
     searched = lagrangian_bound(grid, [start, start], 3, gamma, moves=moves).multipliers

@@ -142,20 +142,11 @@ def _memory_py(nbr, deg, rev, v, lam, w, horizon, waits, start, choice):
     m, dmax = nbr.shape
     val = np.zeros((m, dmax))
     nxt = np.empty((m, dmax))
+    top = np.empty(m)  # a cell's best move that collects, for the start's no-previous state
+    top_move = np.empty(m, dtype=np.int64)
     vs = 0.0
     for t in range(horizon - 1, -1, -1):
         wt = w[t + 1]
-        best = vs if (waits or deg[start] == 0) else -1e300
-        arg = STAY
-        for k in range(deg[start]):
-            d = nbr[start, k]
-            r = wt * v[d] - lam[d]
-            x = val[d, rev[start, k]] + (r if r > 0.0 else 0.0)
-            if x > best:
-                best = x
-                arg = k
-        vs = best
-        choice[t, start, dmax] = arg
         for c in prange(m):
             b1 = -1e300
             b2 = -1e300
@@ -170,6 +161,7 @@ def _memory_py(nbr, deg, rev, v, lam, w, horizon, waits, start, choice):
                     b1, k1 = x, k
                 elif x > b2:
                     b2, k2 = x, k
+            top[c], top_move[c] = b1, k1
             for j in range(deg[c]):
                 best = val[c, j] if waits else -1e300
                 arg = STAY
@@ -183,6 +175,8 @@ def _memory_py(nbr, deg, rev, v, lam, w, horizon, waits, start, choice):
                     arg = ka
                 nxt[c, j] = best
                 choice[t, c, j] = arg
+        stay = vs if (waits or deg[start] == 0) else -1e300
+        vs, choice[t, start, dmax] = (top[start], top_move[start]) if top[start] > stay else (stay, STAY)
         val, nxt = nxt, val
     return vs
 

@@ -21,18 +21,18 @@ nothing when it steps straight back to the cell it came from (c -> d -> c, with 
 boat collects there (it was at c two moves before, so c is already taken), so every feasible team is still a
 feasible choice of walks and every lam still gives a valid bound; at each lam it is <= the plain ``P_i``. The state
 is (cell, the move it came by), so one evaluation costs about the plain one times the moves (an exact DP again).
-On the MoG fields the plain LP's argmax walks get ~40 % of their value from such returns (a fluid share of a boat
-bouncing between two high cells collects them again and again, so a hotspot costs it a fraction of the boat's
-time); longer cycles (4-24 moves, looping within a hotspot) remain after it, and remembering the last 3 moves
-(every 4-cycle) gained < 0.1 % more there at 25 x the cost, so it is not offered.
+On 64 x 64 MoG fields the plain LP's argmax walks get 41-78 % of their value from such returns (a fluid share of
+a boat bouncing between two high cells collects them again and again, so a hotspot costs it a fraction of the
+boat's time); longer cycles (4-24 moves, looping within a hotspot) remain after it, and remembering the last 3 or 5
+moves (every 4- or 6-cycle) gained < 0.1 % more there at 25 x / 600 x the cost, so it is not offered.
 
 Finding a good lam: L is convex and piecewise linear. We minimise smoothed versions ``L_tau`` of the plain
 programme (the max in the programme and in each collection replaced by tau * log-sum-exp, which only *raises* every
 value, so ``L_tau >= L``) with L-BFGS-B over lam >= 0 for a decreasing sequence of tau, the gradient coming from a
 forward pass of the soft policy's occupancies; then L itself (hard max) is evaluated at each tau's minimiser and the
 smallest value kept (``plain``). From there, projected subgradient steps on the memory programme's L (Polyak steps
-towards 10 % below the best value, halved after ``subgradient_patience`` steps without progress; the subgradient is
-1 - the argmax walks' collections per cell), keeping the smallest value seen (``lagrangian``). The reported bound is
+towards 10 % below the best value; after ``subgradient_patience`` steps without progress, back to the best point
+with half the step; the subgradient is 1 - the argmax walks' collections per cell), keeping the smallest value seen (``lagrangian``). The reported bound is
 ``min(lagrangian, relaxation)`` with ``relaxation`` the assignment bound of ``baselines.bound`` (both valid), times
 ``1 + 1e-9`` against rounding.
 

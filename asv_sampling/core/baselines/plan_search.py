@@ -240,7 +240,8 @@ class _Search:
     def _solve(self, paths: np.ndarray, boat: int, t1: int, steps: int, t2: int, end: int | None,
                forbid: np.ndarray | None = None) -> list[np.ndarray]:
         """Candidate walks for boat's indices t1..t1 + steps (ending at ``end``, or anywhere when None), the rest
-        judged without boat's indices in (t1, t2); each repair round prices the cells the last walk entered twice."""
+        judged without boat's indices in (t1, t2); each repair round charges re-entries of the cells the last walk
+        entered twice, and ``forbid`` bars cells (the exchange)."""
         _rest_entries(paths, boat, t1, t2, self.e)
         src = int(paths[boat, t1])
         if end is not None and np.abs(self.g.cells[src] - self.g.cells[end]).sum() > steps:
@@ -466,7 +467,9 @@ def search_team(
     from the same starts and horizon) with ``iterations`` neighbourhoods in all (module docstring).
 
     The result is never below the best seed team, keeps the seeds' starts and horizon, moves by ``moves``
-    (``"four"``, or ``"eight"``) with waits where ``waits``, and its ``reward`` is ``evaluate_paths``'.
+    (``"four"``, or ``"eight"``) with waits where ``waits``, and its ``reward`` is ``evaluate_paths``'. Memory: per
+    seed team two (62 x cells x 5) tables of the window programme, 20 MiB at 64 x 64. At 64 x 64, H = 400, 2 boats
+    one window costs about 5 ms of CPU (bench_bound.py: 40 000 in 155-251 s).
     """
     t0, c0 = time.perf_counter(), time.process_time()
     gamma = check_gamma(gamma, "search_team")

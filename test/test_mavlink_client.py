@@ -222,7 +222,7 @@ def test_signing(server, tmp_path) -> None:
     wrong.write_text("a" * 64)
     bad = MavlinkClient(srv.connection_string, signing_key_file=str(wrong))
     try:
-        with pytest.raises(ConnectionFailed, match="signature"):
+        with pytest.raises(ConnectionFailed, match="refused for another key's signature"):
             bad.connect(1.5)
     finally:
         bad.close(hold=False)

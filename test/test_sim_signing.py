@@ -148,10 +148,10 @@ def test_a_refused_link_says_which_signature_fault_it_is(tmp_path, vehicle_key) 
         assert not st.link_up and st.signature_refused == st.bad_signatures + st.unsigned_refused > 0
         if vehicle_key is None:
             assert st.unsigned_refused > 0 and st.bad_signatures == 0
-            assert "unsigned messages refused: the vehicle does not sign" in str(err.value)
+            assert "refused for no signature: the vehicle does not sign" in str(err.value)
         else:
             assert st.bad_signatures > 0 and st.unsigned_refused == 0
-            assert "signed with another key refused" in str(err.value)
+            assert "refused for another key's signature: wrong signing key" in str(err.value)
     finally:
         client.close(hold=False)
         srv.stop()

@@ -169,10 +169,10 @@ class MavlinkClient:
             st = self._vehicle.state
             hint = ""
             if st.bad_signatures:
-                hint = (f" ({st.bad_signatures} messages signed with another key refused: wrong signing key "
+                hint = (f" ({st.bad_signatures} messages refused for another key's signature: wrong signing key "
                         "file, or the vehicle holds another key?)")
             elif st.unsigned_refused:
-                hint = (f" ({st.unsigned_refused} unsigned messages refused: the vehicle does not sign; install "
+                hint = (f" ({st.unsigned_refused} messages refused for no signature: the vehicle does not sign; install "
                         "the key on it (fleet_keys install-signing) or connect without a signing key)")
             elif self._key is None and st.junk_bytes:
                 hint = f" ({st.junk_bytes} bytes of non-MAVLink data seen)"

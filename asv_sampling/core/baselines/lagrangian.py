@@ -76,6 +76,7 @@ class TimeGraph:
     nbr: np.ndarray
     deg: np.ndarray
     rev: np.ndarray  # rev[k, j]: the slot of k among the successors of nbr[k, j] (the way back)
+    direction: np.ndarray  # direction[k, j]: the index in MOVES[moves] of the move k -> nbr[k, j]
 
     @staticmethod
     def build(navigable: np.ndarray, moves: str = "four") -> TimeGraph:
@@ -88,13 +89,15 @@ class TimeGraph:
         index[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
         dirs = MOVES[moves]
         nbr = np.full((len(cells), len(dirs)), -1, dtype=np.int64)
+        direction = np.full_like(nbr, -1)
         deg = np.zeros(len(cells), dtype=np.int64)
-        for dr, dc in dirs:
+        for d, (dr, dc) in enumerate(dirs):
             r, c = cells[:, 0] + dr, cells[:, 1] + dc
             ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
             ok[ok] = nav[r[ok], c[ok]]
             k = np.flatnonzero(ok)
             nbr[k, deg[k]] = index[r[k], c[k]]
+            direction[k, deg[k]] = d
             deg[k] += 1
         rev = np.full_like(nbr, -1)
         own = np.arange(len(cells))
@@ -102,7 +105,7 @@ class TimeGraph:
             has = nbr[:, j] >= 0
             back = nbr[np.maximum(nbr[:, j], 0)] == own[:, None]  # the move sets are symmetric: one slot matches
             rev[has, j] = np.argmax(back[has], axis=1)
-        return TimeGraph(cells, index, nbr, deg, rev)
+        return TimeGraph(cells, index, nbr, deg, rev, direction)
 
 
 # --- the programmes (numba) --------------------------------------------------------------------------------------

@@ -199,16 +199,11 @@ def _backtrack(ids: np.ndarray, back: np.ndarray, end: int, steps: int, out: np.
 
 # --- the search --------------------------------------------------------------------------------------------------
 def _directions(graph: TimeGraph) -> tuple[np.ndarray, np.ndarray]:
-    """Per neighbour slot the direction index of the move c -> nbr[c, k] (an index of the move set), and each
+    """Per neighbour slot the direction index of the move c -> nbr[c, k] (``TimeGraph.direction``), and each
     direction's opposite."""
     dirs = [tuple(x) for x in MOVES["four" if graph.nbr.shape[1] == 4 else "eight"]]
-    ndir = np.full(graph.nbr.shape, -1, dtype=np.int64)
-    for c in range(len(graph.deg)):
-        for k in range(graph.deg[c]):
-            d = graph.cells[graph.nbr[c, k]] - graph.cells[c]
-            ndir[c, k] = dirs.index((int(d[0]), int(d[1])))
     opposite = np.array([dirs.index((-dr, -dc)) for dr, dc in dirs], dtype=np.int64)
-    return ndir, opposite
+    return graph.direction, opposite
 
 
 class _Search:

@@ -1,6 +1,6 @@
 """Upper bounds and the exact optimum (issue 20): how tight, how long, how much memory.
 
-Three parts, each printing figures and ratios:
+Four parts, each printing figures and ratios:
 
 - ``tight``: held-out fields of ``benchmarks/eval_coordination.py`` (``mog`` mixtures of Gaussians, ``bathy`` the
   reef survey with land; HELD_OUT_SEED), every boat from one shared start (the cell nearest the centre), H = 400:
@@ -11,11 +11,16 @@ Three parts, each printing figures and ratios:
 - ``scale``: the Lagrangian bound's wall time, process CPU and peak memory (tracemalloc: the numpy tables) at
   64², 128² with 2 and 3 boats;
 - ``exact``: the MILP (``baselines.optimum``, HiGHS) on small mixtures of Gaussians: its status, value, gap, wall
-  time and peak memory, against both bounds (which must be >= it) and the searched team (searched / optimum).
+  time and peak memory, against both bounds (which must be >= it) and the searched team (searched / optimum);
+- ``gap``: where the MoG bound / searched gap sits, per field: one boat against ``--boats`` (one boat has no
+  coupling: its whole gap is the walk collecting a cell again), the share of the relaxed walks' value collected
+  again and on how many cells (``lagrangian.relaxed_walks``), the search from other seed teams (each boat first
+  straight to a different peak, then ``lookahead``: does the search land elsewhere?) and one boat on the field
+  coarsened 2x and 4x (block means, H / b, gamma**b).
 
     .venv/bin/python benchmarks/bench_bound.py [--parts tight,scale,exact] [--fields 5,6] [--boats 2]
         [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 120] [--exact-sizes 4] [--exact-seeds 2]
-        [--search-iterations 40000] [--search-temperature 0] [--json FILE]
+        [--search-iterations 40000] [--search-temperature 0] [--gap-iterations 20000] [--json FILE]
 """
 
 from __future__ import annotations
@@ -28,16 +33,18 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from eval_coordination import HELD_OUT_SEED, bathy_field, mog_field, theta  # noqa: E402
 
 from asv_sampling.core.baselines.bound import upper_bound  # noqa: E402
-from asv_sampling.core.baselines.lagrangian import lagrangian_bound  # noqa: E402
+from asv_sampling.core.baselines.lagrangian import lagrangian_bound, relaxed_walks  # noqa: E402
 from asv_sampling.core.baselines.optimum import exact_optimum, model_size  # noqa: E402
 from asv_sampling.core.baselines.plan_search import SearchedTeam, search_team  # noqa: E402
 from asv_sampling.core.fields import mixture_of_gaussians  # noqa: E402
 from asv_sampling.core.grid import Grid  # noqa: E402
+from asv_sampling.core.metrics import evaluate_paths  # noqa: E402
 from asv_sampling.core.team import TeamResult, resolve_starts, simulate_team  # noqa: E402
 
 HORIZON = 400
@@ -162,6 +169,88 @@ def exact(args, record: dict) -> None:
                                                        teams=teams, searched=found.reward))
 
 
+def peak_first_team(grid: Grid, start: tuple[int, int], peaks: list[tuple[int, int]], horizon: int) -> list:
+    """A seed team unlike the online ones: boat i goes straight (rows, then columns) to ``peaks[i]``, then plans
+    alone with ``lookahead`` on the field less what its leg entered (open water: the ``mog`` fields have no land)."""
+    paths = []
+    for peak in peaks:
+        leg = [start]
+        r, c = start
+        while r != peak[0]:
+            r += 1 if peak[0] > r else -1
+            leg.append((r, c))
+        while c != peak[1]:
+            c += 1 if peak[1] > c else -1
+            leg.append((r, c))
+        scores = grid.scores.copy()
+        scores[tuple(np.array(leg).T)] = 0.0
+        rest = simulate_team(Grid(scores), "lookahead", 1, horizon - len(leg) + 1, [peak], seed=0, policy=theta())
+        paths.append(np.vstack([np.array(leg[:-1]), rest.paths[0]]))
+    return paths
+
+
+def gap(args, record: dict) -> None:
+    print(f"\n== gap: where the bound / searched gap sits, MoG fields, one shared start, H={HORIZON} ==", flush=True)
+    for f in (int(x) for x in args.fields.split(",")):
+        grid = mog_field(f)
+        row: dict = dict(field=f)
+        for k in sorted({1, args.boats}):
+            starts = resolve_starts(grid, "same", k)
+            runs = team_runs(grid, k, HORIZON)
+            found = search_team(grid, [runs[m].paths for m in SEARCH_SEEDS], iterations=args.gap_iterations, seed=0)
+            lag = lagrangian_bound(grid, starts, HORIZON)
+            walks = relaxed_walks(grid, starts, HORIZON, lag.multipliers)
+            value = sum(w.boats * w.value for w in walks)
+            again = sum(w.boats * w.again for w in walks)
+            per_cell: dict = {}
+            for w in walks:
+                first: dict = {}
+                for t, c in enumerate(w.path):
+                    first.setdefault((int(c[0]), int(c[1])), t)
+                for t, cell, gain in w.collections:
+                    if first[cell] < t:
+                        per_cell[cell] = per_cell.get(cell, 0.0) + w.boats * gain
+            shares = np.cumsum(sorted(per_cell.values(), reverse=True)) / max(again, 1e-300)
+            cells80 = int(np.searchsorted(shares, 0.8) + 1) if per_cell else 0
+            print(f"field {f}, {k} boat(s): searched {found.reward:.2f} ({args.gap_iterations} windows), bound "
+                  f"{lag.bound:.2f}, bound / searched {lag.bound / found.reward:.3f}; relaxed walks: {again / value:.0%} "
+                  f"of their value collected again, on {len(per_cell)} cells (80 % on {cells80})", flush=True)
+            row[f"boats{k}"] = dict(searched=found.reward, bound=lag.bound, again_share=again / value,
+                                    again_cells=len(per_cell), cells80=cells80)
+        start = resolve_starts(grid, "same", 1)[0]
+        peaks = hotspot_peaks(grid.scores)[:4]
+        seeds = sorted(([p, q] for i, p in enumerate(peaks) for q in peaks[i + 1:]),
+                       key=lambda pq: -first_reward(grid, peak_first_team(grid, start, pq, HORIZON)))[:3]
+        other = []
+        for pq in seeds:
+            team = search_team(grid, [peak_first_team(grid, start, pq, HORIZON)], iterations=args.gap_iterations, seed=0)
+            other.append(team.reward)
+            print(f"  searched from peaks {pq} first: {team.reward:.2f}", flush=True)
+        row["peak_seeds"] = other
+        for b in (2, 4):
+            n = grid.scores.shape[0] // b
+            coarse = Grid(grid.scores[: n * b, : n * b].reshape(n, b, n, b).mean(axis=(1, 3)))
+            h, gam = HORIZON // b, 0.99 ** b
+            cs = resolve_starts(coarse, "same", 1)
+            teams = [simulate_team(coarse, m, 1, h, "same", seed=0, policy=theta(), gamma=gam).paths
+                     for m in SEARCH_SEEDS]
+            found = search_team(coarse, teams, gam, iterations=args.gap_iterations, seed=0)
+            bound = lagrangian_bound(coarse, cs, h, gam).bound
+            print(f"  coarsened {b}x ({n}x{n}, H {h}), one boat: bound / searched {bound / found.reward:.3f}", flush=True)
+            row[f"coarse{b}"] = bound / found.reward
+        record.setdefault("gap", []).append(row)
+
+
+def hotspot_peaks(scores: np.ndarray) -> list[tuple[int, int]]:
+    """Cells that are the largest within 3 cells and above 5 % of the top value, highest first."""
+    top = (scores == ndimage.maximum_filter(scores, size=7)) & (scores > 0.05 * scores.max())
+    return sorted((tuple(int(x) for x in rc) for rc in np.argwhere(top)), key=lambda rc: -scores[rc])
+
+
+def first_reward(grid: Grid, paths: list) -> float:
+    return float(evaluate_paths(grid, paths)["discounted_reward"])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default="tight,scale,exact")
@@ -177,11 +266,12 @@ def main() -> int:
                     help="neighbourhoods of the offline team search (baselines.plan_search) per instance")
     ap.add_argument("--search-temperature", type=float, default=SEARCH_TEMPERATURE,
                     help="its starting annealing temperature, relative to the seed team's reward")
+    ap.add_argument("--gap-iterations", type=int, default=20_000, help="windows of each search of the gap part")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     record: dict = {}
     for part in args.parts.split(","):
-        {"tight": tight, "scale": scale, "exact": exact}[part](args, record)
+        {"tight": tight, "scale": scale, "exact": exact, "gap": gap}[part](args, record)
     if args.json:
         Path(args.json).write_text(json.dumps(record, indent=1))
     return 0

@@ -11,7 +11,7 @@ import pytest
 from asv_sampling.core.baselines import BaselineError
 from asv_sampling.core.baselines.bound import bound_curve, bound_curves, upper_bound
 from asv_sampling.core.baselines.darp import plan_darp
-from asv_sampling.core.baselines.lagrangian import _Problem, lagrangian_bound
+from asv_sampling.core.baselines.lagrangian import _Problem, lagrangian_bound, relaxed_walks
 from asv_sampling.core.baselines.lawnmower import lawnmower_strips, plan_lawnmower
 from asv_sampling.core.baselines.optimum import exact_optimum
 from asv_sampling.core.baselines.smoothing import segment_clear, smooth_path
@@ -412,6 +412,29 @@ def test_lagrangian_bound_covers_every_project_team():
         assert reward <= lag.bound + 1e-12
         if (np.abs(np.diff(np.asarray(run.paths), axis=1)).sum(axis=2) <= 1).all():  # four-connected steps
             assert reward <= four.bound + 1e-12
+
+
+def test_relaxed_walks_are_the_programme_s_argmax_and_show_what_it_collects_again():
+    """The walks behind the bound: their parts add up to L, they are real walks, and ``again`` is exactly what
+    they collect at cells they had already entered (the slack no team can have)."""
+    grid = Grid(np.random.default_rng(3).random((7, 8)))
+    starts, horizon, gamma = [(3, 3), (3, 3), (0, 0)], 12, 0.9
+    lag = lagrangian_bound(grid, starts, horizon, gamma)
+    walks = relaxed_walks(grid, starts, horizon, lag.multipliers, gamma)
+    assert [(w.start, w.boats) for w in walks] == [((3, 3), 2), ((0, 0), 1)]
+    const = grid.scores[3, 3] + grid.scores[0, 0]
+    assert const + lag.multipliers.sum() + sum(w.boats * w.value for w in walks) == pytest.approx(
+        lag.lagrangian, rel=1e-8)
+    for w in walks:
+        assert_valid_paths(grid, [w.path], [w.start], horizon)
+        again = 0.0
+        for t, cell, gain in w.collections:
+            assert tuple(w.path[t]) == cell and gain > 0.0
+            again += gain if cell in {tuple(c) for c in w.path[:t]} else 0.0
+        assert w.again == pytest.approx(again)
+    assert walks[0].again > 0.0  # this instance's relaxation loops: the bound pays for a cell twice
+    with pytest.raises(BaselineError, match="multipliers must be 56"):
+        relaxed_walks(grid, starts, horizon, lag.multipliers[:-1], gamma)
 
 
 def test_lagrangian_and_optimum_refuse_bad_input():

@@ -409,6 +409,60 @@ def _subgradient(prob: _Problem, lam: np.ndarray, steps: int, patience: int, dea
     return best, best_lam, evals
 
 
+@dataclass(frozen=True)
+class RelaxedWalk:
+    """One argmax walk of the memory programme at given multipliers: what the relaxation lets a boat do.
+
+    ``path``: (H + 1, 2) cells from the start; ``collections``: (t, (row, col), reduced gain) at each entry the
+    programme pays for (``gamma**t v - lam`` > 0, not straight back); ``value`` their sum (the boat's part of L);
+    ``again``: the part paid at cells this walk had already entered: what a real boat cannot collect, i.e. the
+    relaxation's slack that the one-move memory does not remove (loops of 4 moves and more)."""
+
+    start: Cell
+    boats: int  # boats sharing this start (each takes this walk in the relaxation)
+    path: np.ndarray
+    collections: list[tuple[int, Cell, float]]
+    value: float
+    again: float
+
+
+def relaxed_walks(grid: Grid, starts: Sequence[Cell], horizon: int, multipliers: np.ndarray, gamma: float = 0.99,
+                  *, moves: str = "four", waits: bool = True) -> list[RelaxedWalk]:
+    """The memory programme's argmax walk per distinct start at ``multipliers`` (``LagrangianBound.multipliers``:
+    per navigable cell in row-major order). Why: the bound is only as tight as these walks are real; where they
+    collect a cell again the bound pays for something no team can do (docs/EXPERIMENTS.md, "Upper bounds")."""
+    cells = validate_starts(grid, starts, horizon, "relaxed_walks")
+    gamma = check_gamma(gamma, "relaxed_walks")
+    prob = _Problem(grid, cells, int(horizon), float(gamma), moves, waits)
+    lam = np.asarray(multipliers, dtype=np.float64)
+    if lam.shape != (prob.m,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+        raise BaselineError(f"relaxed_walks: multipliers must be {prob.m} finite values >= 0 (one per navigable "
+                            f"cell), got shape {lam.shape}")
+    g = prob.graph
+    lam = np.ascontiguousarray(lam)
+    dmax = g.nbr.shape[1]
+    prob.choice = np.empty((max(prob.horizon, 1), prob.m, dmax + 1), dtype=np.int8)
+    out = []
+    for s, k in prob.groups.items():
+        _MEMORY[prob.par](g.nbr, g.deg, g.rev, prob.v, lam, prob.w, prob.horizon, prob.waits, s, prob.choice)
+        c, j = s, dmax
+        path, got, seen, again = [g.cells[s]], [], {s}, 0.0
+        for t in range(prob.horizon):
+            move = prob.choice[t, c, j]
+            if move != STAY:
+                d = int(g.nbr[c, move])
+                r = prob.w[t + 1] * prob.v[d] - lam[d]
+                if move != j and r > 0.0:
+                    got.append((t + 1, (int(g.cells[d, 0]), int(g.cells[d, 1])), float(r)))
+                    again += float(r) if d in seen else 0.0
+                seen.add(d)
+                c, j = d, int(g.rev[c, move])
+            path.append(g.cells[c])
+        out.append(RelaxedWalk((int(g.cells[s, 0]), int(g.cells[s, 1])), int(k), np.array(path),
+                               got, float(sum(x[2] for x in got)), again))
+    return out
+
+
 def lagrangian_bound(
     grid: Grid,
     starts: Sequence[Cell],

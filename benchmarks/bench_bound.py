@@ -13,12 +13,12 @@ Four parts, each printing figures and ratios:
 - ``exact``: the MILP (``baselines.optimum``, HiGHS) on small mixtures of Gaussians: its status, value, gap, wall
   time and peak memory, against both bounds (which must be >= it) and the searched team (searched / optimum);
 - ``gap``: where the MoG bound / searched gap sits, per field: one boat against ``--boats`` (one boat has no
-  coupling: its whole gap is the walk collecting a cell again), the share of the relaxed walks' value collected
+  coupling: all the bound's slack there is the walk collecting a cell again), the share of the relaxed walks' value collected
   again and on how many cells (``lagrangian.relaxed_walks``), the search from other seed teams (each boat first
   straight to a different peak, then ``lookahead``: does the search land elsewhere?) and one boat on the field
   coarsened 2x and 4x (block means, H / b, gamma**b).
 
-    .venv/bin/python benchmarks/bench_bound.py [--parts tight,scale,exact] [--fields 5,6] [--boats 2]
+    .venv/bin/python benchmarks/bench_bound.py [--parts tight,scale,exact,gap] [--fields 5,6] [--boats 2]
         [--families mog,bathy] [--sizes 64,128] [--scale-boats 2,3] [--exact-limit 120] [--exact-sizes 4] [--exact-seeds 2]
         [--search-iterations 40000] [--search-temperature 0] [--gap-iterations 20000] [--json FILE]
 """

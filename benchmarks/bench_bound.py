@@ -204,11 +204,8 @@ def gap(args, record: dict) -> None:
             again = sum(w.boats * w.again for w in walks)
             per_cell: dict = {}
             for w in walks:
-                first: dict = {}
-                for t, c in enumerate(w.path):
-                    first.setdefault((int(c[0]), int(c[1])), t)
-                for t, cell, gain in w.collections:
-                    if first[cell] < t:
+                for _, cell, gain, again_here in w.collections:
+                    if again_here:
                         per_cell[cell] = per_cell.get(cell, 0.0) + w.boats * gain
             shares = np.cumsum(sorted(per_cell.values(), reverse=True)) / max(again, 1e-300)
             cells80 = int(np.searchsorted(shares, 0.8) + 1) if per_cell else 0

@@ -428,9 +428,10 @@ def test_relaxed_walks_are_the_programme_s_argmax_and_show_what_it_collects_agai
     for w in walks:
         assert_valid_paths(grid, [w.path], [w.start], horizon)
         again = 0.0
-        for t, cell, gain in w.collections:
+        for t, cell, gain, again_here in w.collections:
             assert tuple(w.path[t]) == cell and gain > 0.0
-            again += gain if cell in {tuple(c) for c in w.path[:t]} else 0.0
+            assert again_here == (cell in {tuple(c) for c in w.path[:t]})
+            again += gain if again_here else 0.0
         assert w.again == pytest.approx(again)
     assert walks[0].again > 0.0  # this instance's relaxation loops: the bound pays for a cell twice
     with pytest.raises(BaselineError, match="multipliers must be 56"):

@@ -413,15 +413,16 @@ def _subgradient(prob: _Problem, lam: np.ndarray, steps: int, patience: int, dea
 class RelaxedWalk:
     """One argmax walk of the memory programme at given multipliers: what the relaxation lets a boat do.
 
-    ``path``: (H + 1, 2) cells from the start; ``collections``: (t, (row, col), reduced gain) at each entry the
-    programme pays for (``gamma**t v - lam`` > 0, not straight back); ``value`` their sum (the boat's part of L);
-    ``again``: the part paid at cells this walk had already entered: what a real boat cannot collect, i.e. the
-    relaxation's slack that the one-move memory does not remove (loops of 4 moves and more)."""
+    ``path``: (H + 1, 2) cells from the start; ``collections``: (t, (row, col), reduced gain, again) at each entry
+    the programme pays for (``gamma**t v - lam`` > 0, not straight back), ``again`` when the walk had entered that
+    cell before: what a real boat cannot collect, the relaxation's slack that the one-move memory does not remove
+    (loops of 4 moves and more); ``value`` the gains' sum (the boat's part of L), ``again`` the part collected
+    again."""
 
     start: Cell
     boats: int  # boats sharing this start (each takes this walk in the relaxation)
     path: np.ndarray
-    collections: list[tuple[int, Cell, float]]
+    collections: list[tuple[int, Cell, float, bool]]
     value: float
     again: float
 
@@ -453,7 +454,7 @@ def relaxed_walks(grid: Grid, starts: Sequence[Cell], horizon: int, multipliers:
                 d = int(g.nbr[c, move])
                 r = prob.w[t + 1] * prob.v[d] - lam[d]
                 if move != j and r > 0.0:
-                    got.append((t + 1, (int(g.cells[d, 0]), int(g.cells[d, 1])), float(r)))
+                    got.append((t + 1, (int(g.cells[d, 0]), int(g.cells[d, 1])), float(r), d in seen))
                     again += float(r) if d in seen else 0.0
                 seen.add(d)
                 c, j = d, int(g.rev[c, move])

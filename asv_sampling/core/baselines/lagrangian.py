@@ -184,18 +184,23 @@ def _memory_py(nbr, deg, rev, v, lam, w, horizon, waits, start, choice):
     return vs
 
 
-def _memory_walk_py(nbr, rev, v, lam, w, horizon, start, choice, weight, counts):
-    """Follow ``choice`` from the start, adding ``weight`` to ``counts`` of each cell the walk collects."""
+def _memory_walk_py(nbr, rev, v, lam, w, horizon, start, choice, weight, counts, cells, paid):
+    """Follow ``choice`` from the start, adding ``weight`` to ``counts`` of each cell the walk collects;
+    ``cells[t]`` = the walk's cell at t, ``paid[t]`` = whether it collects there (arrays of H + 1)."""
     dmax = nbr.shape[1]
     c, j = start, dmax
+    cells[0] = start
+    paid[0] = False
     for t in range(horizon):
         k = choice[t, c, j]
-        if k == STAY:
-            continue
-        d = nbr[c, k]
-        if k != j and w[t + 1] * v[d] - lam[d] > 0.0:
-            counts[d] += weight
-        c, j = d, rev[c, k]
+        paid[t + 1] = False
+        if k != STAY:
+            d = nbr[c, k]
+            if k != j and w[t + 1] * v[d] - lam[d] > 0.0:
+                counts[d] += weight
+                paid[t + 1] = True
+            c, j = d, rev[c, k]
+        cells[t + 1] = c
 
 
 @njit(cache=True)
@@ -329,16 +334,25 @@ class _Problem:
 
     def memory(self, lam: np.ndarray) -> tuple[float, np.ndarray]:
         """L(lam) with the one-move memory (<= ``hard``), and a subgradient from the argmax walks."""
-        g = self.graph
-        if self.choice is None:
-            self.choice = np.empty((max(self.horizon, 1), self.m, g.nbr.shape[1] + 1), dtype=np.int8)
         val = self.const + float(lam.sum())
         counts = np.zeros(self.m)
         for s, k in self.groups.items():
-            val += k * float(_MEMORY[self.par](g.nbr, g.deg, g.rev, self.v, lam, self.w, self.horizon, self.waits,
-                                               s, self.choice))
-            _memory_walk(g.nbr, g.rev, self.v, lam, self.w, self.horizon, s, self.choice, float(k), counts)
+            val += k * float(self.memory_walk(lam, s, float(k), counts)[0])
         return val, 1.0 - counts
+
+    def memory_walk(self, lam: np.ndarray, start: int, weight: float, counts: np.ndarray
+                    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """One start's memory programme: its value, and its argmax walk's cells and collections by step."""
+        g = self.graph
+        if self.choice is None:
+            self.choice = np.empty((max(self.horizon, 1), self.m, g.nbr.shape[1] + 1), dtype=np.int8)
+        value = _MEMORY[self.par](g.nbr, g.deg, g.rev, self.v, lam, self.w, self.horizon, self.waits, start,
+                                  self.choice)
+        cells = np.empty(self.horizon + 1, dtype=np.int64)
+        paid = np.empty(self.horizon + 1, dtype=np.bool_)
+        _memory_walk(g.nbr, g.rev, self.v, lam, self.w, self.horizon, start, self.choice, weight, counts, cells,
+                     paid)
+        return value, cells, paid
 
     def soft(self, lam: np.ndarray, tau: float, sa: np.ndarray, sb: np.ndarray) -> tuple[float, np.ndarray]:
         g = self.graph
@@ -441,26 +455,16 @@ def relaxed_walks(grid: Grid, starts: Sequence[Cell], horizon: int, multipliers:
                             f"cell), got shape {lam.shape}")
     g = prob.graph
     lam = np.ascontiguousarray(lam)
-    dmax = g.nbr.shape[1]
-    prob.choice = np.empty((max(prob.horizon, 1), prob.m, dmax + 1), dtype=np.int8)
     out = []
     for s, k in prob.groups.items():
-        _MEMORY[prob.par](g.nbr, g.deg, g.rev, prob.v, lam, prob.w, prob.horizon, prob.waits, s, prob.choice)
-        c, j = s, dmax
-        path, got, seen, again = [g.cells[s]], [], {s}, 0.0
-        for t in range(prob.horizon):
-            move = prob.choice[t, c, j]
-            if move != STAY:
-                d = int(g.nbr[c, move])
-                r = prob.w[t + 1] * prob.v[d] - lam[d]
-                if move != j and r > 0.0:
-                    got.append((t + 1, (int(g.cells[d, 0]), int(g.cells[d, 1])), float(r), d in seen))
-                    again += float(r) if d in seen else 0.0
-                seen.add(d)
-                c, j = d, int(g.rev[c, move])
-            path.append(g.cells[c])
-        out.append(RelaxedWalk((int(g.cells[s, 0]), int(g.cells[s, 1])), int(k), np.array(path),
-                               got, float(sum(x[2] for x in got)), again))
+        _, ids, paid = prob.memory_walk(lam, s, 1.0, np.zeros(prob.m))
+        first = {}
+        for t, c in enumerate(ids.tolist()):
+            first.setdefault(c, t)
+        got = [(t, (int(g.cells[c, 0]), int(g.cells[c, 1])), float(prob.w[t] * prob.v[c] - lam[c]), first[c] < t)
+               for t, c in enumerate(ids.tolist()) if paid[t]]
+        out.append(RelaxedWalk((int(g.cells[s, 0]), int(g.cells[s, 1])), int(k), g.cells[ids],
+                               got, float(sum(x[2] for x in got)), float(sum(x[2] for x in got if x[3]))))
     return out
 
 

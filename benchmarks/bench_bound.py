@@ -216,13 +216,14 @@ def gap(args, record: dict) -> None:
                                     again_cells=len(per_cell), cells80=cells80)
         start = resolve_starts(grid, "same", 1)[0]
         peaks = hotspot_peaks(grid.scores)[:4]
-        seeds = sorted(([p, q] for i, p in enumerate(peaks) for q in peaks[i + 1:]),
-                       key=lambda pq: -first_reward(grid, peak_first_team(grid, start, pq, HORIZON)))[:3]
+        candidates = {(p, q): peak_first_team(grid, start, [p, q], HORIZON) for i, p in enumerate(peaks)
+                      for q in peaks[i + 1:]}
+        seeds = sorted(candidates, key=lambda pq: -first_reward(grid, candidates[pq]))[:3]
         other = []
         for pq in seeds:
-            team = search_team(grid, [peak_first_team(grid, start, pq, HORIZON)], iterations=args.gap_iterations, seed=0)
+            team = search_team(grid, [candidates[pq]], iterations=args.gap_iterations, seed=0)
             other.append(team.reward)
-            print(f"  searched from peaks {pq} first: {team.reward:.2f}", flush=True)
+            print(f"  searched from peaks {list(pq)} first: {team.reward:.2f}", flush=True)
         row["peak_seeds"] = other
         for b in (2, 4):
             n = grid.scores.shape[0] // b

@@ -436,6 +436,10 @@ def test_relaxed_walks_are_the_programme_s_argmax_and_show_what_it_collects_agai
     assert walks[0].again > 0.0  # this instance's relaxation loops: the bound pays for a cell twice
     with pytest.raises(BaselineError, match="multipliers must be 56"):
         relaxed_walks(grid, starts, horizon, lag.multipliers[:-1], gamma)
+    negative = lag.multipliers.copy()
+    negative[9] = -1.0
+    with pytest.raises(BaselineError, match=r"1 are not, first at cell \(1, 1\): -1.0"):
+        relaxed_walks(grid, starts, horizon, negative, gamma)
 
 
 def test_lagrangian_and_optimum_refuse_bad_input():

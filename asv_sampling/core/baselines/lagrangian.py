@@ -450,9 +450,14 @@ def relaxed_walks(grid: Grid, starts: Sequence[Cell], horizon: int, multipliers:
     gamma = check_gamma(gamma, "relaxed_walks")
     prob = _Problem(grid, cells, int(horizon), float(gamma), moves, waits)
     lam = np.asarray(multipliers, dtype=np.float64)
-    if lam.shape != (prob.m,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+    if lam.shape != (prob.m,):
         raise BaselineError(f"relaxed_walks: multipliers must be {prob.m} finite values >= 0 (one per navigable "
                             f"cell), got shape {lam.shape}")
+    bad = ~np.isfinite(lam) | (lam < 0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise BaselineError(f"relaxed_walks: multipliers must be finite and >= 0; {int(bad.sum())} are not, first "
+                            f"at cell {tuple(int(x) for x in prob.graph.cells[i])}: {lam[i]}")
     g = prob.graph
     lam = np.ascontiguousarray(lam)
     out = []
